@@ -41,7 +41,8 @@ def main():
                 continue
             if out.tensions_n.max() > worst:
                 worst, where = out.tensions_n.max(), (ti, p)
-        print(f"{name:<6} {len(t):>6d} {missing:>11d} {worst:>16.1f} {where[0]:>9.2f} {np.array2string(where[1], precision=3):>24}")
+        at = f"{where[0]:>9.2f} {np.array2string(where[1], precision=3):>24}" if where else f"{'-':>9} {'-':>24}"
+        print(f"{name:<6} {len(t):>6d} {missing:>11d} {worst:>16.1f} {at}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
 

@@ -112,45 +112,29 @@ def cmd_render(args) -> int:
 
 
 def cmd_track(args) -> int:
-    from .control import FixedGains, FuzzyGainTuner, Gains, MTJController, MTJParams
-    from .evaluation import track, write_outputs
-    from .plants import PCCPlant, TwinPlant
-    from .trajectories import eq15, eq17, from_csv
+    from .control import Gains
+    from .control.baselines import baseline_params, make_tuner
+    from .evaluation import run_tracking
+    from .statics import PCCStatics
+    from .trajectories import check_reachable, eq15, eq17, from_csv
 
     robot = _robot_from_args(args)
     traj = {"eq15": eq15, "eq17": eq17}.get(args.trajectory, lambda: from_csv(args.trajectory))()
-    gains = Gains.from_vector(args.gains) if args.gains is not None else Gains([2, 2, 2], [20, 20, 20], [0, 0, 0])
-    tuner = FixedGains(gains) if args.controller == "fixed" else FuzzyGainTuner(
-        {"kp": (1.0, 3.0), "ki": (5.0, 25.0), "kd": (0.0, 0.2)})
-    params = MTJParams(dt_s=args.dt, use_h=args.mtj)
-    plant = PCCPlant(robot, dt_s=args.dt) if args.plant == "pcc" else TwinPlant(robot, dt_s=args.dt)
-    out = Path(args.out)
-    video = None
-    on_step = None
-    if args.plant == "twin" and args.video:
-        from .render import VideoRecorder
-        from .twin import Twin
-
-        plant = TwinPlant(Twin(robot, scene=True), dt_s=args.dt)
-        path = traj.position(np.linspace(0, args.duration or traj.duration_s, 400))
-        video = VideoRecorder(plant.twin, out / "tracking.mp4", camera=args.camera, fps=1.0 / args.dt)
-
-        def on_step(k, ref, m):
-            video.frame(reference=path, target=ref, caption=f"controller {args.controller}, plant twin")
-    print(f"tracking {traj.name} with {args.controller} gains on the {args.plant} plant ...", file=sys.stderr)
-    try:
-        res = track(MTJController(robot, params), tuner, plant, traj, duration_s=args.duration,
-                    from_rest=args.from_rest, progress=True, on_step=on_step)
-    finally:
-        if video is not None:
-            video.close()
-    files = write_outputs(res, out, title=f"{args.controller} MTJ on the {args.plant} plant, {traj.name}")
-    r = res.metrics["rmse_m"]
+    if not args.no_check:
+        print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
+        check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
+    gains = Gains.from_vector(args.gains) if args.gains is not None else None
+    tuner = make_tuner(args.controller, robot.name, gains=gains)
+    params = baseline_params(dt_s=args.dt, use_h=args.mtj)
+    run = run_tracking(robot, tuner, args.plant, traj, args.out, label=f"{args.controller} MTJ", params=params,
+                       duration_s=args.duration, from_rest=args.from_rest, video=args.plant == "twin" and args.video,
+                       camera=args.camera)
+    r = run["metrics"]["rmse_m"]
     print(f"RMSE x {r['x'] * 1e3:.2f} mm, y {r['y'] * 1e3:.2f} mm, z {r['z'] * 1e3:.2f} mm, "
-          f"norm {r['norm'] * 1e3:.2f} mm; wrote {', '.join(str(f) for f in files.values())}", file=sys.stderr)
+          f"norm {r['norm'] * 1e3:.2f} mm; wrote {', '.join(str(f) for f in run['files'].values())}", file=sys.stderr)
     if args.json:
         print(json.dumps({"controller": args.controller, "plant": args.plant, "trajectory": traj.name,
-                          **res.metrics}))
+                          "robot": robot.name, **run["metrics"]}))
     return 0
 
 
@@ -213,13 +197,15 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--height", type=int, default=480)
     rd.set_defaults(func=cmd_render)
 
-    tr = sub.add_parser("track", help="closed-loop tracking of a reference path (work in progress)")
+    tr = sub.add_parser("track", help="closed-loop tracking of a reference path, with table, plots and video")
     src = tr.add_mutually_exclusive_group()
     src.add_argument("--preset", default="default", choices=sorted(robot_mod.PRESETS), help="built-in robot")
     src.add_argument("--robot", metavar="FILE.toml", help="robot description file")
     tr.add_argument("--controller", choices=["fixed", "fuzzy"], default="fixed")
-    tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz", help="fixed gains (eq. 14 order)")
-    tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian)")
+    tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz",
+                    help="fixed gains (eq. 14 order; default: the tuned baseline)")
+    tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "
+                    "which the baseline search chose)")
     tr.add_argument("--plant", choices=["pcc", "twin"], default="pcc")
     tr.add_argument("--trajectory", default="eq15", help="eq15, eq17 or FILE.csv (t,x,y,z)")
     tr.add_argument("--duration", type=float, help="path duration [s] (default: one period)")
@@ -229,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--video", action="store_true", help="with the twin: an MP4 of the run")
     tr.add_argument("--camera", default="cam_iso")
     tr.add_argument("--json", action="store_true", help="last line of standard output: one JSON object")
+    tr.add_argument("--no-check", action="store_true", help="skip the reachability check of the path")
     tr.set_defaults(func=cmd_track)
 
     rb = sub.add_parser("robot", help="robot descriptions")

@@ -163,3 +163,48 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
     fig.savefig(out / "tracking.png", dpi=100)
     plt.close(fig)
     return {"csv": out / "timeseries.csv", "png": out / "tracking.png", "md": out / "results.md"}
+
+
+def run_tracking(robot, tuner, plant_name: str, trajectory: Trajectory, out_dir, *, label: str,
+                 params=None, duration_s: float | None = None, from_rest: bool = False, video: bool = False,
+                 camera: str = "cam_iso", progress: bool = True) -> dict:
+    """One evaluation run with its outputs: ``track`` on a fresh ``pcc`` or ``twin`` plant,
+    then ``write_outputs`` (table, time series, plots) and, on the twin with ``video``, an MP4
+    of the run with the reference path drawn. Returns the metrics and the written files."""
+    from pathlib import Path
+
+    from .control.mtj import MTJParams
+    from .plants import PCCPlant, TwinPlant
+
+    params = MTJParams() if params is None else params
+    out = Path(out_dir)
+    if plant_name not in ("pcc", "twin"):
+        raise ValueError(f"plant must be 'pcc' or 'twin', got {plant_name!r}")
+    recorder, on_step = None, None
+    if plant_name == "pcc":
+        plant = PCCPlant(robot, dt_s=params.dt_s)
+    elif video:
+        from .render import VideoRecorder
+        from .twin import Twin
+
+        plant = TwinPlant(Twin(robot, scene=True), dt_s=params.dt_s)
+        path = trajectory.position(np.linspace(0, duration_s or trajectory.duration_s, 400))
+        out.mkdir(parents=True, exist_ok=True)
+        recorder = VideoRecorder(plant.twin, out / "tracking.mp4", camera=camera, fps=1.0 / params.dt_s)
+
+        def on_step(k, ref, m):
+            recorder.frame(reference=path, target=ref, caption=f"{label}, twin")
+    else:
+        plant = TwinPlant(robot, dt_s=params.dt_s)
+    if progress:
+        print(f"tracking {trajectory.name} with {label} on the {plant_name} plant ...", file=sys.stderr)
+    try:
+        res = track(MTJController(robot, params), tuner, plant, trajectory, duration_s=duration_s,
+                    from_rest=from_rest, progress=progress, on_step=on_step)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    files = write_outputs(res, out, title=f"{label} on the {plant_name} plant, {trajectory.name}")
+    if recorder is not None:
+        files["mp4"] = out / "tracking.mp4"
+    return {"result": res, "metrics": res.metrics, "files": files}

@@ -266,7 +266,7 @@ def write_model(robot: Robot, path: str | Path, options: ModelOptions = ModelOpt
     return path
 
 
-def scene_xml(robot_file: str = "tdcr.xml", length_m: float = 0.52) -> str:
+def scene_xml(robot_file: str = "tdcr.xml", length_m: float = 0.4) -> str:
     """A scene that includes the arm file: floor, lights, the rig's two cameras."""
     L = length_m
     return f"""<!-- The rig around the arm: floor, lights and the two cameras of the real setup.

@@ -452,27 +452,16 @@ def save_toml(robot: Robot, path: str | Path) -> None:
 
 
 # --- presets --------------------------------------------------------------------------------
-def _default() -> Robot:
-    """Our seed-like arm: two 0.26 m segments, ten PMMA disks each, a 3 mm Nitinol rod.
-
-    Where each number comes from (docs/default_robot.md has the derivation):
-    - length 2 x 0.26 m: the eq. 17 circle (r = 0.15 m at z = 0.48 m) lies 0.503 m from the
-      base, so the arm must be longer than that; 0.52 m keeps the circle a gentle bend while
-      the eq. 15 path (tip straight above the base at z = 0.40 m) stays reachable with an
-      S-bend within half the load-cell range (checked by tests/test_default_workspace.py).
-    - backbone: superelastic Nitinol rod, E = 54 GPa and nu = 0.3 as in Rao et al. 2021,
-      3 mm diameter; density 6450 kg/m^3 gives 0.0456 kg/m.
-    - disks: PMMA (1180 kg/m^3), 60 mm diameter, 3 mm thick: 10.0 g each (holes neglected).
-    - tendons on a 25 mm pitch radius; proximal at 90/210/330 deg, distal rotated by 60 deg
-      so that no two holes of a disk coincide.
-    - working limit 147 N: half of the 294 N load-cell range.
-    """
+def _arm(name: str, segment_length_m: float, notes: str) -> Robot:
+    """The seed-like two-segment arm of ``_default`` with segments of ``segment_length_m``."""
     return Robot(
-        name="default",
-        notes="Seed-like two-segment, six-tendon arm, upright under gravity.",
+        name=name,
+        notes=notes,
         segments=(
-            Segment(length_m=0.26, n_disks=10, pitch_radius_m=0.025, tendon_angles_deg=(90.0, 210.0, 330.0)),
-            Segment(length_m=0.26, n_disks=10, pitch_radius_m=0.025, tendon_angles_deg=(30.0, 150.0, 270.0)),
+            Segment(length_m=segment_length_m, n_disks=10, pitch_radius_m=0.025,
+                    tendon_angles_deg=(90.0, 210.0, 330.0)),
+            Segment(length_m=segment_length_m, n_disks=10, pitch_radius_m=0.025,
+                    tendon_angles_deg=(30.0, 150.0, 270.0)),
         ),
         backbone=Backbone(youngs_modulus_pa=54e9, poisson_ratio=0.3, outer_radius_m=1.5e-3,
                           linear_mass_kg_m=0.0456),
@@ -480,6 +469,34 @@ def _default() -> Robot:
         tendons=TendonLimits(working_limit_n=147.0),
         gravity_m_s2=(0.0, 0.0, -9.81),
     )
+
+
+def _default() -> Robot:
+    """Our seed-like arm: two 0.20 m segments, ten PMMA disks each, a 3 mm Nitinol rod.
+
+    Where each number comes from (docs/default_robot.md has the derivation):
+    - length 2 x 0.20 m: the eq. 15 path (the paper's simulation path) starts at (0, 0, 0.40),
+      the tip of this arm when straight, and stays about 0.38-0.40 m from the base, so the
+      whole path is gentle bends of both segments the same way (as Rao et al.'s 2 x 0.2 m
+      benchmark, whose model the paper's simulation used). The eq. 17 circle (the paper's
+      hardware path) lies 0.503 m from the base: the ``long`` preset reaches it.
+    - backbone: superelastic Nitinol rod, E = 54 GPa and nu = 0.3 as in Rao et al. 2021,
+      3 mm diameter; density 6450 kg/m^3 gives 0.0456 kg/m.
+    - disks: PMMA (1180 kg/m^3), 60 mm diameter, 3 mm thick: 10.0 g each (holes neglected).
+    - tendons on a 25 mm pitch radius; proximal at 90/210/330 deg, distal rotated by 60 deg
+      so that no two holes of a disk coincide.
+    - working limit 147 N: half of the 294 N load-cell range.
+    """
+    return _arm("default", 0.20, "Seed-like two-segment, six-tendon arm, upright under gravity; "
+                "reaches the eq. 15 path.")
+
+
+def _long() -> Robot:
+    """The default arm with 0.26 m segments: the eq. 17 circle (r = 0.15 m at z = 0.48 m,
+    0.503 m from the base) is a gentle bend of it (about 21 N). The eq. 15 path needs an
+    S-curl of this arm (up to 120 N), which transpose-Jacobian control does not reach from
+    the straight arm (docs/default_robot.md)."""
+    return _arm("long", 0.26, "The default arm with 0.26 m segments; reaches the eq. 17 circle.")
 
 
 def _rao2021() -> Robot:
@@ -503,11 +520,11 @@ def _rao2021() -> Robot:
     )
 
 
-PRESETS = {"default": _default, "rao2021": _rao2021}
+PRESETS = {"default": _default, "long": _long, "rao2021": _rao2021}
 
 
 def preset(name: str) -> Robot:
-    """A built-in robot by name: 'default' or 'rao2021'."""
+    """A built-in robot by name: 'default', 'long' or 'rao2021'."""
     try:
         return PRESETS[name]()
     except KeyError:

@@ -24,6 +24,7 @@ __all__ = [
     "from_csv",
     "linsmf",
     "point_to_point",
+    "random_moves",
 ]
 
 
@@ -183,6 +184,32 @@ def random_reachable_targets(robot, rng: np.random.Generator, n: int, *, max_ben
     return np.array([solver.solve(s.tensions_n).tip_m for s in sets])
 
 
+def random_moves(robot, rng: np.random.Generator, n_moves: int, *, move_s: float = 1.5, dwell_s: float = 0.5,
+                 max_bend_rad: float = 0.8, name: str = "random_moves") -> Trajectory:
+    """Minimum-jerk moves between ``n_moves + 1`` seeded targets, starting at the straight
+    arm's tip: the training path of the fixed-gain search, neither eq. 15 nor eq. 17.
+
+    Each target is the tip of a constant-curvature shape with both segments bent the same way
+    (one bending plane, bends of up to ``max_bend_rad`` per segment), the kind of shape the
+    eq. 15 path needs; 1.5 s moves of 0.1-0.3 m reach the eq. 15 tip speeds (0.2-0.35 m/s).
+    """
+    from .kinematics import Kinematics
+
+    if not (isinstance(n_moves, int) and n_moves >= 1):
+        raise ValueError(f"n_moves must be an integer >= 1, got {n_moves!r}")
+    kin = Kinematics(robot)
+    s = np.array([seg.length_m for seg in robot.segments])
+    targets = [kin.tip(kin.straight_lengths_m)]
+    while len(targets) < n_moves + 1:
+        phi = rng.uniform(-np.pi, np.pi)
+        bend = rng.uniform(0.1, max_bend_rad, robot.n_segments)
+        q = np.column_stack([s, bend * np.cos(phi), bend * np.sin(phi)])
+        tip = kin.tip(kin.lengths_from_config(q))
+        if np.linalg.norm(tip - targets[-1]) > 0.05:  # a move worth the name
+            targets.append(tip)
+    return point_to_point(np.array(targets), move_s=move_s, dwell_s=dwell_s, name=name)
+
+
 class UnreachablePathError(ValueError):
     """A path leaves the workspace; ``time_s`` is the first unreachable sample."""
 
@@ -197,7 +224,12 @@ def check_reachable(traj: Trajectory, statics, *, max_tension_n: float, samples:
     from .workspace import reach
 
     ts = np.linspace(0.0, traj.duration_s, samples)
+    length = statics.robot.total_length_m
     for t, p in zip(ts, traj.position(ts)):
+        if np.linalg.norm(p) > length:
+            raise UnreachablePathError(
+                f"path {traj.name!r} leaves the workspace at t = {t:.3f} s: {np.round(p, 4).tolist()} m is "
+                f"{np.linalg.norm(p):.3f} m from the base, farther than the arm is long ({length:.3f} m)", float(t))
         if reach(statics, p, max_tension_n=max_tension_n, tol_m=tol_m) is None:
             raise UnreachablePathError(
                 f"path {traj.name!r} leaves the workspace at t = {t:.3f} s: {np.round(p, 4).tolist()} m "

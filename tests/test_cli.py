@@ -9,6 +9,7 @@ import pytest
 
 from tdcr_twin.robot import preset, save_toml
 from tdcr_twin.statics import PCCStatics
+from tdcr_twin.trajectories import eq15_path
 
 
 def run(*args):
@@ -69,19 +70,36 @@ def test_bad_input_gives_a_clear_error_and_exit_code_2(args, message):
     assert "Traceback" not in out.stderr
 
 
-def test_demo_writes_the_plot_and_prints_tips(tmp_path):
+def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
     out = run("demo", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     png = tmp_path / "shapes.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
     rows = json.loads((tmp_path / "shapes.json").read_text())
-    # The two shapes labelled as reaching the paper's paths do reach them (within 1 mm).
-    assert (tmp_path / "tension_sweep.mp4").stat().st_size > 50_000
     assert all("twin_tip_m" in r for r in rows)
+    # The two shapes labelled as on the eq. 15 path are on it (PCC, within 1 mm).
     tips = {r["label"]: np.array(r["tip_m"]) for r in rows}
-    assert np.linalg.norm(tips["on the eq. 17 circle (0.15, 0, 0.48)"] - [0.15, 0, 0.48]) < 1e-3
-    assert np.linalg.norm(tips["eq. 15 start (0, 0, 0.40): S-curl"] - [0, 0, 0.40]) < 1e-3
-    assert "tip x [m]" in out.stdout
+    for t, label in ((np.pi / 2, "eq. 15 at t = pi/2 (0.175, 0, 0.346)"),
+                     (3 * np.pi / 4, "eq. 15 at t = 3pi/4 (0.141, -0.1, 0.347)")):
+        assert np.linalg.norm(tips[label] - eq15_path([t])[0]) < 1e-3
+    metrics = json.loads((tmp_path / "results.json").read_text())
+    assert set(metrics) == {"fixed", "fuzzy"}
+    for name, m in metrics.items():
+        assert m["tensions_within_limits"] and m["preroll_converged"]
+        assert m["rmse_m"]["norm"] < 0.05, name  # eq. 15 on the twin: centimetres, not decimetres
+        assert (tmp_path / name / "tracking.mp4").stat().st_size > 50_000
+        assert (tmp_path / name / "tracking.png").stat().st_size > 20_000
+    table = (tmp_path / "results.md").read_text()
+    assert "| fixed |" in table and "| fuzzy |" in table
+    assert (tmp_path / "comparison.png").stat().st_size > 20_000
+    assert "Tracking eq. 15 on the MuJoCo twin" in out.stdout
+
+
+def test_track_refuses_a_path_outside_the_workspace(tmp_path):
+    out = run("track", "--preset", "default", "--trajectory", "eq17", "--out", str(tmp_path))
+    assert out.returncode == 2
+    assert "leaves the workspace at t = 0.000 s" in out.stderr and "farther than the arm is long" in out.stderr
+    assert not (tmp_path / "timeseries.csv").exists()
 
 
 def test_twin_statics_has_the_same_keys_and_agrees_with_pcc():
@@ -93,7 +111,7 @@ def test_twin_statics_has_the_same_keys_and_agrees_with_pcc():
     assert {"tip_m", "disk_positions_m", "tendon_lengths_m"} <= set(twin)
     assert twin["settled"] is True
     assert len(twin["disk_positions_m"]) == len(pcc["disk_positions_m"]) == 21
-    assert np.linalg.norm(np.subtract(twin["tip_m"], pcc["tip_m"])) < 0.01 * 0.52
+    assert np.linalg.norm(np.subtract(twin["tip_m"], pcc["tip_m"])) < 0.01 * 0.4
 
 
 def test_twin_statics_refuses_tensions_above_the_working_limit():
@@ -112,7 +130,7 @@ def test_render_writes_an_mp4(tmp_path):
 
 
 def test_track_writes_results_and_a_json_last_line(tmp_path):
-    out = run("track", "--preset", "default", "--plant", "pcc", "--trajectory", "eq17", "--duration", "1",
+    out = run("track", "--preset", "default", "--plant", "pcc", "--trajectory", "eq15", "--duration", "1",
               "--out", str(tmp_path), "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout.strip().splitlines()[-1])

@@ -28,7 +28,7 @@ def test_proportional_only_output_is_minus_j_transpose_kp_e(use_h):
     robot = preset("default")
     ctl = MTJController(robot, MTJParams(use_h=use_h))
     kin = Kinematics(robot)
-    L = kin.lengths_from_config(np.array([[0.26, 0.3, -0.2], [0.26, -0.4, 0.5]]))
+    L = kin.lengths_from_config(np.array([[0.2, 0.3, -0.2], [0.2, -0.4, 0.5]]))
     tip = kin.tip(L)
     ref = tip + np.array([0.01, -0.02, 0.005])
     g = Gains([30, 40, 50], [0, 0, 0], [0, 0, 0])
@@ -48,7 +48,7 @@ def test_bending_jacobian_ignores_common_mode_and_matches_the_full_one_in_bendin
     kin = Kinematics(preset("default"))
     rng = np.random.default_rng(0)
     for _ in range(20):
-        L = kin.lengths_from_config(np.column_stack([[0.26, 0.26], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
+        L = kin.lengths_from_config(np.column_stack([[0.2, 0.2], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
         Jb = kin.bending_jacobian(L)
         for seg in (slice(0, 3), slice(3, 6)):
             common = np.zeros(6)
@@ -69,7 +69,7 @@ def test_every_slack_strategy_stays_within_floor_and_limit(strategy):
     rng = np.random.default_rng(1)
     for _ in range(200):
         raw = rng.normal(0, 60, 6)
-        L = kin.lengths_from_config(np.column_stack([[0.26, 0.26], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
+        L = kin.lengths_from_config(np.column_stack([[0.2, 0.2], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
         T = slack.apply(raw, kin.jacobian(L))
         assert np.all(T >= 2.0) and np.all(T <= 147.0)
 
@@ -180,7 +180,7 @@ def test_mtj_term_is_the_weighted_previous_task_force():
     params = MTJParams(use_h=True, e_max_m=[0.01, 0.02, 0.03], edot_max_m_s=[0.05, 0.1, 0.2])
     ctl = MTJController(robot, params)
     kin = Kinematics(robot)
-    L = kin.lengths_from_config(np.array([[0.26, 0.2, 0.1], [0.26, -0.1, 0.3]]))
+    L = kin.lengths_from_config(np.array([[0.2, 0.2, 0.1], [0.2, -0.1, 0.3]]))
     tip = kin.tip(L)
     g = Gains([3, 4, 5], [1, 1, 1], [0.5, 0.5, 0.5])
     ctl.step(tip, L, tip + [0.004, -0.003, 0.002], np.zeros(3), g)
@@ -191,3 +191,23 @@ def test_mtj_term_is_the_weighted_previous_task_force():
     np.testing.assert_allclose(ctl.last["h"], k * F1, rtol=1e-12)
     F2 = g.kp * e + g.ki * ctl.integral + g.kd * edot + k * F1
     np.testing.assert_allclose(ctl.last["force_n"], F2, rtol=1e-12)
+
+
+def test_bumpless_integral_equals_the_paper_form_for_fixed_gains_and_does_not_jump_when_ki_changes():
+    robot = preset("default")
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[0.2, 0.2, 0.1], [0.2, -0.1, 0.3]]))
+    tip = kin.tip(L)
+    g = Gains([1, 2, 3], [10, 20, 30], [0, 0, 0])
+    a = MTJController(robot, MTJParams(use_h=False, bumpless=True))
+    b = MTJController(robot, MTJParams(use_h=False, bumpless=False))
+    for k in range(5):
+        ref = tip + 0.002 * np.array([1, -1, 0.5]) * (k + 1)
+        np.testing.assert_allclose(a.step(tip, L, ref, np.zeros(3), g), b.step(tip, L, ref, np.zeros(3), g), rtol=1e-12)
+    # Zero error, K_I doubled: the bumpless task force stays, the paper's form doubles its integral part.
+    g2 = Gains([1, 2, 3], [20, 40, 60], [0, 0, 0])
+    Fa, Fb = a.last["force_n"].copy(), b.last["force_n"].copy()
+    a.step(tip, L, tip, np.zeros(3), g2)
+    b.step(tip, L, tip, np.zeros(3), g2)
+    np.testing.assert_allclose(a.last["force_n"], Fa - g.kp * (ref - tip), rtol=1e-12)
+    np.testing.assert_allclose(b.last["force_n"], 2 * (Fb - g.kp * (ref - tip)), rtol=1e-12)

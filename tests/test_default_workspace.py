@@ -1,5 +1,7 @@
-"""The default arm is dimensioned so that both reference paths of the paper are reachable
-with tensions of at most half the load-cell range (147 N), on the PCC model under gravity."""
+"""The built-in arms are dimensioned so that the paper's paths are reachable with tensions of at
+most half the load-cell range (147 N), on the PCC model under gravity: eq. 15 on ``default``
+(gentle bends) and on ``long`` (an S-curl), eq. 17 on ``long``; eq. 17 is out of ``default``'s
+reach (0.503 m from the base, the arm is 0.40 m long)."""
 
 import numpy as np
 import pytest
@@ -13,8 +15,8 @@ HALF_LOAD_CELL_N = 294.0 / 2
 
 
 @pytest.fixture(scope="module")
-def solver():
-    return PCCStatics(preset("default"))
+def solvers():
+    return {name: PCCStatics(preset(name)) for name in ("default", "long")}
 
 
 def test_paths_are_the_papers():
@@ -29,13 +31,15 @@ def test_paths_are_the_papers():
 
 
 @pytest.mark.parametrize(
-    "name, points",
+    "robot, name, points",
     [
-        ("eq15", eq15_path(np.linspace(0, np.pi, 7))),  # t -> t + pi mirrors x, and so does the arm
-        ("eq17", eq17_circle(np.linspace(0, 20 * np.pi, 4, endpoint=False))),
+        ("default", "eq15", eq15_path(np.linspace(0, np.pi, 7))),  # t -> t + pi mirrors x, and so does the arm
+        ("long", "eq15", eq15_path(np.linspace(0, np.pi, 4))),
+        ("long", "eq17", eq17_circle(np.linspace(0, 20 * np.pi, 4, endpoint=False))),
     ],
 )
-def test_reference_paths_reachable_within_half_the_load_cell_range(solver, name, points):
+def test_reference_paths_reachable_within_half_the_load_cell_range(solvers, robot, name, points):
+    solver = solvers[robot]
     worst = 0.0
     for p in points:
         out = reach(solver, p, max_tension_n=HALF_LOAD_CELL_N)
@@ -46,5 +50,6 @@ def test_reference_paths_reachable_within_half_the_load_cell_range(solver, name,
     assert worst <= HALF_LOAD_CELL_N
 
 
-def test_a_point_beyond_the_arm_is_not_reachable(solver):
-    assert reach(solver, [0.0, 0.0, 0.6], max_tension_n=HALF_LOAD_CELL_N) is None
+def test_a_point_beyond_the_arm_is_not_reachable(solvers):
+    assert reach(solvers["long"], [0.0, 0.0, 0.6], max_tension_n=HALF_LOAD_CELL_N) is None
+    assert reach(solvers["default"], [0.15, 0.0, 0.48], max_tension_n=HALF_LOAD_CELL_N) is None  # eq. 17

@@ -52,11 +52,11 @@ def test_straight_arm_tip_and_lengths():
     robot = preset("default")
     kin = Kinematics(robot)
     L = kin.straight_lengths_m
-    np.testing.assert_allclose(L, [0.26] * 3 + [0.52] * 3)
+    np.testing.assert_allclose(L, [0.2] * 3 + [0.4] * 3)
     np.testing.assert_allclose(kin.tip(L), [0, 0, robot.total_length_m], atol=1e-14)
     pos, rot = kin.disk_frames(L)
     assert pos.shape == (robot.n_disks + 1, 3)
-    np.testing.assert_allclose(pos[:, 2], np.linspace(0, 0.52, 21), atol=1e-15)
+    np.testing.assert_allclose(pos[:, 2], np.linspace(0, 0.4, 21), atol=1e-15)
     np.testing.assert_allclose(rot, np.broadcast_to(np.eye(3), rot.shape), atol=1e-14)
 
 
@@ -198,4 +198,4 @@ def test_returned_arrays_are_fresh():
     tip[:] = 99
     J[:] = 99
     tip2, J2 = kin.tip_and_jacobian(L)
-    assert tip2[2] == pytest.approx(0.52) and np.all(np.abs(J2) < 10)
+    assert tip2[2] == pytest.approx(0.4) and np.all(np.abs(J2) < 10)

@@ -204,7 +204,7 @@ INVALID = [
                  r"segment 1: disks are 25 mm apart but disk\.thickness_m \(0\.025\) is not smaller than that",
                  id="disk-as-thick-as-spacing"),
     pytest.param({"segments.1.n_disks": 100},
-                 r"segment 2: disks are 2\.6 mm apart but disk\.thickness_m \(0\.003\) is not smaller than that",
+                 r"segment 2: disks are 2 mm apart but disk\.thickness_m \(0\.003\) is not smaller than that",
                  id="disks-thicker-than-spacing"),
     pytest.param({"segments": []}, r"a robot needs at least one \[\[segments\]\] table, got none", id="no-segments"),
     pytest.param({"gravity_m_s2": [0.0, -9.81]}, r"gravity_m_s2 must have 3 components, got 2", id="gravity-2"),
@@ -503,7 +503,7 @@ def test_load_by_path_without_toml_suffix(tmp_path):
 
 def test_load_unknown_name_lists_the_presets():
     with pytest.raises(RobotDescriptionError,
-                       match=r"'nonsense' is neither a preset \(\['default', 'rao2021'\]\) nor an existing \.toml file"):
+                       match=r"'nonsense' is neither a preset \(\['default', 'long', 'rao2021'\]\) nor an existing \.toml file"):
         load("nonsense")
 
 
@@ -513,7 +513,7 @@ def test_load_missing_toml_file_says_it_cannot_read_it(tmp_path):
 
 
 def test_unknown_preset_lists_the_presets():
-    with pytest.raises(RobotDescriptionError, match=r"unknown preset 'x'; available: \['default', 'rao2021'\]"):
+    with pytest.raises(RobotDescriptionError, match=r"unknown preset 'x'; available: \['default', 'long', 'rao2021'\]"):
         preset("x")
 
 
@@ -548,4 +548,4 @@ def test_segment_built_in_python_checks_its_disk_count(n_disks):
 def test_disk_as_thick_as_an_inexact_spacing_is_rejected():
     """0.26 / 10 is 0.026000000000000002 in floating point: a 26 mm disk still does not fit."""
     with pytest.raises(RobotDescriptionError, match=r"segment 1: disks are 26 mm apart"):
-        from_dict(edited({"disk.thickness_m": 0.026}))
+        from_dict(edited({"disk.thickness_m": 0.026}, base="long"))

@@ -90,7 +90,7 @@ def test_home_keyframe_is_the_straight_arm(name):
 
 
 def test_default_straight_tendon_lengths_are_the_segment_lengths():
-    np.testing.assert_allclose(Twin(preset("default")).tendon_lengths(), [0.26] * 3 + [0.52] * 3, atol=1e-14)
+    np.testing.assert_allclose(Twin(preset("default")).tendon_lengths(), [0.2] * 3 + [0.4] * 3, atol=1e-14)
 
 
 # --- commands ----------------------------------------------------------------------------------

@@ -72,7 +72,10 @@ class MTJParams:
     """dt_s: control period [s]; e_max_m, edot_max_m_s: sensitivity thresholds of eq. 11;
     velocity_filter_s: time constant of the first-order filter on the tip velocity [s];
     use_h: the dynamics-estimation term (False: plain transpose Jacobian);
-    floor_n: pretension floor [N]; slack: slack strategy (``slack.SLACK_STRATEGIES``)."""
+    floor_n: pretension floor [N]; slack: slack strategy (``slack.SLACK_STRATEGIES``);
+    bumpless: integrate K_I e rather than multiply the integral of e by K_I (the same for
+    fixed gains; with gains that change every step, as the fuzzy and learned tuners set them,
+    a change of K_I then does not make the task force jump)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -83,6 +86,7 @@ class MTJParams:
     slack: str = "segment"
     uniform_pretension_n: float = 0.0
     jacobian: str = "bending"
+    bumpless: bool = True
 
     def __post_init__(self):
         if not (self.dt_s > 0 and np.isfinite(self.dt_s)):
@@ -146,9 +150,10 @@ class MTJController:
         e = ref - tip
         edot = ref_vel - self.velocity
         if not self.saturated:  # anti-windup: hold the integral while a tension saturates
-            self.integral = self.integral + e * p.dt_s
+            self.integral = self.integral + (gains.ki * e if p.bumpless else e) * p.dt_s
         h = np.exp(-(np.abs(e) * self._inv_e + np.abs(edot) * self._inv_edot)) * self.force_prev if p.use_h else 0.0
-        F = gains.kp * e + gains.ki * self.integral + gains.kd * edot + h  # eq. 7
+        integral_term = self.integral if p.bumpless else gains.ki * self.integral
+        F = gains.kp * e + integral_term + gains.kd * edot + h  # eq. 7
         self.force_prev = F
         raw_T = -J.T @ F  # eq. 6 on tendon lengths
         T = self.slack.apply(raw_T, J)

@@ -1,0 +1,63 @@
+"""The two baselines of the paper, tuned: fixed-gain MTJ and Fuzzy-MTJ, per built-in arm.
+
+Each was tuned by ``python training/tune_baselines.py --robot NAME`` (seed 0) on a training
+path that is neither eq. 15 nor eq. 17: eight seeded minimum-jerk moves between random
+one-plane bends (``trajectories.random_moves``), the worst of the PCC plant, the nominal twin
+and the PCC plant with 1.5x the gains. The search records are ``training/results/``;
+``docs/baselines.md`` describes them. The search chose the plain transpose Jacobian (h off):
+with h the best grid cost was worse. Gains depend on the arm (its compliance sets the loop
+gain): tune your own robot with ``training/tune_baselines.py --robot FILE.toml``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .fuzzy import FuzzyGainTuner
+from .mtj import Gains, MTJParams
+from .tuners import FixedGains
+
+__all__ = ["BASELINES", "baseline_params", "make_tuner", "CONTROLLERS"]
+
+# Per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z; K_D x, y, z), and the
+# fuzzy tuner's per-axis (low, high) of each gain and its input scales.
+BASELINES = {'default': {'fixed': [2.373, 2.373, 4.801, 119.1, 119.1, 10.99, 0.0862, 0.0862, 0.1198],
+             'fuzzy': {'ranges': {'kp': ([1.818, 1.818, 3.678], [2.901, 2.901, 5.869]),
+                                  'ki': ([117.3, 117.3, 10.81], [147.3, 147.3, 13.58]),
+                                  'kd': ([0.0, 0.0, 0.0], [0.1177, 0.1177, 0.1177])},
+                       'e_scale_m': 0.002918,
+                       'edot_scale_m_s': 0.1603}},
+ 'long': {'fixed': [1.56, 1.56, 2.151, 30.01, 30.01, 4.133, 0.0, 0.0, 0.02664],
+          'fuzzy': {'ranges': {'kp': ([0.9544, 0.9544, 1.316], [1.561, 1.561, 2.153]),
+                               'ki': ([30.02, 30.02, 4.134], [30.03, 30.03, 4.137]),
+                               'kd': ([0.0, 0.0, 0.0], [0.05509, 0.05509, 0.05509])},
+                    'e_scale_m': 0.02227,
+                    'edot_scale_m_s': 0.1117}}}
+
+CONTROLLERS = ("fixed", "fuzzy")
+
+
+def baseline_params(**overrides) -> MTJParams:
+    """The MTJ parameters the baselines were tuned with (h off, 50 ms period)."""
+    return MTJParams(**{"use_h": False, **overrides})
+
+
+def _tuned(robot_name: str) -> dict:
+    if robot_name in BASELINES:
+        return BASELINES[robot_name]
+    print(f"note: no tuned baseline for robot {robot_name!r}; using the default arm's "
+          "(tune yours with training/tune_baselines.py --robot FILE.toml)", file=sys.stderr)
+    return BASELINES["default"]
+
+
+def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = None):
+    """``"fixed"`` (the tuned gains of ``robot_name``, or ``gains``) or ``"fuzzy"`` (its tuned
+    Fuzzy-MTJ)."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; available: {list(CONTROLLERS)}")
+    if name == "fixed":
+        return FixedGains(gains if gains is not None else Gains.from_vector(_tuned(robot_name)["fixed"]))
+    if gains is not None:
+        raise ValueError(f"explicit gains apply to the fixed controller only, not to {name!r}")
+    f = _tuned(robot_name)["fuzzy"]
+    return FuzzyGainTuner(f["ranges"], e_scale_m=f["e_scale_m"], edot_scale_m_s=f["edot_scale_m_s"])

@@ -1,0 +1,95 @@
+"""The tuned baselines and their training path: what the search relies on, and what the
+demo and the bench use."""
+
+import numpy as np
+import pytest
+
+from tdcr_twin.control import FixedGains, FuzzyGainTuner, Gains, MTJController
+from tdcr_twin.control.baselines import BASELINES, baseline_params, make_tuner
+from tdcr_twin.evaluation import run_tracking
+from tdcr_twin.plants import PCCPlant, TwinPlant
+from tdcr_twin.robot import preset
+from tdcr_twin.statics import PCCStatics
+from tdcr_twin.trajectories import check_reachable, eq15, random_moves
+
+
+def test_random_moves_are_seeded_start_straight_and_stay_reachable():
+    robot = preset("default")
+    a = random_moves(robot, np.random.default_rng(0), 4)
+    b = random_moves(robot, np.random.default_rng(0), 4)
+    c = random_moves(robot, np.random.default_rng(1), 4)
+    t = np.linspace(0, a.duration_s, 97)
+    np.testing.assert_array_equal(a.position(t), b.position(t))
+    assert not np.allclose(a.position(t), c.position(t))
+    np.testing.assert_allclose(a.position([0.0])[0], [0, 0, robot.total_length_m], atol=1e-12)
+    assert a.duration_s == pytest.approx(4 * (1.5 + 0.5))
+    # Every target is the tip of a one-plane bend, so the PCC statics reaches it.
+    check_reachable(a, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=5)
+    with pytest.raises(ValueError, match="n_moves must be an integer >= 1"):
+        random_moves(robot, np.random.default_rng(0), 0)
+
+
+def test_random_move_targets_are_gentle_bends_of_the_arm():
+    """Targets (the dwell points) are inside the arm's reach, upright (bends of at most 0.8
+    rad per segment), and each move is longer than 5 cm."""
+    robot = preset("default")
+    traj = random_moves(robot, np.random.default_rng(2), 6)
+    ends = traj.position(np.arange(1, 7) * 2.0 - 0.5)  # during each dwell: the targets
+    assert np.all(np.linalg.norm(ends, axis=1) < robot.total_length_m)
+    assert np.all(ends[:, 2] > 0.2)
+    assert np.all(np.linalg.norm(np.diff(ends, axis=0), axis=1) > 0.05)
+
+
+@pytest.mark.parametrize("robot_name", ["default", "long"])
+@pytest.mark.parametrize("name", ["fixed", "fuzzy"])
+def test_tuned_baselines_hold_a_static_target(name, robot_name):
+    """The tuned baselines as the issue asks of the loop: a reachable target within 1 mm on the
+    PCC plant and within 2 mm on the twin, 10 s after starting from the straight arm."""
+    robot = preset(robot_name)
+    target = PCCStatics(robot).solve([0, 0, 12, 6, 0, 0]).tip_m
+    for plant, tol in ((PCCPlant(robot), 1e-3), (TwinPlant(robot), 2e-3)):
+        ctl, tuner = MTJController(robot, baseline_params()), make_tuner(name, robot_name)
+        m = plant.reset()
+        for _ in range(200):
+            e = target - m.tip_m
+            g = tuner.gains(np.concatenate([m.tip_m, e, m.tensions_n]), -ctl.velocity)
+            T = ctl.step(m.tip_m, m.tendon_lengths_m, target, np.zeros(3), g)
+            assert np.all(T >= ctl.slack.floor_n) and np.all(T <= robot.tendons.working_limit_n)
+            m = plant.apply(T)
+        assert np.linalg.norm(plant.true_tip_m - target) < tol, (name, type(plant).__name__)
+
+
+def test_make_tuner_builds_the_tuned_baselines_and_refuses_the_rest():
+    assert isinstance(make_tuner("fuzzy"), FuzzyGainTuner)
+    fixed = make_tuner("fixed")
+    assert isinstance(fixed, FixedGains)
+    np.testing.assert_array_equal(fixed.gains(np.zeros(12), np.zeros(3)).as_vector(), BASELINES["default"]["fixed"])
+    long = make_tuner("fixed", "long").gains(np.zeros(12), np.zeros(3)).as_vector()
+    np.testing.assert_array_equal(long, BASELINES["long"]["fixed"])
+    own = Gains([1, 1, 1], [2, 2, 2], [0, 0, 0])
+    assert make_tuner("fixed", gains=own).gains(np.zeros(12), np.zeros(3)) is own
+    with pytest.raises(ValueError, match="explicit gains apply to the fixed controller only"):
+        make_tuner("fuzzy", gains=own)
+    with pytest.raises(ValueError, match=r"unknown controller 'pid'; available: \['fixed', 'fuzzy'\]"):
+        make_tuner("pid")
+    assert baseline_params().use_h is False and baseline_params(use_h=True).use_h is True
+
+
+def test_a_robot_without_tuned_baselines_gets_the_default_arms_with_a_note(capsys):
+    g = make_tuner("fixed", "my-arm").gains(np.zeros(12), np.zeros(3)).as_vector()
+    np.testing.assert_array_equal(g, BASELINES["default"]["fixed"])
+    assert "no tuned baseline for robot 'my-arm'" in capsys.readouterr().err
+
+
+def test_run_tracking_writes_its_files_and_matches_track(tmp_path):
+    from tdcr_twin.evaluation import track
+
+    robot = preset("default")
+    run = run_tracking(robot, make_tuner("fixed"), "pcc", eq15(), tmp_path, label="fixed MTJ", duration_s=1.0,
+                       progress=False)
+    assert {"csv", "png", "md"} <= set(run["files"]) and all(p.exists() for p in run["files"].values())
+    again = track(MTJController(robot, baseline_params()), make_tuner("fixed"), PCCPlant(robot), eq15(),
+                  duration_s=1.0)
+    np.testing.assert_array_equal(run["result"].tip_m, again.tip_m)  # deterministic
+    with pytest.raises(ValueError, match="plant must be 'pcc' or 'twin'"):
+        run_tracking(robot, make_tuner("fixed"), "robot", eq15(), tmp_path, label="x")
