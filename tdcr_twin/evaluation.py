@@ -170,13 +170,14 @@ def run_tracking(robot, tuner, plant_name: str, trajectory: Trajectory, out_dir,
                  camera: str = "cam_iso", progress: bool = True) -> dict:
     """One evaluation run with its outputs: ``track`` on a fresh ``pcc`` or ``twin`` plant,
     then ``write_outputs`` (table, time series, plots) and, on the twin with ``video``, an MP4
-    of the run with the reference path drawn. Returns the metrics and the written files."""
+    of the run with the reference path drawn. ``params``: the MTJ parameters (default: those
+    the baselines were tuned with). Returns the result, its metrics and the written files."""
     from pathlib import Path
 
-    from .control.mtj import MTJParams
+    from .control.baselines import baseline_params
     from .plants import PCCPlant, TwinPlant
 
-    params = MTJParams() if params is None else params
+    params = baseline_params() if params is None else params
     out = Path(out_dir)
     if plant_name not in ("pcc", "twin"):
         raise ValueError(f"plant must be 'pcc' or 'twin', got {plant_name!r}")

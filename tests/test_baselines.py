@@ -40,13 +40,17 @@ def test_random_move_targets_are_gentle_bends_of_the_arm():
     assert np.all(np.linalg.norm(np.diff(ends, axis=0), axis=1) > 0.05)
 
 
+# A C-bend of each arm, about 0.15 m off its axis (on `long`, next to the eq. 17 circle).
+TARGET_TENSIONS = {"default": [0, 0, 12, 6, 0, 0], "long": [0, 0, 6, 3, 0, 0]}
+
+
 @pytest.mark.parametrize("robot_name", ["default", "long"])
 @pytest.mark.parametrize("name", ["fixed", "fuzzy"])
 def test_tuned_baselines_hold_a_static_target(name, robot_name):
     """The tuned baselines as the issue asks of the loop: a reachable target within 1 mm on the
     PCC plant and within 2 mm on the twin, 10 s after starting from the straight arm."""
     robot = preset(robot_name)
-    target = PCCStatics(robot).solve([0, 0, 12, 6, 0, 0]).tip_m
+    target = PCCStatics(robot).solve(TARGET_TENSIONS[robot_name]).tip_m
     for plant, tol in ((PCCPlant(robot), 1e-3), (TwinPlant(robot), 2e-3)):
         ctl, tuner = MTJController(robot, baseline_params()), make_tuner(name, robot_name)
         m = plant.reset()

@@ -50,7 +50,7 @@ def test_generator_reproduces_the_checked_in_model_byte_for_byte():
 
 
 def test_checked_in_scene_is_the_generated_scene():
-    assert (MODELS / "scene.xml").read_text(encoding="utf-8") == scene_xml("tdcr.xml", 0.52)
+    assert (MODELS / "scene.xml").read_text(encoding="utf-8") == scene_xml("tdcr.xml", preset("default").total_length_m)
 
 
 def test_main_writes_the_checked_in_files(tmp_path, capsys):
