@@ -89,22 +89,13 @@ def _project(model, data, cam_id: int, points: np.ndarray, width: int, height: i
     return np.stack([0.5 * width + f * pc[:, 0] / depth, 0.5 * height - f * pc[:, 1] / depth], axis=1)
 
 
-class VideoRecorder:
-    """Offscreen frames of a twin (built with ``scene=True``) written to an MP4 (OpenCV, mp4v).
+class FrameRenderer:
+    """Offscreen RGB frames of a twin (built with ``scene=True``) from one of its cameras, with
+    the caption (time, tip error), the reference path (red) and the tip trace (yellow) drawn
+    in. Shadows and multisampling are off: on a software renderer they cost most of the
+    time. Rendering is deterministic: the same states give the same frames."""
 
-    Each frame shows the caption (time, controller, tip error), the reference path (red)
-    and the tip trace (yellow) drawn into the image. Shadows and multisampling are off:
-    on a software renderer they cost most of the time. Rendering is deterministic: the
-    same states give the same frames.
-
-        with VideoRecorder(twin, "run.mp4", camera="cam_xz") as video:
-            for ...:
-                twin.step(...)
-                video.frame(reference=path_xyz, target=path_xyz[k], caption="controller: MTJ")
-    """
-
-    def __init__(self, twin, path: str | Path, *, camera: str = "cam_xz", width: int = 640, height: int = 480,
-                 fps: float = 30.0):
+    def __init__(self, twin, *, camera: str = "cam_xz", width: int = 640, height: int = 480):
         import cv2
         import mujoco
 
@@ -125,14 +116,7 @@ class VideoRecorder:
         self.option.sitegroup[:] = [1, 1, 1, 0, 0, 0]  # tip marker yes, tendon-hole sites no
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps),
-                                      (self.width, self.height))
-        if not self.writer.isOpened():
-            raise RuntimeError(f"OpenCV cannot write {self.path} with the mp4v codec")
         self.trace: list[np.ndarray] = []
-        self.frames = 0
 
     def render(self, *, reference=None, target=None, caption: str = "") -> np.ndarray:
         """The current frame as an RGB array (height, width, 3), overlays drawn in.
@@ -165,6 +149,32 @@ class VideoRecorder:
             cv2.putText(img, text, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 3, cv2.LINE_AA)
             cv2.putText(img, text, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (20, 20, 20), 1, cv2.LINE_AA)
         return img[:, :, ::-1]
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+class VideoRecorder(FrameRenderer):
+    """Frames of a ``FrameRenderer`` written to an MP4 (OpenCV, mp4v).
+
+        with VideoRecorder(twin, "run.mp4", camera="cam_xz") as video:
+            for ...:
+                twin.step(...)
+                video.frame(reference=path_xyz, target=path_xyz[k], caption="controller: MTJ")
+    """
+
+    def __init__(self, twin, path: str | Path, *, camera: str = "cam_xz", width: int = 640, height: int = 480,
+                 fps: float = 30.0):
+        super().__init__(twin, camera=camera, width=width, height=height)
+        cv2 = self._cv2
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps),
+                                      (self.width, self.height))
+        if not self.writer.isOpened():
+            self.renderer.close()
+            raise RuntimeError(f"OpenCV cannot write {self.path} with the mp4v codec")
+        self.frames = 0
 
     def frame(self, *, reference=None, target=None, caption: str = "") -> None:
         """Render the current state and append it to the video (arguments as ``render``)."""

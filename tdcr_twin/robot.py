@@ -492,11 +492,13 @@ def _default() -> Robot:
 
 
 def _long() -> Robot:
-    """The default arm with 0.26 m segments: the eq. 17 circle (r = 0.15 m at z = 0.48 m,
-    0.503 m from the base) is a gentle bend of it (about 21 N). The eq. 15 path needs an
-    S-curl of this arm (up to 120 N), which transpose-Jacobian control does not reach from
-    the straight arm (docs/default_robot.md)."""
-    return _arm("long", 0.26, "The default arm with 0.26 m segments; reaches the eq. 17 circle.")
+    """The default arm with 0.254 m segments, for the eq. 17 circle (r = 0.15 m at z = 0.48 m,
+    0.503 m from the base): there the arm is bent about 0.6 rad, both segments nearly alike,
+    the shape transpose-Jacobian control settles into. On longer arms the circle needs the
+    distal segment bent more than the proximal one, a mode the tip height hardly responds to:
+    at 0.26 m the tip stalled 12.6 mm above the circle (docs/default_robot.md). The eq. 15
+    path needs an S-curl of this arm, which that control does not reach from straight."""
+    return _arm("long", 0.254, "The default arm with 0.254 m segments; reaches the eq. 17 circle.")
 
 
 def _rao2021() -> Robot:

@@ -185,9 +185,10 @@ def random_reachable_targets(robot, rng: np.random.Generator, n: int, *, max_ben
 
 
 def random_moves(robot, rng: np.random.Generator, n_moves: int, *, move_s: float = 1.5, dwell_s: float = 0.5,
-                 max_bend_rad: float = 0.8, name: str = "random_moves") -> Trajectory:
-    """Minimum-jerk moves between ``n_moves + 1`` seeded targets, starting at the straight
-    arm's tip: the training path of the fixed-gain search, neither eq. 15 nor eq. 17.
+                 max_bend_rad: float = 0.8, start_m=None, name: str = "random_moves") -> Trajectory:
+    """Minimum-jerk moves between ``n_moves + 1`` seeded targets, starting at ``start_m``
+    (default: the straight arm's tip): the training path of the baseline search and of the
+    gain-tuning environment, neither eq. 15 nor eq. 17.
 
     Each target is the tip of a constant-curvature shape with both segments bent the same way
     (one bending plane, bends of up to ``max_bend_rad`` per segment), the kind of shape the
@@ -199,7 +200,10 @@ def random_moves(robot, rng: np.random.Generator, n_moves: int, *, move_s: float
         raise ValueError(f"n_moves must be an integer >= 1, got {n_moves!r}")
     kin = Kinematics(robot)
     s = np.array([seg.length_m for seg in robot.segments])
-    targets = [kin.tip(kin.straight_lengths_m)]
+    start = kin.tip(kin.straight_lengths_m) if start_m is None else np.asarray(start_m, dtype=float)
+    if start.shape != (3,) or not np.all(np.isfinite(start)):
+        raise ValueError(f"start_m must be 3 finite numbers, got {start_m!r}")
+    targets = [start]
     while len(targets) < n_moves + 1:
         phi = rng.uniform(-np.pi, np.pi)
         bend = rng.uniform(0.1, max_bend_rad, robot.n_segments)

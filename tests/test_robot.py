@@ -548,4 +548,4 @@ def test_segment_built_in_python_checks_its_disk_count(n_disks):
 def test_disk_as_thick_as_an_inexact_spacing_is_rejected():
     """0.26 / 10 is 0.026000000000000002 in floating point: a 26 mm disk still does not fit."""
     with pytest.raises(RobotDescriptionError, match=r"segment 1: disks are 26 mm apart"):
-        from_dict(edited({"disk.thickness_m": 0.026}, base="long"))
+        from_dict(edited({"segments.0.length_m": 0.26, "disk.thickness_m": 0.026}))

@@ -1,0 +1,279 @@
+"""Gymnasium environment in which an agent sets the nine MTJ gains at every control step."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..control.baselines import BASELINES, baseline_params
+from ..control.mtj import Gains, MTJController, MTJParams
+from ..control.tuners import agent_state
+from ..plants import PCCPlant, TwinPlant
+from ..robot import Robot, load
+from ..trajectories import random_moves
+from ..twin import RandomizationRanges
+
+__all__ = ["MTJGainTuningEnv", "default_gain_ranges", "ordering_violations"]
+
+GAIN_KINDS = ("kp", "ki", "kd")
+
+
+def default_gain_ranges(robot_name: str) -> dict:
+    """Per-axis (low, high) of each gain around the robot's tuned fixed gains g: K_P and K_I
+    from g/4 to 2g, K_D from 0 to max(2g, 0.2). Robots without tuned baselines use the default
+    arm's."""
+    g = np.asarray(BASELINES.get(robot_name, BASELINES["default"])["fixed"], dtype=float)
+    kp, ki, kd = g[0:3], g[3:6], g[6:9]
+    return {"kp": (kp / 4, 2 * kp), "ki": (ki / 4, 2 * ki), "kd": (np.zeros(3), np.maximum(2 * kd, 0.2))}
+
+
+def ordering_violations(levels: dict) -> int:
+    """f_G of eq. 12: per axis, how many of K_P <= K_I, K_P <= K_D, K_I <= K_D are violated.
+    ``levels``: {"kp": (3,), "ki": (3,), "kd": (3,)} of the values compared."""
+    p, i, d = (np.asarray(levels[k], dtype=float) for k in GAIN_KINDS)
+    return int(np.sum(p > i) + np.sum(p > d) + np.sum(i > d))
+
+
+class MTJGainTuningEnv(gym.Env):
+    """Gain tuning of the MTJ controller (Maghooli et al., section 3): the agent observes the
+    tip, its error and the tensions (eq. 13) and sets the nine gains (eq. 14) for the next
+    control period, in which ``tdcr_twin.control.MTJController`` computes the tensions.
+
+    **Action** (9,), Box [-1, 1], float32: the levels of K_P x, y, z, K_I x, y, z, K_D x, y,
+    z. Level a maps to the gain range (low, high) of that gain and axis: on a log scale
+    low (high / low) ** ((a + 1) / 2) when ``log_scale`` and low > 0, else linearly.
+    Default ranges: ``default_gain_ranges`` (around the robot's tuned fixed gains).
+
+    **Observation** (12,), float32 (eq. 13, scaled):
+
+    | index | quantity | scaling |
+    |---|---|---|
+    | 0-2 | tip x, y, z [m] (the measurement, with camera noise and delay if set) | / arm length, in [-1, 1] |
+    | 3-5 | error e = reference - tip [m] | / ``error_unit_m``, clipped to [-10, 10] |
+    | 6-11 | tendon tensions T1..T6 [N] applied in the last period | / working limit, in [0, 1] |
+
+    **Reward** (eq. 12): r = -(SSE / error_unit_m^2 + ``order_weight`` * f_G), SSE the squared
+    tip error [m^2] after the period, f_G the violated orderings K_P <= K_I, K_P <= K_D,
+    K_I <= K_D per axis. ``ordering="levels"`` (default) compares the action levels (the
+    gains' positions within their ranges: raw gains of this arm differ by three orders of
+    magnitude, K_I ~ 100 and K_D ~ 0.1, so the paper's ordering of raw gains would forbid
+    every useful gain set), ``"raw"`` the gains themselves, ``"off"`` drops the term. On a
+    termination the reward also carries ``termination_penalty`` = the tracking cost of an
+    error at the bound for every step left, so ending early never pays. ``info`` holds
+    every term: ``reward_tracking + reward_order + reward_termination == reward``.
+
+    **Episode** (section 3.2): at reset the plant starts straight, random initial tensions in
+    [floor, ``initial_tension_max_n``] are held for 0.5 s, and the reference is
+    ``trajectories.random_moves`` from the tip reached: ``n_moves`` minimum-jerk moves of
+    ``move_s`` (a range: drawn per episode) between random one-plane bends, each with a 0.5 s
+    dwell. **Terminated** when the error norm exceeds ``error_bound_m``, a tension stays at the
+    working limit for ``saturation_steps`` periods, or a non-finite number appears (policy or
+    plant; a NaN action raises ``ValueError`` instead, the caller's bug). **Truncated** when
+    the reference path ends.
+
+    **Domain randomization** (``randomize=True``, twin only): at every reset tendon friction
+    and joint damping (and stiffness and disk mass, as ``ranges`` says; narrow them to a
+    point to switch one off) are drawn with ``np_random``; ``noise_range_m`` and
+    ``delay_range_steps`` draw camera noise and delay per episode on either plant. The PCC
+    plant is quasi-static: friction and damping do not exist there.
+
+    Arguments: ``robot`` (preset name, TOML path or Robot), ``plant`` "twin" | "pcc",
+    ``randomize``, ``ranges`` (RandomizationRanges), ``gain_ranges`` (as
+    ``default_gain_ranges``), ``log_scale``, ``ordering``, ``order_weight`` (10, the
+    paper's), ``error_unit_m`` (0.01), ``error_bound_m`` (0.1), ``saturation_steps`` (20),
+    ``n_moves`` (2), ``move_s`` ((1.0, 2.0)), ``initial_tension_max_n`` (5.0),
+    ``noise_range_m`` ((0, 0)), ``delay_range_steps`` ((0, 0)), ``mtj_params`` (the
+    baselines'), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, robot: str | Robot = "default", plant: str = "twin", *, randomize: bool = True,
+                 ranges: RandomizationRanges | None = None, gain_ranges: dict | None = None, log_scale: bool = True,
+                 ordering: str = "levels", order_weight: float = 10.0, error_unit_m: float = 0.01,
+                 error_bound_m: float = 0.1, saturation_steps: int = 20, n_moves: int = 2,
+                 move_s: tuple[float, float] = (1.0, 2.0), initial_tension_max_n: float = 5.0,
+                 noise_range_m: tuple[float, float] = (0.0, 0.0), delay_range_steps: tuple[int, int] = (0, 0),
+                 mtj_params: MTJParams | None = None, render_mode: str | None = None):
+        self.robot = robot if isinstance(robot, Robot) else load(robot)
+        if plant not in ("twin", "pcc"):
+            raise ValueError(f"plant must be 'twin' or 'pcc', got {plant!r}")
+        if ordering not in ("levels", "raw", "off"):
+            raise ValueError(f"ordering must be 'levels', 'raw' or 'off', got {ordering!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if render_mode is not None and plant != "twin":
+            raise ValueError("render_mode='rgb_array' needs plant='twin' (the PCC plant has no scene)")
+        for name, v in (("order_weight", order_weight), ("error_unit_m", error_unit_m),
+                        ("error_bound_m", error_bound_m), ("initial_tension_max_n", initial_tension_max_n)):
+            if not (np.isfinite(v) and v >= 0) or (name in ("error_unit_m", "error_bound_m") and v == 0):
+                raise ValueError(f"{name} must be a finite number > 0 (>= 0 for weights), got {v!r}")
+        if not (isinstance(saturation_steps, int) and saturation_steps >= 1):
+            raise ValueError(f"saturation_steps must be an integer >= 1, got {saturation_steps!r}")
+        if not (isinstance(n_moves, int) and n_moves >= 1):
+            raise ValueError(f"n_moves must be an integer >= 1, got {n_moves!r}")
+        if not (0 < move_s[0] <= move_s[1]):
+            raise ValueError(f"move_s must be (low, high) with 0 < low <= high, got {move_s!r}")
+        if not (0 <= noise_range_m[0] <= noise_range_m[1]) or not (0 <= delay_range_steps[0] <= delay_range_steps[1]):
+            raise ValueError("noise_range_m and delay_range_steps must be (low, high) with 0 <= low <= high")
+        self.plant_name, self.randomize_physics = plant, bool(randomize)
+        self.ranges = RandomizationRanges() if ranges is None else ranges
+        self.log_scale, self.ordering, self.order_weight = bool(log_scale), ordering, float(order_weight)
+        self.error_unit_m, self.error_bound_m = float(error_unit_m), float(error_bound_m)
+        self.saturation_steps, self.n_moves, self.move_s = saturation_steps, n_moves, tuple(move_s)
+        self.initial_tension_max_n = float(initial_tension_max_n)
+        self.noise_range_m, self.delay_range_steps = tuple(noise_range_m), tuple(delay_range_steps)
+        self.params = baseline_params() if mtj_params is None else mtj_params
+        self.render_mode = render_mode
+        self._set_gain_ranges(default_gain_ranges(self.robot.name) if gain_ranges is None else gain_ranges)
+
+        n = self.robot.n_tendons
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(9,), dtype=np.float32)
+        low = np.concatenate([np.full(3, -1.0), np.full(3, -10.0), np.zeros(n)]).astype(np.float32)
+        high = np.concatenate([np.full(3, 1.0), np.full(3, 10.0), np.ones(n)]).astype(np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.controller = MTJController(self.robot, self.params)
+        self._twin = None
+        if plant == "twin":
+            from ..twin import Twin
+
+            self._twin = Twin(self.robot, scene=render_mode is not None)
+        self._renderer = None
+        self.plant = None
+        self.traj = None
+
+    # --- gains ------------------------------------------------------------------------------
+    def _set_gain_ranges(self, gain_ranges: dict) -> None:
+        missing = set(GAIN_KINDS) - set(gain_ranges)
+        if missing:
+            raise ValueError(f"gain_ranges needs kp, ki and kd; missing {sorted(missing)}")
+        lo, hi = [], []
+        for k in GAIN_KINDS:
+            a, b = (np.broadcast_to(np.asarray(v, dtype=float), (3,)).copy() for v in gain_ranges[k])
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b)) and np.all(a >= 0) and np.all(a <= b)):
+                raise ValueError(f"range of {k} must be 0 <= low <= high per axis, got {gain_ranges[k]!r}")
+            lo.append(a)
+            hi.append(b)
+        self.gain_low, self.gain_high = np.concatenate(lo), np.concatenate(hi)
+        self._log = self.log_scale & (self.gain_low > 0)
+
+    def gains_from_action(self, action) -> Gains:
+        """Action levels (9,) in [-1, 1] -> the nine gains (clipped to the box first)."""
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (9,):
+            raise ValueError(f"action must have 9 entries, got shape {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a}")
+        u = (np.clip(a, -1.0, 1.0) + 1.0) / 2.0
+        lin = self.gain_low + u * (self.gain_high - self.gain_low)
+        low, high = np.where(self._log, self.gain_low, 1.0), np.where(self._log, self.gain_high, 1.0)
+        return Gains.from_vector(np.where(self._log, low * (high / low) ** u, lin))
+
+    # --- episode ----------------------------------------------------------------------------
+    def _observation(self, m, error) -> np.ndarray:
+        obs = agent_state(np.clip(m.tip_m / self.robot.total_length_m, -1, 1),
+                          np.clip(error / self.error_unit_m, -10, 10),
+                          np.clip(m.tensions_n / self.robot.tendons.working_limit_n, 0, 1))
+        return obs.astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        noise = float(rng.uniform(*self.noise_range_m)) if self.noise_range_m[1] > 0 else 0.0
+        delay = int(rng.integers(self.delay_range_steps[0], self.delay_range_steps[1] + 1))
+        cam_rng = np.random.default_rng(rng.integers(2**63))
+        draw = {}
+        if self.plant_name == "twin":
+            if self.randomize_physics:
+                draw = self._twin.randomize(rng, self.ranges)
+                draw["tendon_friction_n"] = draw["tendon_friction_n"].tolist()
+            else:
+                self._twin.nominal()
+            self.plant = TwinPlant(self._twin, dt_s=self.params.dt_s, noise_m=noise, delay_steps=delay, rng=cam_rng)
+        else:
+            self.plant = PCCPlant(self.robot, dt_s=self.params.dt_s, noise_m=noise, delay_steps=delay, rng=cam_rng)
+        floor = self.params.floor_n
+        T0 = rng.uniform(floor, max(floor, self.initial_tension_max_n), self.robot.n_tendons)
+        m = self.plant.reset()
+        for _ in range(int(round(0.5 / self.params.dt_s))):
+            m = self.plant.apply(T0)
+        move = float(rng.uniform(*self.move_s))
+        self.traj = random_moves(self.robot, rng, self.n_moves, move_s=move, start_m=self.plant.true_tip_m)
+        self.n_steps = int(round(self.traj.duration_s / self.params.dt_s))
+        self.controller.reset()
+        self.k, self.saturated_for, self.m = 0, 0, m
+        self.reference = self.traj.position([0.0])[0]
+        error = self.reference - m.tip_m
+        self._last_levels = None
+        info = {"randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
+                "initial_tensions_n": T0, "duration_s": self.traj.duration_s}
+        if self._renderer is not None:
+            self._renderer.trace.clear()
+        return self._observation(m, error), info
+
+    def step(self, action):
+        if self.plant is None:
+            raise RuntimeError("call reset() before step()")
+        gains = self.gains_from_action(action)
+        self.k += 1
+        t = self.k * self.params.dt_s
+        ref, ref_vel = self.traj.sample([t])
+        ref, ref_vel = ref[0], ref_vel[0]
+        m = self.m
+        T = self.controller.step(m.tip_m, m.tendon_lengths_m, ref, ref_vel, gains)
+        finite = True
+        try:
+            m = self.plant.apply(T)
+        except Exception as exc:  # the plant failed (statics did not converge, NaN state)
+            finite, err_text = False, f"{type(exc).__name__}: {exc}"
+        if finite:
+            finite = bool(np.all(np.isfinite(m.tip_m)) and np.all(np.isfinite(m.tendon_lengths_m)))
+            err_text = "non-finite plant state" if not finite else ""
+        true_error = (ref - self.plant.true_tip_m) if finite else np.full(3, np.nan)
+        self.reference = ref
+        if finite:
+            self.m = m
+        error = ref - self.m.tip_m
+        sse = float(np.sum(true_error**2)) if finite else np.inf
+        if self.ordering == "levels":
+            a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1, 1)
+            f_g = ordering_violations({"kp": a[0:3], "ki": a[3:6], "kd": a[6:9]})
+        elif self.ordering == "raw":
+            f_g = ordering_violations({"kp": gains.kp, "ki": gains.ki, "kd": gains.kd})
+        else:
+            f_g = 0
+        self.saturated_for = self.saturated_for + 1 if np.any(T >= self.robot.tendons.working_limit_n - 1e-9) else 0
+        reason = ""
+        if not finite:
+            reason = err_text
+        elif np.sqrt(sse) > self.error_bound_m:
+            reason = f"tip error {np.sqrt(sse) * 1e3:.0f} mm beyond the bound"
+        elif self.saturated_for >= self.saturation_steps:
+            reason = f"a tension at the working limit for {self.saturated_for} periods"
+        terminated = bool(reason)
+        truncated = (not terminated) and self.k >= self.n_steps
+        bound_cost = (self.error_bound_m / self.error_unit_m) ** 2
+        r_track = -(min(sse, self.error_bound_m**2) / self.error_unit_m**2) if finite else -bound_cost
+        r_order = -self.order_weight * f_g
+        r_term = -bound_cost * max(0, self.n_steps - self.k) if terminated else 0.0
+        reward = r_track + r_order + r_term
+        info = {"sse_m2": sse, "f_g": f_g, "reward_tracking": r_track, "reward_order": r_order,
+                "reward_termination": r_term, "error_m": true_error, "gains": gains.as_vector(),
+                "tensions_n": T, "reference_m": ref, "termination": reason}
+        return self._observation(self.m, error), float(reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from ..render import FrameRenderer
+
+            self._renderer = FrameRenderer(self._twin, camera="cam_iso", width=480, height=360)
+        path = self.traj.position(np.linspace(0, self.traj.duration_s, 200)) if self.traj is not None else None
+        return self._renderer.render(reference=path, target=self.reference, caption="MTJ gains from the agent")
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
