@@ -124,7 +124,7 @@ def cmd_track(args) -> int:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
     gains = Gains.from_vector(args.gains) if args.gains is not None else None
-    tuner = make_tuner(args.controller, robot.name, gains=gains)
+    tuner = make_tuner(args.controller, robot.name, gains=gains, policy=args.policy)
     params = baseline_params(dt_s=args.dt, use_h=args.mtj)
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=f"{args.controller} MTJ", params=params,
                        duration_s=args.duration, from_rest=args.from_rest, video=args.plant == "twin" and args.video,
@@ -201,7 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     src = tr.add_mutually_exclusive_group()
     src.add_argument("--preset", default="default", choices=sorted(robot_mod.PRESETS), help="built-in robot")
     src.add_argument("--robot", metavar="FILE.toml", help="robot description file")
-    tr.add_argument("--controller", choices=["fixed", "fuzzy"], default="fixed")
+    tr.add_argument("--controller", choices=["fixed", "fuzzy", "drl"], default="fixed")
+    tr.add_argument("--policy", metavar="FILE.npz", help="with --controller drl: the actor file "
+                    "(default: the shipped tdcr_twin/policies/drl_mtj_default.npz)")
     tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz",
                     help="fixed gains (eq. 14 order; default: the tuned baseline)")
     tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "

@@ -12,12 +12,13 @@ gain): tune your own robot with ``training/tune_baselines.py --robot FILE.toml``
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from .fuzzy import FuzzyGainTuner
 from .mtj import Gains, MTJParams
 from .tuners import FixedGains
 
-__all__ = ["BASELINES", "baseline_params", "make_tuner", "CONTROLLERS"]
+__all__ = ["BASELINES", "CONTROLLERS", "DEFAULT_POLICY", "baseline_params", "make_tuner"]
 
 # Per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z; K_D x, y, z), and the
 # fuzzy tuner's per-axis (low, high) of each gain and its input scales.
@@ -27,14 +28,18 @@ BASELINES = {'default': {'fixed': [2.373, 2.373, 4.801, 119.1, 119.1, 10.99, 0.0
                                   'kd': ([0.0, 0.0, 0.0], [0.1177, 0.1177, 0.1177])},
                        'e_scale_m': 0.002918,
                        'edot_scale_m_s': 0.1603}},
- 'long': {'fixed': [1.56, 1.56, 2.151, 30.01, 30.01, 4.133, 0.0, 0.0, 0.02664],
-          'fuzzy': {'ranges': {'kp': ([0.9544, 0.9544, 1.316], [1.561, 1.561, 2.153]),
-                               'ki': ([30.02, 30.02, 4.134], [30.03, 30.03, 4.137]),
-                               'kd': ([0.0, 0.0, 0.0], [0.05509, 0.05509, 0.05509])},
-                    'e_scale_m': 0.02227,
-                    'edot_scale_m_s': 0.1117}}}
+ 'long': {'fixed': [1.922, 1.922, 2.018, 27.42, 27.42, 4.566, 0.002568, 0.002568, 0.0],
+          'fuzzy': {'ranges': {'kp': ([1.344, 1.344, 1.411], [1.922, 1.922, 2.018]),
+                               'ki': ([27.46, 27.46, 4.573], [27.86, 27.86, 4.638]),
+                               'kd': ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])},
+                    'e_scale_m': 0.008478,
+                    'edot_scale_m_s': 0.04106}}}
 
-CONTROLLERS = ("fixed", "fuzzy")
+CONTROLLERS = ("fixed", "fuzzy", "drl")
+
+# The shipped DRL-MTJ actor (training/train_ddpg.py; provenance in its config and in
+# tdcr_twin/policies/README.md).
+DEFAULT_POLICY = Path(__file__).resolve().parents[1] / "policies" / "drl_mtj_default.npz"
 
 
 def baseline_params(**overrides) -> MTJParams:
@@ -50,11 +55,24 @@ def _tuned(robot_name: str) -> dict:
     return BASELINES["default"]
 
 
-def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = None):
-    """``"fixed"`` (the tuned gains of ``robot_name``, or ``gains``) or ``"fuzzy"`` (its tuned
-    Fuzzy-MTJ)."""
+def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = None, policy=None):
+    """``"fixed"`` (the tuned gains of ``robot_name``, or ``gains``), ``"fuzzy"`` (its tuned
+    Fuzzy-MTJ) or ``"drl"`` (the actor file ``policy``, default: the shipped one)."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; available: {list(CONTROLLERS)}")
+    if policy is not None and name != "drl":
+        raise ValueError(f"a policy file applies to the drl controller only, not to {name!r}")
+    if name == "drl":
+        from .drl import DRLGainTuner
+
+        if gains is not None:
+            raise ValueError("explicit gains apply to the fixed controller only, not to 'drl'")
+        tuner = DRLGainTuner.load(DEFAULT_POLICY if policy is None else policy)
+        trained_on = tuner.config.get("robot")
+        if trained_on != robot_name:
+            print(f"note: the policy was trained on robot {trained_on!r}, running it on {robot_name!r}",
+                  file=sys.stderr)
+        return tuner
     if name == "fixed":
         return FixedGains(gains if gains is not None else Gains.from_vector(_tuned(robot_name)["fixed"]))
     if gains is not None:

@@ -50,7 +50,7 @@ class MTJGainTuningEnv(gym.Env):
     | index | quantity | scaling |
     |---|---|---|
     | 0-2 | tip x, y, z [m] (the measurement, with camera noise and delay if set) | / arm length, in [-1, 1] |
-    | 3-5 | error e = reference - tip [m] | / ``error_unit_m``, clipped to [-10, 10] |
+    | 3-5 | error e = reference of the next period - tip [m] | / ``error_unit_m``, clipped to [-10, 10] |
     | 6-11 | tendon tensions T1..T6 [N] applied in the last period | / working limit, in [0, 1] |
 
     **Reward** (eq. 12): r = -(SSE / error_unit_m^2 + ``order_weight`` * f_G), SSE the squared
@@ -170,6 +170,16 @@ class MTJGainTuningEnv(gym.Env):
         low, high = np.where(self._log, self.gain_low, 1.0), np.where(self._log, self.gain_high, 1.0)
         return Gains.from_vector(np.where(self._log, low * (high / low) ** u, lin))
 
+    def actor_config(self) -> dict:
+        """What ``control.drl.DRLGainTuner`` needs to turn an agent state into this
+        environment's observation and an action into gains."""
+        n = self.robot.n_tendons
+        scale = [1 / self.robot.total_length_m] * 3 + [1 / self.error_unit_m] * 3 + [1 / self.robot.tendons.working_limit_n] * n
+        clip = [[-1.0, 1.0]] * 3 + [[-10.0, 10.0]] * 3 + [[0.0, 1.0]] * n
+        return {"obs_scale": scale, "obs_clip": clip, "gain_low": self.gain_low.tolist(),
+                "gain_high": self.gain_high.tolist(), "gain_log": self._log.tolist(), "robot": self.robot.name,
+                "dt_s": self.params.dt_s}
+
     # --- episode ----------------------------------------------------------------------------
     def _observation(self, m, error) -> np.ndarray:
         obs = agent_state(np.clip(m.tip_m / self.robot.total_length_m, -1, 1),
@@ -204,13 +214,18 @@ class MTJGainTuningEnv(gym.Env):
         self.controller.reset()
         self.k, self.saturated_for, self.m = 0, 0, m
         self.reference = self.traj.position([0.0])[0]
-        error = self.reference - m.tip_m
+        error = self._next_reference() - m.tip_m
         self._last_levels = None
         info = {"randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
                 "initial_tensions_n": T0, "duration_s": self.traj.duration_s}
         if self._renderer is not None:
             self._renderer.trace.clear()
         return self._observation(m, error), info
+
+    def _next_reference(self) -> np.ndarray:
+        """The reference of the next control period: the error the next gains act on (as
+        ``evaluation.track`` gives its tuners)."""
+        return self.traj.position([min(self.k + 1, self.n_steps) * self.params.dt_s])[0]
 
     def step(self, action):
         if self.plant is None:
@@ -234,7 +249,7 @@ class MTJGainTuningEnv(gym.Env):
         self.reference = ref
         if finite:
             self.m = m
-        error = ref - self.m.tip_m
+        error = self._next_reference() - self.m.tip_m
         sse = float(np.sum(true_error**2)) if finite else np.inf
         if self.ordering == "levels":
             a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1, 1)

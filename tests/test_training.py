@@ -1,0 +1,67 @@
+"""DDPG training: the exported NumPy actor against the training actor, and a smoke run that
+writes a checkpoint and resumes from it with its counters."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from tdcr_twin.control.drl import DRLGainTuner
+from tdcr_twin.control.tuners import agent_state
+from training.factories import make_actor, make_critic, make_env
+from training.train_ddpg import export_actor, main
+
+
+def test_exported_actor_gives_the_training_actors_actions(tmp_path):
+    torch.manual_seed(0)
+    env = make_env({"plant": "pcc"}, seed=0)
+    actor = make_actor(env)
+    with torch.no_grad():
+        actor(env.fake_tensordict())
+    gym_env = env.base_env._env.unwrapped
+    path = export_actor(actor, gym_env.actor_config(), tmp_path / "a.npz", {"seed": 0})
+    tuner = DRLGainTuner.load(path)
+    td = env.reset()
+    for _ in range(20):
+        with torch.no_grad():
+            td = actor(td)
+        a_torch = td["action"].numpy().astype(float)
+        m = gym_env.m
+        state = agent_state(m.tip_m, gym_env._next_reference() - m.tip_m, m.tensions_n)
+        np.testing.assert_allclose(tuner.action(state), a_torch, atol=1e-5)
+        np.testing.assert_allclose(tuner.gains(state).as_vector(), gym_env.gains_from_action(a_torch).as_vector(),
+                                   rtol=1e-5, atol=1e-7)
+        td = env.step(td)["next"].exclude("reward", "done", "terminated", "truncated")
+        if bool(env.base_env._env.unwrapped.k >= gym_env.n_steps):
+            break
+
+
+def test_bad_actor_file_is_refused(tmp_path):
+    bad = tmp_path / "x.npz"
+    np.savez(bad, config=np.array(json.dumps({"format": "other", "layers": 0})))
+    with pytest.raises(ValueError, match="is not a tdcr-twin-actor-1 actor file"):
+        DRLGainTuner.load(bad)
+    with pytest.raises(ValueError, match="cannot read actor file"):
+        DRLGainTuner.load(tmp_path / "missing.npz")
+
+
+def test_smoke_training_writes_a_checkpoint_and_resume_continues_the_counters(tmp_path):
+    out = tmp_path / "run"
+    tiny = ["--set", "env.plant=\"pcc\"", "--set", "collector.total_frames=400", "--set", "collector.frames_per_batch=100",
+            "--set", "collector.init_random_frames=100", "--set", "eval.every_episodes=2",
+            "--set", "checkpoint.every_episodes=2", "--set", "eval.duration_s=0.5", "--set", "ddpg.batch_size=16"]
+    assert main(["--out", str(out), "--no-progress", *tiny]) == 0
+    first = json.loads((out / "summary.json").read_text())
+    assert first["frames"] == 400 and first["updates"] == 300 and first["episodes"] >= 1
+    assert (out / "checkpoint.pt").exists() and (out / "actor_best.npz").exists()
+    assert (out / "training.png").stat().st_size > 10_000
+    ck = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert ck["state"]["frames"] == 400 and len(ck["replay_buffer"]["_storage"]["_storage"]["observation"]) >= 400
+    assert main(["--out", str(out), "--no-progress", "--resume", "--set", "collector.total_frames=600"]) == 0
+    second = json.loads((out / "summary.json").read_text())
+    assert second["frames"] == 600 and second["updates"] == 500 and second["episodes"] >= first["episodes"]
+    episodes = [int(r["episode"]) for r in csv.DictReader(open(out / "log.csv"))]
+    assert episodes == list(range(1, len(episodes) + 1))  # numbering continues, nothing repeated
+    DRLGainTuner.load(out / "actor_best.npz")

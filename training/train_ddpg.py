@@ -1,0 +1,357 @@
+"""DRL-MTJ training: TorchRL DDPG sets the nine MTJ gains on the MuJoCo twin, with domain
+randomization of tendon friction and joint damping.
+
+    .venv/bin/python training/train_ddpg.py [--out runs/ddpg] [--seed 0] [--set group.key=value ...]
+    .venv/bin/python training/train_ddpg.py --out runs/ddpg --resume      # continue a killed run
+    .venv/bin/python training/train_ddpg.py --out runs/ddpg --resume --set collector.total_frames=200000
+
+Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
+return, steps, average discounted return and the critic's estimate at the start state),
+``eval.csv`` (deterministic eq. 15 on the nominal twin every ``eval.every_episodes``),
+``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
+``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
+for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
+
+Hyperparameters (the paper's table is not available; each value's source):
+
+| key | value | source |
+|---|---|---|
+| ddpg.gamma | 0.95 | short episodes (about 80 steps); horizon 1/(1-gamma) = 20 steps = 1 s, the settling time of the loop |
+| ddpg.tau | 0.005 | TorchRL and Stable-Baselines3 DDPG defaults (Lillicrap et al. used 0.001 with far longer runs) |
+| ddpg.lr_actor / lr_critic | 1e-4 / 1e-3 | Lillicrap et al. 2015 |
+| ddpg.batch_size | 64 | Lillicrap et al. 2015 |
+| ddpg.buffer_size | 100000 | all of a 30-minute run fits |
+| ddpg.updates_per_frame | 1 | one update per environment step, as in the issue's throughput target |
+| exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
+| collector.init_random_frames | 2000 | fill the buffer before the first update (about 25 episodes) |
+| env | randomize friction/damping (configs/randomization.toml ranges), plant twin | issue 5 |
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import json
+import os
+import random
+import sys
+import time
+from pathlib import Path
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+DEFAULT_CONFIG = {
+    "seed": 0,
+    "env": {"robot": "default", "plant": "twin", "randomize": True, "n_moves": 2},
+    "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
+             "buffer_size": 100_000, "updates_per_frame": 1},
+    "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
+    "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000},
+    "eval": {"every_episodes": 50, "duration_s": None},
+    "checkpoint": {"every_episodes": 50},
+    "threads": 1,
+}
+
+
+def parse_value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
+    cfg = copy.deepcopy(cfg)
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set needs group.key=value, got {item!r}")
+        *groups, last = key.split(".")
+        node = cfg
+        for g in groups:
+            if g not in node or not isinstance(node[g], dict):
+                raise SystemExit(f"--set {key}: no config group {g!r} (groups: {sorted(k for k in cfg if isinstance(cfg[k], dict))})")
+            node = node[g]
+        if last not in node and groups != ["env"]:
+            raise SystemExit(f"--set {key}: unknown key {last!r} (keys: {sorted(node)})")
+        node[last] = parse_value(value)
+    return cfg
+
+
+def rng_states() -> dict:
+    import numpy as np
+    import torch
+
+    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+
+
+def set_rng_states(states: dict) -> None:
+    import numpy as np
+    import torch
+
+    random.setstate(states["python"])
+    np.random.set_state(states["numpy"])
+    torch.set_rng_state(states["torch"])
+
+
+def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
+    """The actor's linear layers and the environment's mappings, for DRLGainTuner."""
+    import torch
+
+    from tdcr_twin.control.drl import save_actor
+
+    layers = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]
+    weights = [(m.weight.detach().cpu().numpy(), m.bias.detach().cpu().numpy()) for m in layers]
+    return save_actor(path, weights, {**env_config, **provenance})
+
+
+def evaluate_eq15(actor_file: Path, robot_name: str, duration_s=None) -> dict:
+    """Deterministic eq. 15 on the nominal twin with the exported actor (the NumPy path that
+    the demo and the hardware run)."""
+    from tdcr_twin.control import MTJController
+    from tdcr_twin.control.baselines import baseline_params
+    from tdcr_twin.control.drl import DRLGainTuner
+    from tdcr_twin.evaluation import track
+    from tdcr_twin.plants import TwinPlant
+    from tdcr_twin.robot import load
+    from tdcr_twin.trajectories import eq15
+
+    robot = load(robot_name)
+    res = track(MTJController(robot, baseline_params()), DRLGainTuner.load(actor_file), TwinPlant(robot), eq15(),
+                duration_s=duration_s)
+    return res.metrics
+
+
+def plot_training(out: Path) -> Path | None:
+    import matplotlib
+    import numpy as np
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(open(out / "log.csv")))
+    if not rows:
+        return None
+    ep = np.array([int(r["episode"]) for r in rows])
+    ret = np.array([float(r["return"]) for r in rows])
+    steps = np.array([int(r["steps"]) for r in rows])
+    disc = np.array([float(r["discounted_return"]) for r in rows])
+    q0 = np.array([float(r["q_start"]) for r in rows])
+    win = max(1, min(50, len(ret) // 5))
+    ma = np.convolve(ret, np.ones(win) / win, mode="valid")
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    ax[0].plot(ep, ret, lw=0.6, alpha=0.5, label="episode return")
+    ax[0].plot(ep[win - 1:], ma, lw=1.5, label=f"moving average ({win})")
+    ax[0].set_ylabel("return")
+    ax[1].plot(ep, steps, lw=0.8)
+    ax[1].set_ylabel("steps per episode")
+    ax[2].plot(ep, np.convolve(disc, np.ones(win) / win, mode="same"), label="discounted return (avg)")
+    ax[2].plot(ep, np.convolve(q0, np.ones(win) / win, mode="same"), label="critic Q(s0, a0) (avg)")
+    ax[2].set_ylabel("return")
+    for a in ax:
+        a.set_xlabel("episode")
+        a.grid(alpha=0.3)
+    ax[0].legend()
+    ax[2].legend()
+    evals = out / "eval.csv"
+    if evals.exists():
+        er = list(csv.DictReader(open(evals)))
+        if er:
+            twin = ax[0].twinx()
+            twin.plot([int(r["episode"]) for r in er], [float(r["rmse_mm"]) for r in er], "k.-", label="eq. 15 RMSE")
+            twin.set_ylabel("eq. 15 RMSE on the twin [mm]")
+    fig.suptitle("DDPG gain tuning on the twin (paper Figure 7)")
+    fig.savefig(out / "training.png", dpi=100)
+    plt.close(fig)
+    return out / "training.png"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="runs/ddpg", help="run folder")
+    ap.add_argument("--seed", type=int, help="seed (default: the config's)")
+    ap.add_argument("--config", help="JSON file with config groups to merge")
+    ap.add_argument("--set", action="append", default=[], metavar="group.key=value", help="override a config value")
+    ap.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+
+    out = Path(args.out)
+    ckpt_path = out / "checkpoint.pt"
+    if args.resume:
+        if not ckpt_path.exists():
+            raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
+        cfg = apply_overrides(json.loads((out / "config.json").read_text()), args.set)  # e.g. more frames
+        (out / "config.json").write_text(json.dumps(cfg, indent=2))
+    else:
+        cfg = copy.deepcopy(DEFAULT_CONFIG)
+        if args.config:
+            for k, v in json.loads(Path(args.config).read_text()).items():
+                cfg[k] = {**cfg[k], **v} if isinstance(v, dict) else v
+        cfg = apply_overrides(cfg, args.set)
+        if args.seed is not None:
+            cfg["seed"] = args.seed
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.json").write_text(json.dumps(cfg, indent=2))
+
+    import numpy as np
+    import torch
+    from tqdm import tqdm
+
+    torch.set_num_threads(int(cfg["threads"]))
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.record.loggers import CSVLogger, TensorboardLogger  # noqa: F401  (TensorBoard below)
+
+    from training.factories import (make_actor, make_critic, make_env, make_exploration, make_loss,
+                                    make_replay_buffer)
+
+    seed = int(cfg["seed"])
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    env = make_env(cfg["env"], seed=seed)
+    actor, critic = make_actor(env), make_critic(env)
+    with torch.no_grad():  # initialize lazy shapes
+        td = env.fake_tensordict()
+        actor(td)
+        critic(td)
+    cc, dc, ec = cfg["collector"], cfg["ddpg"], cfg["exploration"]
+    total = int(cc["total_frames"])
+    explore, noise = make_exploration(actor, env, {**ec, "annealing_frames": int(ec["annealing_fraction"] * total)})
+    loss, target = make_loss(actor, critic, dc)
+    opt_actor = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=dc["lr_actor"])
+    opt_critic = torch.optim.Adam(loss.value_network_params.flatten_keys().values(), lr=dc["lr_critic"])
+    rb = make_replay_buffer(int(dc["buffer_size"]), int(dc["batch_size"]))
+    state = {"frames": 0, "episodes": 0, "updates": 0, "best_rmse_mm": float("inf"), "wall_s": 0.0}
+
+    if args.resume:
+        ck = torch.load(ckpt_path, weights_only=False)
+        loss.load_state_dict(ck["loss"])
+        opt_actor.load_state_dict(ck["opt_actor"])
+        opt_critic.load_state_dict(ck["opt_critic"])
+        noise.load_state_dict(ck["noise"])
+        rb.load_state_dict(ck["replay_buffer"])
+        set_rng_states(ck["rng"])
+        state = ck["state"]
+        env.set_seed(seed + 1000 * (state["episodes"] + 1))  # fresh episodes, not the first ones again
+        print(f"resumed at {state['frames']} frames, {state['episodes']} episodes, {state['updates']} updates",
+              file=sys.stderr)
+
+    remaining = total - state["frames"]
+    if remaining <= 0:
+        print("nothing left to do: total_frames reached", file=sys.stderr)
+        return 0
+    random_frames = max(0, int(cc["init_random_frames"]) - state["frames"])
+    collector = Collector(env, explore, frames_per_batch=int(cc["frames_per_batch"]), total_frames=remaining,
+                          init_random_frames=random_frames, exploration_type=ExplorationType.RANDOM)
+    tb = TensorboardLogger(exp_name="ddpg", log_dir=str(out / "tensorboard"))
+    log_new = not (out / "log.csv").exists()
+    log_f = open(out / "log.csv", "a", newline="")
+    log = csv.writer(log_f)
+    if log_new:
+        log.writerow(["episode", "frames", "return", "steps", "discounted_return", "q_start", "wall_s"])
+    eval_new = not (out / "eval.csv").exists()
+    eval_f = open(out / "eval.csv", "a", newline="")
+    ev = csv.writer(eval_f)
+    if eval_new:
+        ev.writerow(["episode", "frames", "rmse_mm", "rmse_x_mm", "rmse_y_mm", "rmse_z_mm", "max_mm"])
+    probe = make_env({**cfg["env"]}, seed=seed + 7)  # for the exported actor's config
+    env_config = probe.base_env._env.unwrapped.actor_config()
+    probe.close()
+    gamma = float(dc["gamma"])
+
+    def save_checkpoint():
+        torch.save({"loss": loss.state_dict(), "opt_actor": opt_actor.state_dict(),
+                    "opt_critic": opt_critic.state_dict(), "noise": noise.state_dict(),
+                    "replay_buffer": rb.state_dict(), "rng": rng_states(), "state": state}, out / "checkpoint.tmp")
+        os.replace(out / "checkpoint.tmp", ckpt_path)  # never a half-written checkpoint
+
+    def evaluate():
+        path = export_actor(actor, env_config, out / "actor_last.npz",
+                            {"seed": seed, "episodes": state["episodes"], "frames": state["frames"]})
+        m = evaluate_eq15(path, cfg["env"]["robot"], cfg["eval"]["duration_s"])
+        r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
+        ev.writerow([state["episodes"], state["frames"], r["norm"], r["x"], r["y"], r["z"], m["max_error_m"] * 1e3])
+        eval_f.flush()
+        tb.log_scalar("eval/eq15_rmse_mm", r["norm"], step=state["frames"])
+        if r["norm"] < state["best_rmse_mm"]:
+            state["best_rmse_mm"] = r["norm"]
+            os.replace(path, out / "actor_best.npz")
+        return r["norm"]
+
+    next_eval = (state["episodes"] // cfg["eval"]["every_episodes"] + 1) * cfg["eval"]["every_episodes"]
+    next_ckpt = (state["episodes"] // cfg["checkpoint"]["every_episodes"] + 1) * cfg["checkpoint"]["every_episodes"]
+    bar = tqdm(total=total, initial=state["frames"], unit="frame", disable=args.no_progress, file=sys.stderr)
+    t0 = time.perf_counter() - state["wall_s"]
+    last_eval = float("nan")
+    try:
+        for batch in collector:
+            n = batch.numel()
+            rb.extend(batch.reshape(-1))
+            state["frames"] += n
+            bar.update(n)
+            noise.step(n)
+            # Episodes that ended in this batch: return, steps, discounted return, Q at their start.
+            done = batch["next", "done"].reshape(-1)
+            rewards = batch["next", "reward"].reshape(-1)
+            first = batch["is_init"].reshape(-1) if "is_init" in batch.keys() else None
+            ends = torch.nonzero(done).flatten().tolist()
+            start = 0
+            for e in ends:
+                seg = rewards[start:e + 1]
+                steps = int(batch["next", "step_count"].reshape(-1)[e])
+                complete = first is not None and bool(first[start]) and steps == e + 1 - start
+                if complete:
+                    disc = float(sum(gamma**i * float(x) for i, x in enumerate(seg)))
+                    with torch.no_grad():
+                        td0 = batch.reshape(-1)[start:start + 1].clone()
+                        q0 = float(critic(td0)["state_action_value"].squeeze())
+                    state["episodes"] += 1
+                    ret = float(batch["next", "episode_reward"].reshape(-1)[e])
+                    log.writerow([state["episodes"], state["frames"], ret, steps, disc, q0,
+                                  round(time.perf_counter() - t0, 2)])
+                    tb.log_scalar("train/return", ret, step=state["frames"])
+                    tb.log_scalar("train/steps", steps, step=state["frames"])
+                start = e + 1
+            log_f.flush()
+            if state["frames"] > int(cc["init_random_frames"]) and len(rb) >= dc["batch_size"]:
+                for _ in range(int(dc["updates_per_frame"] * n)):
+                    sample = rb.sample()
+                    td_loss = loss(sample)
+                    opt_actor.zero_grad()
+                    opt_critic.zero_grad()
+                    (td_loss["loss_actor"] + td_loss["loss_value"]).backward()
+                    opt_actor.step()
+                    opt_critic.step()
+                    target.step()
+                    state["updates"] += 1
+            if state["episodes"] >= next_eval:
+                last_eval = evaluate()
+                next_eval += cfg["eval"]["every_episodes"]
+            if state["episodes"] >= next_ckpt:
+                state["wall_s"] = time.perf_counter() - t0
+                save_checkpoint()
+                next_ckpt += cfg["checkpoint"]["every_episodes"]
+            bar.set_postfix(episodes=state["episodes"], updates=state["updates"], eq15_mm=f"{last_eval:.1f}")
+    finally:
+        bar.close()
+        collector.shutdown()
+        state["wall_s"] = time.perf_counter() - t0
+        save_checkpoint()
+        log_f.close()
+    final = evaluate()
+    eval_f.close()
+    plot_training(out)
+    summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
+               "wall_s": round(state["wall_s"], 1), "eq15_rmse_mm_last": final, "eq15_rmse_mm_best": state["best_rmse_mm"]}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
