@@ -127,7 +127,7 @@ def cmd_track(args) -> int:
     tuner = make_tuner(args.controller, robot.name, gains=gains, policy=args.policy)
     params = baseline_params(dt_s=args.dt, use_h=args.mtj)
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=f"{args.controller} MTJ", params=params,
-                       duration_s=args.duration, from_rest=args.from_rest, video=args.plant == "twin" and args.video,
+                       duration_s=args.duration, from_rest=args.from_rest, video=args.plant == "twin" and not args.no_video,
                        camera=args.camera)
     r = run["metrics"]["rmse_m"]
     print(f"RMSE x {r['x'] * 1e3:.2f} mm, y {r['y'] * 1e3:.2f} mm, z {r['z'] * 1e3:.2f} mm, "
@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--from-rest", action="store_true", help="count the approach from the straight arm too")
     tr.add_argument("--dt", type=float, default=0.05, help="control period [s]")
     tr.add_argument("--out", required=True, help="output folder")
-    tr.add_argument("--video", action="store_true", help="with the twin: an MP4 of the run")
+    tr.add_argument("--no-video", action="store_true", help="on the twin: skip the MP4 of the run")
     tr.add_argument("--camera", default="cam_iso")
     tr.add_argument("--json", action="store_true", help="last line of standard output: one JSON object")
     tr.add_argument("--no-check", action="store_true", help="skip the reachability check of the path")

@@ -1,13 +1,16 @@
-"""``make demo``: the default arm, its statics and twin, and the two baseline controllers
-(fixed-gain MTJ and Fuzzy-MTJ) tracking the paper's eq. 15 path on the MuJoCo twin.
+"""``make demo``: the default arm, its statics and twin, and the three controllers of the
+paper, fixed-gain MTJ, Fuzzy-MTJ and DRL-MTJ (the shipped DDPG actor), tracking the paper's
+eq. 15 path on the MuJoCo twin.
 
 Everything goes under one output folder (``runs/demo``):
 
 - ``shapes.png`` / ``shapes.json``: PCC equilibrium shapes under a few tension sets, and the
   settled twin's tips against them;
 - ``results.md`` / ``results.json``: the tracking table (eq. 16 RMSE per axis and norm, max
-  error, tension range) of both controllers, and ``comparison.png`` (error over time, top view);
-- ``fixed/`` and ``fuzzy/``: each run's plots (paper Figures 9 and 13), time series and MP4.
+  error, tension range) of the three controllers, and ``comparison.png`` (error over time,
+  top view);
+- ``fixed/``, ``fuzzy/`` and ``drl/``: each run's plots (paper Figures 9 and 13), time series
+  and MP4.
 """
 
 from __future__ import annotations
@@ -119,7 +122,7 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
     print()
     traj = eq15()
     runs = {}
-    for name in ("fixed", "fuzzy"):
+    for name in ("fixed", "fuzzy", "drl"):
         runs[name] = run_tracking(robot, make_tuner(name), "twin", traj, out / name, label=f"{name} MTJ",
                                   params=baseline_params(), video=video)
     table = ["| controller | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | max error [mm] | "
@@ -136,10 +139,11 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
                      f"{m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |")
     (out / "results.md").write_text(
         f"# Eq. 15 on the MuJoCo twin of the `{robot.name}` arm\n\n" + "\n".join(table) + "\n\n"
-        "Gains: `tdcr_twin/control/baselines.py` (tuned by `training/tune_baselines.py` on a different path).\n")
+        "Gains: `tdcr_twin/control/baselines.py` (tuned by `training/tune_baselines.py` on a different path); "
+        "DRL-MTJ: the shipped actor `tdcr_twin/policies/drl_mtj_default.npz` (`tdcr_twin/policies/README.md`).\n")
     (out / "results.json").write_text(json.dumps({k: v["metrics"] for k, v in runs.items()}, indent=2))
     comparison_plot(runs, out / "comparison.png", f"Eq. 15 on the twin of the {robot.name} arm")
     print(f"\nwrote {out / 'results.md'}, {out / 'comparison.png'} and, per controller, "
-          f"{', '.join(p.name for p in runs['fixed']['files'].values())} in {out / 'fixed'} and {out / 'fuzzy'}")
+          f"{', '.join(p.name for p in runs['fixed']['files'].values())} in {', '.join(str(out / k) for k in runs)}")
     print(f"demo done in {time.perf_counter() - t_start:.1f} s")
     return {"rows": rows, "runs": {k: v["metrics"] for k, v in runs.items()}, "out": out}

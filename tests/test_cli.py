@@ -83,14 +83,14 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
                      (3 * np.pi / 4, "eq. 15 at t = 3pi/4 (0.141, -0.1, 0.347)")):
         assert np.linalg.norm(tips[label] - eq15_path([t])[0]) < 1e-3
     metrics = json.loads((tmp_path / "results.json").read_text())
-    assert set(metrics) == {"fixed", "fuzzy"}
+    assert set(metrics) == {"fixed", "fuzzy", "drl"}
     for name, m in metrics.items():
         assert m["tensions_within_limits"] and m["preroll_converged"]
         assert m["rmse_m"]["norm"] < 0.05, name  # eq. 15 on the twin: centimetres, not decimetres
         assert (tmp_path / name / "tracking.mp4").stat().st_size > 50_000
         assert (tmp_path / name / "tracking.png").stat().st_size > 20_000
     table = (tmp_path / "results.md").read_text()
-    assert "| fixed |" in table and "| fuzzy |" in table
+    assert "| fixed |" in table and "| fuzzy |" in table and "| drl |" in table
     assert (tmp_path / "comparison.png").stat().st_size > 20_000
     assert "Tracking eq. 15 on the MuJoCo twin" in out.stdout
 
@@ -139,3 +139,11 @@ def test_track_writes_results_and_a_json_last_line(tmp_path):
     rows = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
     assert rows.shape == (20, 1 + 3 + 3 + 6 + 9)
     assert "RMSE" in out.stderr  # progress and summary go to standard error
+
+
+def test_track_on_the_twin_writes_a_video(tmp_path):
+    out = run("track", "--plant", "twin", "--controller", "fuzzy", "--duration", "0.5", "--out", str(tmp_path),
+              "--json", "--no-check")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1])["plant"] == "twin"
+    assert (tmp_path / "tracking.mp4").stat().st_size > 10_000

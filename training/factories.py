@@ -33,10 +33,19 @@ def make_actor(env) -> TensorDictSequential:
     n_obs = env.observation_spec["observation"].shape[-1]
     n_act = env.action_spec.shape[-1]
     mlp = MLP(in_features=n_obs, out_features=n_act, num_cells=[HIDDEN] * 3, activation_class=nn.ReLU)
+    small_last_layer(mlp)
     return TensorDictSequential(
         TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_raw"]),
         TanhModule(in_keys=["action_raw"], out_keys=["action"], spec=env.action_spec),
     )
+
+
+def small_last_layer(net: nn.Module, bound: float = 3e-3) -> None:
+    """Lillicrap et al. 2015: the last layer's weights and biases from U(-3e-3, 3e-3), so the
+    first actions are near 0 (here: the tuned fixed gains) and the first Q estimates near 0."""
+    last = [m for m in net.modules() if isinstance(m, nn.Linear)][-1]
+    nn.init.uniform_(last.weight, -bound, bound)
+    nn.init.uniform_(last.bias, -bound, bound)
 
 
 class CriticNet(nn.Module):
@@ -49,6 +58,7 @@ class CriticNet(nn.Module):
         self.action = nn.Sequential(nn.Linear(n_act, HIDDEN), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(2 * HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN), nn.ReLU(),
                                   nn.Linear(HIDDEN, 1))
+        small_last_layer(self.head)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.state(observation), self.action(action)], dim=-1))

@@ -109,6 +109,8 @@ class MTJController:
         self.slack = SlackHandler(robot.tendon_segment, params.floor_n, robot.tendons.working_limit_n,
                                   params.slack, params.uniform_pretension_n)
         self._inv_e, self._inv_edot = 1.0 / params.e_max_m, 1.0 / params.edot_max_m_s  # eq. 11
+        self._inv_dt = 1.0 / params.dt_s
+        self._filter_gain = params.dt_s / (params.velocity_filter_s + params.dt_s)
         self.reset()
 
     def reset(self) -> None:
@@ -143,9 +145,7 @@ class MTJController:
         else:
             J = self.kinematics.bending_jacobian(tendon_lengths_m)
         if self._tip_prev is not None:  # first-order filtered finite difference
-            raw = (tip - self._tip_prev) / p.dt_s
-            a = p.dt_s / (p.velocity_filter_s + p.dt_s)
-            self.velocity = self.velocity + a * (raw - self.velocity)
+            self.velocity = self.velocity + self._filter_gain * ((tip - self._tip_prev) * self._inv_dt - self.velocity)
         self._tip_prev = tip
         e = ref - tip
         edot = ref_vel - self.velocity
@@ -157,6 +157,6 @@ class MTJController:
         self.force_prev = F
         raw_T = -J.T @ F  # eq. 6 on tendon lengths
         T = self.slack.apply(raw_T, J)
-        self.saturated = bool(np.any(T >= self.slack.limit_n))
+        self.saturated = bool(T.max() >= self.slack.limit_n)
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T}
         return T

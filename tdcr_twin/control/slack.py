@@ -48,6 +48,11 @@ class SlackHandler:
         if not self.uniform_pretension_n >= 0:
             raise ValueError(f"uniform_pretension_n must be >= 0, got {self.uniform_pretension_n}")
         self._segments = [np.flatnonzero(self.tendon_segment == k) for k in np.unique(self.tendon_segment)]
+        # Tendons numbered segment by segment, the same count in each: a reshape does it.
+        sizes = {len(idx) for idx in self._segments}
+        order = np.concatenate(self._segments)
+        self._grid = (len(self._segments), sizes.pop()) if len(sizes) == 1 and np.array_equal(
+            order, np.arange(order.size)) else None
 
     def apply(self, raw_n: np.ndarray, jacobian: np.ndarray | None = None) -> np.ndarray:
         """(n,) raw tensions [N] -> (n,) tensions in [floor, limit] [N]."""
@@ -69,9 +74,13 @@ class SlackHandler:
                 T = T + np.max(-T[slack] / w[slack]) * w
             else:
                 T = self._per_segment(T)
-        return np.clip(T + self.floor_n, self.floor_n, self.limit_n)
+        return np.minimum(np.maximum(T + self.floor_n, self.floor_n), self.limit_n)
 
     def _per_segment(self, T):
+        if self._grid is not None:
+            Tm = T.reshape(self._grid)
+            Tm -= np.minimum(Tm.min(axis=1), 0.0)[:, None]
+            return T
         for idx in self._segments:
             low = T[idx].min()
             if low < 0.0:

@@ -20,12 +20,14 @@ GAIN_KINDS = ("kp", "ki", "kd")
 
 
 def default_gain_ranges(robot_name: str) -> dict:
-    """Per-axis (low, high) of each gain around the robot's tuned fixed gains g: K_P and K_I
-    from g/4 to 2g, K_D from 0 to max(2g, 0.2). Robots without tuned baselines use the default
-    arm's."""
+    """Per-axis (low, high) of each gain, centred on the robot's tuned fixed gains g so that
+    the action 0 is the fixed baseline: K_P and K_I from g/3 to 3g (log scale: level 0 is g),
+    K_D from 0 to 2 max(g, 0.05) (linear: level 0 is max(g, 0.05)). Equal levels satisfy
+    every ordering of f_G, so the baseline is not penalized. Robots without tuned baselines use
+    the default arm's."""
     g = np.asarray(BASELINES.get(robot_name, BASELINES["default"])["fixed"], dtype=float)
     kp, ki, kd = g[0:3], g[3:6], g[6:9]
-    return {"kp": (kp / 4, 2 * kp), "ki": (ki / 4, 2 * ki), "kd": (np.zeros(3), np.maximum(2 * kd, 0.2))}
+    return {"kp": (kp / 3, 3 * kp), "ki": (ki / 3, 3 * ki), "kd": (np.zeros(3), 2 * np.maximum(kd, 0.05))}
 
 
 def ordering_violations(levels: dict) -> int:
@@ -43,7 +45,8 @@ class MTJGainTuningEnv(gym.Env):
     **Action** (9,), Box [-1, 1], float32: the levels of K_P x, y, z, K_I x, y, z, K_D x, y,
     z. Level a maps to the gain range (low, high) of that gain and axis: on a log scale
     low (high / low) ** ((a + 1) / 2) when ``log_scale`` and low > 0, else linearly.
-    Default ranges: ``default_gain_ranges`` (around the robot's tuned fixed gains).
+    Default ranges: ``default_gain_ranges`` (centred on the robot's tuned fixed gains: the
+    action 0 is the fixed baseline).
 
     **Observation** (12,), float32 (eq. 13, scaled):
 

@@ -1,0 +1,140 @@
+"""Learner throughput of the DDPG training, and the whole loop against Stable-Baselines3.
+
+    .venv/bin/python bench/train_throughput.py [--updates 2000] [--frames 3000]
+
+1. DDPG updates per second at batch 64 with the paper's networks (replay sampling, the
+   TorchRL DDPG loss, one backward pass of loss_actor + loss_value, two Adam steps, the
+   soft target update), one torch thread, for 12 observations (the gain-tuning
+   environment) and for Pendulum-v1 (3). Target: >= 500 per second.
+2. The whole loop on Pendulum-v1 (environment steps plus one update per step, after 1000
+   random frames) in frames per second: ours (training.factories, the loop of
+   train_ddpg.py) and Stable-Baselines3's DDPG with the same networks and batch size, if
+   it is installed (``pip install -e '.[bench]'``).
+3. The same loop on the gain-tuning environment (twin plant).
+
+Thread counts are set explicitly: torch uses one thread, and so do the BLAS libraries.
+"""
+
+import argparse
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import torch  # noqa: E402
+
+torch.set_num_threads(1)
+
+from torchrl.collectors import Collector  # noqa: E402
+from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv  # noqa: E402
+
+from training.factories import (make_actor, make_critic, make_exploration, make_loss,  # noqa: E402
+                                make_replay_buffer)
+
+
+def build(env):
+    actor, critic = make_actor(env), make_critic(env)
+    with torch.no_grad():
+        td = env.fake_tensordict()
+        actor(td)
+        critic(td)
+    loss, target = make_loss(actor, critic, {"gamma": 0.99, "tau": 0.005})
+    opt_a = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=1e-4)
+    opt_c = torch.optim.Adam(loss.value_network_params.flatten_keys().values(), lr=1e-3)
+    return actor, critic, loss, target, opt_a, opt_c
+
+
+def update(rb, loss, target, opt_a, opt_c):
+    sample = rb.sample()
+    td = loss(sample)
+    opt_a.zero_grad()
+    opt_c.zero_grad()
+    (td["loss_actor"] + td["loss_value"]).backward()
+    opt_a.step()
+    opt_c.step()
+    target.step()
+
+
+def updates_per_second(env, n: int) -> float:
+    actor, critic, loss, target, opt_a, opt_c = build(env)
+    rb = make_replay_buffer(10_000, 64)
+    rb.extend(env.rollout(1000, break_when_any_done=False))
+    for _ in range(50):
+        update(rb, loss, target, opt_a, opt_c)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        update(rb, loss, target, opt_a, opt_c)
+    return n / (time.perf_counter() - t0)
+
+
+def loop_frames_per_second(env, frames: int, random_frames: int = 1000) -> float:
+    actor, critic, loss, target, opt_a, opt_c = build(env)
+    explore, noise = make_exploration(actor, env, {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05,
+                                                   "annealing_frames": frames})
+    rb = make_replay_buffer(100_000, 64)
+    collector = Collector(env, explore, frames_per_batch=100, total_frames=frames + random_frames,
+                          init_random_frames=random_frames)
+    seen, t0 = 0, None
+    for batch in collector:
+        rb.extend(batch.reshape(-1))
+        seen += batch.numel()
+        noise.step(batch.numel())
+        if seen > random_frames:
+            if t0 is None:
+                t0, start = time.perf_counter(), seen
+            for _ in range(batch.numel()):
+                update(rb, loss, target, opt_a, opt_c)
+    collector.shutdown()
+    return (seen - start) / (time.perf_counter() - t0)
+
+
+def sb3_frames_per_second(frames: int, random_frames: int = 1000) -> float | None:
+    try:
+        import gymnasium as gym
+        import numpy as np
+        from stable_baselines3 import DDPG
+        from stable_baselines3.common.noise import NormalActionNoise
+    except ImportError:
+        return None
+    env = gym.make("Pendulum-v1")
+    model = DDPG("MlpPolicy", env, batch_size=64, learning_starts=random_frames, train_freq=1, gradient_steps=1,
+                 action_noise=NormalActionNoise(np.zeros(1), 0.3 * np.ones(1)),
+                 policy_kwargs={"net_arch": {"pi": [36, 36, 36], "qf": [36, 36, 36, 36]}}, device="cpu", seed=0)
+    model.learn(random_frames)
+    t0 = time.perf_counter()
+    model.learn(frames, reset_num_timesteps=False)
+    return frames / (time.perf_counter() - t0)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--updates", type=int, default=2000)
+    ap.add_argument("--frames", type=int, default=3000)
+    args = ap.parse_args()
+    t_start = time.perf_counter()
+
+    def pendulum():
+        return TransformedEnv(GymEnv("Pendulum-v1"), Compose(StepCounter(), InitTracker(), RewardSum()))
+
+    from training.factories import make_env
+
+    tuning = make_env({"plant": "twin"}, seed=0)
+    print(f"DDPG updates per second, batch 64, paper networks, 1 torch thread (target >= 500):")
+    print(f"  gain-tuning observations (12): {updates_per_second(tuning, args.updates):7.0f} /s")
+    print(f"  Pendulum-v1 observations (3):  {updates_per_second(pendulum(), args.updates):7.0f} /s")
+    print("Whole loop, one update per environment step, frames per second:")
+    print(f"  ours, Pendulum-v1:                   {loop_frames_per_second(pendulum(), args.frames):7.0f}")
+    sb3 = sb3_frames_per_second(args.frames)
+    print(f"  Stable-Baselines3 DDPG, Pendulum-v1: " + (f"{sb3:7.0f}" if sb3 else "not installed (pip install -e '.[bench]')"))
+    print(f"  ours, gain-tuning env on the twin:   {loop_frames_per_second(tuning, args.frames):7.0f}")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+"""Transfer table: DRL-MTJ, Fuzzy-MTJ and fixed gains along eq. 15 (on `default`) and eq. 17
+(on `long`), on the PCC plant, the nominal twin and 20 seeded twins whose tendon friction and
+joint damping are drawn outside the training ranges.
+
+    .venv/bin/python bench/transfer.py [--twins 20] [--policy-default FILE] [--policy-long FILE]
+
+Training ranges (configs/randomization.toml): damping scale 0.5-2, tendon friction 0-2 N.
+Held out: damping scale in 0.25-0.5 or 2-4 (either side, equally likely), friction 2-4 N;
+stiffness and disk mass nominal. Mean and worst RMSE of the tip-error norm (eq. 16) over the
+held-out twins, and in how many of them DRL-MTJ beats Fuzzy-MTJ.
+"""
+
+import argparse
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from tdcr_twin.control import MTJController  # noqa: E402
+from tdcr_twin.control.baselines import DEFAULT_POLICY, baseline_params, make_tuner  # noqa: E402
+from tdcr_twin.evaluation import track  # noqa: E402
+from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
+from tdcr_twin.robot import preset  # noqa: E402
+from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
+from tdcr_twin.twin import Twin  # noqa: E402
+
+
+def held_out_draw(rng: np.random.Generator, n_tendons: int) -> dict:
+    low_side = rng.random() < 0.5
+    damping = rng.uniform(0.25, 0.5) if low_side else rng.uniform(2.0, 4.0)
+    return {"damping_scale": damping, "tendon_friction_n": rng.uniform(2.0, 4.0, n_tendons)}
+
+
+def apply_draw(twin: Twin, draw: dict) -> None:
+    twin.nominal()
+    m, nom = twin._m, twin._nominal
+    m.dof_damping[:] = nom["dof_damping"] * draw["damping_scale"]
+    m.tendon_frictionloss[twin.tendon_ids] = draw["tendon_friction_n"]
+    twin._set_const()
+
+
+def rmse(robot, tuner, plant, traj) -> float:
+    try:
+        m = track(MTJController(robot, baseline_params()), tuner, plant, traj).metrics
+    except Exception as exc:  # a failed run counts, with its reason
+        print(f"  run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return float("inf")
+    return m["rmse_m"]["norm"] * 1e3
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--twins", type=int, default=20)
+    ap.add_argument("--policy-default", default=str(DEFAULT_POLICY))
+    ap.add_argument("--policy-long", default=str(DEFAULT_POLICY.with_name("drl_mtj_long.npz")))
+    args = ap.parse_args()
+    t_start = time.perf_counter()
+    print(f"{'path':<5} {'robot':<8} {'controller':<10} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
+          f"{'held-out worst':>15} {'DRL < fuzzy':>12}")
+    for traj, rname, policy in ((eq15(), "default", args.policy_default), (eq17(), "long", args.policy_long)):
+        robot = preset(rname)
+        names = ["fixed", "fuzzy"] + (["drl"] if Path(policy).exists() else [])
+        twin = Twin(robot)
+        rng = np.random.default_rng(2024)
+        draws = [held_out_draw(rng, robot.n_tendons) for _ in range(args.twins)]
+        results = {}
+        for name in names:
+            def tuner():
+                return make_tuner(name, rname, policy=policy if name == "drl" else None)
+            pcc = rmse(robot, tuner(), PCCPlant(robot), traj)
+            twin.nominal()
+            nominal = rmse(robot, tuner(), TwinPlant(twin), traj)
+            held = []
+            for d in draws:
+                apply_draw(twin, d)
+                held.append(rmse(robot, tuner(), TwinPlant(twin), traj))
+            twin.nominal()
+            results[name] = (pcc, nominal, np.array(held))
+        for name in names:
+            pcc, nominal, held = results[name]
+            wins = ""
+            if name == "drl":
+                wins = f"{int(np.sum(held < results['fuzzy'][2]))} of {len(held)}"
+            print(f"{traj.name:<5} {rname:<8} {name:<10} {pcc:>6.1f}mm {nominal:>6.1f}mm {held.mean():>12.1f}mm "
+                  f"{held.max():>13.1f}mm {wins:>12}")
+        if "drl" not in names:
+            print(f"{traj.name:<5} {rname:<8} {'drl':<10} (no policy file {policy})")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
