@@ -33,7 +33,7 @@ torch.set_num_threads(1)
 from torchrl.collectors import Collector  # noqa: E402
 from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv  # noqa: E402
 
-from training.factories import (make_actor, make_critic, make_exploration, make_loss,  # noqa: E402
+from training.factories import (ddpg_update, make_actor, make_critic, make_exploration, make_loss,  # noqa: E402
                                 make_replay_buffer)
 
 
@@ -49,26 +49,15 @@ def build(env):
     return actor, critic, loss, target, opt_a, opt_c
 
 
-def update(rb, loss, target, opt_a, opt_c):
-    sample = rb.sample()
-    td = loss(sample)
-    opt_a.zero_grad()
-    opt_c.zero_grad()
-    (td["loss_actor"] + td["loss_value"]).backward()
-    opt_a.step()
-    opt_c.step()
-    target.step()
-
-
 def updates_per_second(env, n: int) -> float:
     actor, critic, loss, target, opt_a, opt_c = build(env)
     rb = make_replay_buffer(10_000, 64)
     rb.extend(env.rollout(1000, break_when_any_done=False))
     for _ in range(50):
-        update(rb, loss, target, opt_a, opt_c)
+        ddpg_update(rb, loss, target, opt_a, opt_c)
     t0 = time.perf_counter()
     for _ in range(n):
-        update(rb, loss, target, opt_a, opt_c)
+        ddpg_update(rb, loss, target, opt_a, opt_c)
     return n / (time.perf_counter() - t0)
 
 
@@ -88,7 +77,7 @@ def loop_frames_per_second(env, frames: int, random_frames: int = 1000) -> float
             if t0 is None:
                 t0, start = time.perf_counter(), seen
             for _ in range(batch.numel()):
-                update(rb, loss, target, opt_a, opt_c)
+                ddpg_update(rb, loss, target, opt_a, opt_c)
     collector.shutdown()
     return (seen - start) / (time.perf_counter() - t0)
 

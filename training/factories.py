@@ -92,3 +92,16 @@ def make_loss(actor, critic, cfg: dict) -> tuple[DDPGLoss, SoftUpdate]:
 
 def make_replay_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
     return TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
+
+
+def ddpg_update(rb, loss, target, opt_actor, opt_critic) -> None:
+    """One DDPG update: a batch from ``rb``, back-propagation of loss_actor + loss_value only
+    (the loss tensordict holds other entries that are not meant to carry gradients), both
+    optimizers, then the soft target update."""
+    td = loss(rb.sample())
+    opt_actor.zero_grad()
+    opt_critic.zero_grad()
+    (td["loss_actor"] + td["loss_value"]).backward()
+    opt_actor.step()
+    opt_critic.step()
+    target.step()

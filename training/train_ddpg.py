@@ -206,7 +206,7 @@ def main(argv=None) -> int:
     from torchrl.envs.utils import ExplorationType, set_exploration_type
     from torchrl.record.loggers import CSVLogger, TensorboardLogger  # noqa: F401  (TensorBoard below)
 
-    from training.factories import (make_actor, make_critic, make_env, make_exploration, make_loss,
+    from training.factories import (ddpg_update, make_actor, make_critic, make_env, make_exploration, make_loss,
                                     make_replay_buffer)
 
     seed = int(cfg["seed"])
@@ -320,14 +320,7 @@ def main(argv=None) -> int:
             log_f.flush()
             if state["frames"] > int(cc["init_random_frames"]) and len(rb) >= dc["batch_size"]:
                 for _ in range(int(dc["updates_per_frame"] * n)):
-                    sample = rb.sample()
-                    td_loss = loss(sample)
-                    opt_actor.zero_grad()
-                    opt_critic.zero_grad()
-                    (td_loss["loss_actor"] + td_loss["loss_value"]).backward()
-                    opt_actor.step()
-                    opt_critic.step()
-                    target.step()
+                    ddpg_update(rb, loss, target, opt_actor, opt_critic)
                     state["updates"] += 1
             if state["episodes"] >= next_eval:
                 last_eval = evaluate()
