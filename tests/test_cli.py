@@ -147,3 +147,18 @@ def test_track_on_the_twin_writes_a_video(tmp_path):
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.strip().splitlines()[-1])["plant"] == "twin"
     assert (tmp_path / "tracking.mp4").stat().st_size > 10_000
+
+
+def test_track_with_the_shipped_drl_policy_and_a_bad_policy_file(tmp_path):
+    out = run("track", "--controller", "drl", "--plant", "pcc", "--duration", "1", "--out", str(tmp_path), "--json",
+              "--no-check")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    assert data["controller"] == "drl" and data["tensions_within_limits"]
+    gains = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)[:, -9:]
+    assert np.all(gains > 0.0 - 1e-12)  # within the actor file's ranges (K_D from 0)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a policy")
+    fail = run("track", "--controller", "drl", "--policy", str(bad), "--duration", "1", "--out", str(tmp_path),
+               "--no-check")
+    assert fail.returncode == 2 and "cannot read actor file" in fail.stderr

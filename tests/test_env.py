@@ -92,7 +92,10 @@ def test_a_lost_tip_terminates_with_the_cost_of_the_steps_left():
     env.reset(seed=2)
     _, r, term, trunc, info = env.step(np.zeros(9, np.float32))
     assert term and not trunc and "beyond the bound" in info["termination"]
-    assert info["reward_termination"] == pytest.approx(-(1e-4 / 0.01) ** 2 * (30 - 1))
+    assert info["reward_termination"] == pytest.approx(-(1e-4 / 0.01) ** 2 * 20)  # 29 steps left, capped at 20
+    env = MTJGainTuningEnv(plant="pcc", error_bound_m=1e-4, n_moves=1, move_s=(1.0, 1.0), termination_steps=100)
+    env.reset(seed=2)
+    assert env.step(np.zeros(9, np.float32))[4]["reward_termination"] == pytest.approx(-(1e-4 / 0.01) ** 2 * 29)
 
 
 def test_randomization_is_seeded_and_inside_its_ranges():

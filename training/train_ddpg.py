@@ -196,6 +196,8 @@ def main(argv=None) -> int:
             cfg["seed"] = args.seed
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg, indent=2))
+        (out / "command.txt").write_text("python training/train_ddpg.py " + " ".join(
+            argv if argv is not None else sys.argv[1:]) + "\n")
 
     import numpy as np
     import torch

@@ -19,15 +19,19 @@ __all__ = ["MTJGainTuningEnv", "default_gain_ranges", "ordering_violations"]
 GAIN_KINDS = ("kp", "ki", "kd")
 
 
-def default_gain_ranges(robot_name: str) -> dict:
+def default_gain_ranges(robot_name: str, span: float = 2.0) -> dict:
     """Per-axis (low, high) of each gain, centred on the robot's tuned fixed gains g so that
-    the action 0 is the fixed baseline: K_P and K_I from g/3 to 3g (log scale: level 0 is g),
-    K_D from 0 to 2 max(g, 0.05) (linear: level 0 is max(g, 0.05)). Equal levels satisfy
-    every ordering of f_G, so the baseline is not penalized. Robots without tuned baselines use
-    the default arm's."""
+    the action 0 is the fixed baseline: K_P and K_I from g/span to g span (log scale: level 0
+    is g), K_D from 0 to 2 max(g, 0.05) (linear: level 0 is max(g, 0.05)). Equal levels
+    satisfy every ordering of f_G, so the baseline is not penalized. The span bounds how far
+    exploration can push the loop: with a span of 3, training episodes averaged -60 to -110
+    per step against the baseline's -16 (randomized twin), most of it unstable episodes.
+    Robots without tuned baselines use the default arm's."""
+    if not span >= 1:
+        raise ValueError(f"gain span must be >= 1, got {span!r}")
     g = np.asarray(BASELINES.get(robot_name, BASELINES["default"])["fixed"], dtype=float)
     kp, ki, kd = g[0:3], g[3:6], g[6:9]
-    return {"kp": (kp / 3, 3 * kp), "ki": (ki / 3, 3 * ki), "kd": (np.zeros(3), 2 * np.maximum(kd, 0.05))}
+    return {"kp": (kp / span, span * kp), "ki": (ki / span, span * ki), "kd": (np.zeros(3), 2 * np.maximum(kd, 0.05))}
 
 
 def ordering_violations(levels: dict) -> int:
@@ -62,8 +66,9 @@ class MTJGainTuningEnv(gym.Env):
     gains' positions within their ranges: raw gains of this arm differ by three orders of
     magnitude, K_I ~ 100 and K_D ~ 0.1, so the paper's ordering of raw gains would forbid
     every useful gain set), ``"raw"`` the gains themselves, ``"off"`` drops the term. On a
-    termination the reward also carries ``termination_penalty`` = the tracking cost of an
-    error at the bound for every step left, so ending early never pays. ``info`` holds
+    termination the reward also carries the tracking cost of an error at the bound for
+    every step left, up to ``termination_steps`` (20): at least the discounted cost of
+    staying at the bound forever for gamma <= 0.95, so ending early never pays. ``info`` holds
     every term: ``reward_tracking + reward_order + reward_termination == reward``.
 
     **Episode** (section 3.2): at reset the plant starts straight, random initial tensions in
@@ -83,10 +88,11 @@ class MTJGainTuningEnv(gym.Env):
 
     Arguments: ``robot`` (preset name, TOML path or Robot), ``plant`` "twin" | "pcc",
     ``randomize``, ``ranges`` (RandomizationRanges), ``gain_ranges`` (as
-    ``default_gain_ranges``), ``log_scale``, ``ordering``, ``order_weight`` (10, the
+    ``default_gain_ranges`` with ``gain_span``, 2), ``log_scale``, ``ordering``, ``order_weight`` (10, the
     paper's), ``error_unit_m`` (0.01), ``error_bound_m`` (0.1), ``saturation_steps`` (20),
     ``n_moves`` (2), ``move_s`` ((1.0, 2.0)), ``initial_tension_max_n`` (5.0),
-    ``noise_range_m`` ((0, 0)), ``delay_range_steps`` ((0, 0)), ``mtj_params`` (the
+    ``noise_range_m`` ((0, 0)), ``delay_range_steps`` ((0, 0)), ``termination_steps`` (20),
+    ``mtj_params`` (the
     baselines'), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
     """
 
@@ -98,7 +104,8 @@ class MTJGainTuningEnv(gym.Env):
                  error_bound_m: float = 0.1, saturation_steps: int = 20, n_moves: int = 2,
                  move_s: tuple[float, float] = (1.0, 2.0), initial_tension_max_n: float = 5.0,
                  noise_range_m: tuple[float, float] = (0.0, 0.0), delay_range_steps: tuple[int, int] = (0, 0),
-                 mtj_params: MTJParams | None = None, render_mode: str | None = None):
+                 termination_steps: int = 20, gain_span: float = 2.0, mtj_params: MTJParams | None = None,
+                 render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
         if plant not in ("twin", "pcc"):
             raise ValueError(f"plant must be 'twin' or 'pcc', got {plant!r}")
@@ -114,6 +121,9 @@ class MTJGainTuningEnv(gym.Env):
                 raise ValueError(f"{name} must be a finite number > 0 (>= 0 for weights), got {v!r}")
         if not (isinstance(saturation_steps, int) and saturation_steps >= 1):
             raise ValueError(f"saturation_steps must be an integer >= 1, got {saturation_steps!r}")
+        if not (isinstance(termination_steps, int) and termination_steps >= 0):
+            raise ValueError(f"termination_steps must be an integer >= 0, got {termination_steps!r}")
+        self.termination_steps = termination_steps
         if not (isinstance(n_moves, int) and n_moves >= 1):
             raise ValueError(f"n_moves must be an integer >= 1, got {n_moves!r}")
         if not (0 < move_s[0] <= move_s[1]):
@@ -129,7 +139,7 @@ class MTJGainTuningEnv(gym.Env):
         self.noise_range_m, self.delay_range_steps = tuple(noise_range_m), tuple(delay_range_steps)
         self.params = baseline_params() if mtj_params is None else mtj_params
         self.render_mode = render_mode
-        self._set_gain_ranges(default_gain_ranges(self.robot.name) if gain_ranges is None else gain_ranges)
+        self._set_gain_ranges(default_gain_ranges(self.robot.name, gain_span) if gain_ranges is None else gain_ranges)
 
         n = self.robot.n_tendons
         self.action_space = spaces.Box(-1.0, 1.0, shape=(9,), dtype=np.float32)
@@ -274,7 +284,7 @@ class MTJGainTuningEnv(gym.Env):
         bound_cost = (self.error_bound_m / self.error_unit_m) ** 2
         r_track = -(min(sse, self.error_bound_m**2) / self.error_unit_m**2) if finite else -bound_cost
         r_order = -self.order_weight * f_g
-        r_term = -bound_cost * max(0, self.n_steps - self.k) if terminated else 0.0
+        r_term = -bound_cost * min(max(0, self.n_steps - self.k), self.termination_steps) if terminated else 0.0
         reward = r_track + r_order + r_term
         info = {"sse_m2": sse, "f_g": f_g, "reward_tracking": r_track, "reward_order": r_order,
                 "reward_termination": r_term, "error_m": true_error, "gains": gains.as_vector(),

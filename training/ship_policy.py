@@ -1,0 +1,41 @@
+"""Ship a run's best actor as the default DRL-MTJ policy of a robot.
+
+    .venv/bin/python training/ship_policy.py runs/ddpg [--name drl_mtj_default]
+
+Copies ``actor_best.npz`` to ``tdcr_twin/policies/NAME.npz`` and ``training.png`` to
+``NAME_training.png``, and writes ``NAME.md``: the command and seed, the config, the
+training summary and the evaluations along the way.
+"""
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", help="a training run folder")
+    ap.add_argument("--name", default="drl_mtj_default")
+    args = ap.parse_args()
+    run = Path(args.run)
+    dest = ROOT / "tdcr_twin" / "policies"
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(run / "actor_best.npz", dest / f"{args.name}.npz")
+    shutil.copyfile(run / "training.png", dest / f"{args.name}_training.png")
+    cfg = json.loads((run / "config.json").read_text())
+    summary = json.loads((run / "summary.json").read_text())
+    command = (run / "command.txt").read_text().strip() if (run / "command.txt").exists() else "(not recorded)"
+    evals = (run / "eval.csv").read_text().strip()
+    (dest / f"{args.name}.md").write_text(
+        f"# `{args.name}.npz`\n\nThe best actor (lowest eq. 15 RMSE on the nominal twin among the evaluations "
+        f"during training) of:\n\n```\n{command}\n```\n\nseed {cfg['seed']}; summary: `{json.dumps(summary)}`.\n\n"
+        f"![training curves]({args.name}_training.png)\n\nConfig:\n\n```json\n{json.dumps(cfg, indent=2)}\n```\n\n"
+        f"Evaluations (eq. 15, nominal twin, deterministic actor; mm):\n\n```\n{evals}\n```\n")
+    print(f"wrote {dest / (args.name + '.npz')}, its curves and {dest / (args.name + '.md')}")
+
+
+if __name__ == "__main__":
+    main()
