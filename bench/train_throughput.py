@@ -3,9 +3,10 @@
     .venv/bin/python bench/train_throughput.py [--updates 2000] [--frames 3000]
 
 1. DDPG updates per second at batch 64 with the paper's networks (replay sampling, the
-   TorchRL DDPG loss, one backward pass of loss_actor + loss_value, two Adam steps, the
-   soft target update), one torch thread, for 12 observations (the gain-tuning
-   environment) and for Pendulum-v1 (3). Target: >= 500 per second.
+   losses, one backward pass of loss_actor + loss_value, two Adam steps, the soft target
+   update), one torch thread, for 12 observations (the gain-tuning environment) and for
+   Pendulum-v1 (3), through TorchRL's DDPGLoss and through ``DirectDDPG`` (the same maths,
+   tested equal). Target: >= 500 per second.
 2. The whole loop on Pendulum-v1 (environment steps plus one update per step, after 1000
    random frames) in frames per second: ours (training.factories, the loop of
    train_ddpg.py) and Stable-Baselines3's DDPG with the same networks and batch size, if
@@ -33,36 +34,36 @@ torch.set_num_threads(1)
 from torchrl.collectors import Collector  # noqa: E402
 from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv  # noqa: E402
 
-from training.factories import (ddpg_update, make_actor, make_critic, make_exploration, make_loss,  # noqa: E402
-                                make_replay_buffer)
+from training.factories import (make_actor, make_critic, make_exploration, make_replay_buffer,  # noqa: E402
+                                make_updater)
 
 
-def build(env):
+def build(env, kind: str):
     actor, critic = make_actor(env), make_critic(env)
     with torch.no_grad():
         td = env.fake_tensordict()
         actor(td)
         critic(td)
-    loss, target = make_loss(actor, critic, {"gamma": 0.99, "tau": 0.005})
-    opt_a = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=1e-4)
-    opt_c = torch.optim.Adam(loss.value_network_params.flatten_keys().values(), lr=1e-3)
-    return actor, critic, loss, target, opt_a, opt_c
+    updater = make_updater(actor, critic, {"gamma": 0.99, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3,
+                                           "update": kind})
+    return actor, updater
 
 
-def updates_per_second(env, n: int) -> float:
-    actor, critic, loss, target, opt_a, opt_c = build(env)
+def updates_per_second(env, n: int, kind: str) -> float:
+    _, updater = build(env, kind)
     rb = make_replay_buffer(10_000, 64)
     rb.extend(env.rollout(1000, break_when_any_done=False))
     for _ in range(50):
-        ddpg_update(rb, loss, target, opt_a, opt_c)
+        updater.update(rb.sample())
     t0 = time.perf_counter()
     for _ in range(n):
-        ddpg_update(rb, loss, target, opt_a, opt_c)
+        updater.update(rb.sample())
     return n / (time.perf_counter() - t0)
 
 
-def loop_frames_per_second(env, frames: int, random_frames: int = 1000) -> float:
-    actor, critic, loss, target, opt_a, opt_c = build(env)
+def loop_frames_per_second(env, frames: int, kind: str = "direct", random_frames: int = 1000,
+                           updates: bool = True) -> float:
+    actor, updater = build(env, kind)
     explore, noise = make_exploration(actor, env, {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05,
                                                    "annealing_frames": frames})
     rb = make_replay_buffer(100_000, 64)
@@ -76,8 +77,8 @@ def loop_frames_per_second(env, frames: int, random_frames: int = 1000) -> float
         if seen > random_frames:
             if t0 is None:
                 t0, start = time.perf_counter(), seen
-            for _ in range(batch.numel()):
-                ddpg_update(rb, loss, target, opt_a, opt_c)
+            for _ in range(batch.numel() if updates else 0):
+                updater.update(rb.sample())
     collector.shutdown()
     return (seen - start) / (time.perf_counter() - t0)
 
@@ -113,14 +114,17 @@ def main():
     from training.factories import make_env
 
     tuning = make_env({"plant": "twin"}, seed=0)
-    print(f"DDPG updates per second, batch 64, paper networks, 1 torch thread (target >= 500):")
-    print(f"  gain-tuning observations (12): {updates_per_second(tuning, args.updates):7.0f} /s")
-    print(f"  Pendulum-v1 observations (3):  {updates_per_second(pendulum(), args.updates):7.0f} /s")
+    print("DDPG updates per second, batch 64, paper networks, 1 torch thread (target >= 500):")
+    for kind in ("torchrl", "direct"):
+        print(f"  {kind:<8} gain-tuning observations (12): {updates_per_second(tuning, args.updates, kind):6.0f} /s   "
+              f"Pendulum-v1 (3): {updates_per_second(pendulum(), args.updates, kind):6.0f} /s")
     print("Whole loop, one update per environment step, frames per second:")
-    print(f"  ours, Pendulum-v1:                   {loop_frames_per_second(pendulum(), args.frames):7.0f}")
+    print(f"  collection alone (no updates), Pendulum-v1:  {loop_frames_per_second(pendulum(), args.frames, updates=False):7.0f}")
+    print(f"  ours (torchrl update), Pendulum-v1:          {loop_frames_per_second(pendulum(), args.frames, 'torchrl'):7.0f}")
+    print(f"  ours (direct update), Pendulum-v1:           {loop_frames_per_second(pendulum(), args.frames, 'direct'):7.0f}")
     sb3 = sb3_frames_per_second(args.frames)
-    print(f"  Stable-Baselines3 DDPG, Pendulum-v1: " + (f"{sb3:7.0f}" if sb3 else "not installed (pip install -e '.[bench]')"))
-    print(f"  ours, gain-tuning env on the twin:   {loop_frames_per_second(tuning, args.frames):7.0f}")
+    print("  Stable-Baselines3 DDPG, Pendulum-v1:         " + (f"{sb3:7.0f}" if sb3 else "not installed (pip install -e '.[bench]')"))
+    print(f"  ours (direct update), gain-tuning env, twin: {loop_frames_per_second(tuning, args.frames, 'direct'):7.0f}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
 

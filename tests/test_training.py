@@ -65,3 +65,39 @@ def test_smoke_training_writes_a_checkpoint_and_resume_continues_the_counters(tm
     episodes = [int(r["episode"]) for r in csv.DictReader(open(out / "log.csv"))]
     assert episodes == list(range(1, len(episodes) + 1))  # numbering continues, nothing repeated
     DRLGainTuner.load(out / "actor_best.npz")
+
+
+def test_direct_update_is_torchrls_ddpg_update():
+    """DirectDDPG against TorchRL's DDPGLoss + SoftUpdate + Adam from the same parameters on the
+    same batches: equal losses, equal parameters and targets after three updates."""
+    import copy
+
+    from training.factories import DirectDDPG, TorchRLDDPG, make_replay_buffer
+
+    torch.manual_seed(3)
+    env = make_env({"plant": "pcc"}, seed=0)
+    actor, critic = make_actor(env), make_critic(env)
+    with torch.no_grad():
+        td = env.fake_tensordict()
+        actor(td)
+        critic(td)
+    actor2, critic2 = copy.deepcopy(actor), copy.deepcopy(critic)
+    cfg = {"gamma": 0.95, "tau": 0.05, "lr_actor": 1e-3, "lr_critic": 1e-3}
+    ref, fast = TorchRLDDPG(actor, critic, cfg), DirectDDPG(actor2, critic2, cfg)
+    rb = make_replay_buffer(1000, 32)
+    rb.extend(env.rollout(200, break_when_any_done=False))
+    for _ in range(3):
+        batch = rb.sample()
+        td_loss = ref.loss(batch.clone())
+        la, lv = fast.losses(batch.clone())
+        assert float(la) == pytest.approx(float(td_loss["loss_actor"]), rel=1e-5)
+        assert float(lv) == pytest.approx(float(td_loss["loss_value"]), rel=1e-5)
+        ref.update(batch.clone())
+        fast.update(batch.clone())
+    for a, b in zip(actor.parameters(), actor2.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    for a, b in zip(critic.parameters(), critic2.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    target_actor = list(ref.loss.target_actor_network_params.flatten_keys().values())
+    for a, b in zip(target_actor, fast.actor_target.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)

@@ -94,14 +94,107 @@ def make_replay_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
     return TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=batch_size)
 
 
-def ddpg_update(rb, loss, target, opt_actor, opt_critic) -> None:
-    """One DDPG update: a batch from ``rb``, back-propagation of loss_actor + loss_value only
-    (the loss tensordict holds other entries that are not meant to carry gradients), both
-    optimizers, then the soft target update."""
-    td = loss(rb.sample())
-    opt_actor.zero_grad()
-    opt_critic.zero_grad()
-    (td["loss_actor"] + td["loss_value"]).backward()
-    opt_actor.step()
-    opt_critic.step()
-    target.step()
+class DirectDDPG:
+    """The DDPG update of TorchRL's ``DDPGLoss(delay_actor=True, delay_value=True,
+    loss_function="l2")`` + TD(0) + ``SoftUpdate`` + Adam, written directly on the actor's
+    and critic's modules: the same maths (``tests/test_training.py`` checks equal losses and
+    equal parameters after updates), without the tensordict functional-parameter swaps that
+    took about 80 % of TorchRL's 4 ms per update here (profiled: ``to_module`` in the loss's
+    forward and target update), and with the fused Adam.
+
+    y = r + gamma (1 - terminated) Q'(s', mu'(s')); loss_value = mean (Q(s, a) - y)^2;
+    loss_actor = -mean Q(s, mu(s)) with the critic held fixed; one backward pass of their
+    sum, both Adam steps, then target <- target + tau (online - target).
+    """
+
+    def __init__(self, actor, critic, cfg: dict):
+        import copy
+
+        mlp = actor[0].module  # TensorDictModule(MLP) then TanhModule
+        tanh = actor[1]
+        self._low, self._high = tanh.action_low, tanh.action_high  # TanhModule's buffers
+        self.actor, self.critic = mlp, critic.module
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.gamma, self.tau = float(cfg["gamma"]), float(cfg["tau"])
+        # The fused (one kernel) Adam: 0.11 ms for both steps against 0.49 ms for the default loop.
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg["lr_actor"], fused=True)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg["lr_critic"], fused=True)
+        self._online = list(self.actor.parameters()) + list(self.critic.parameters())
+        self._target = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
+        self._critic_params = list(self.critic.parameters())
+
+    def _squash(self, x: torch.Tensor) -> torch.Tensor:
+        """TanhModule's map to the action bounds."""
+        return self._low + (self._high - self._low) * (x.tanh() + 1) / 2
+
+    def losses(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
+        s, a = batch["observation"], batch["action"]
+        nxt = batch["next"]
+        with torch.no_grad():
+            s2 = nxt["observation"]
+            q2 = self.critic_target(s2, self._squash(self.actor_target(s2)))
+            y = nxt["reward"] + self.gamma * (~nxt["terminated"]).float() * q2
+        loss_value = (self.critic(s, a) - y).pow(2).mean()
+        for p in self._critic_params:
+            p.requires_grad_(False)
+        loss_actor = -self.critic(s, self._squash(self.actor(s))).mean()
+        for p in self._critic_params:
+            p.requires_grad_(True)
+        return loss_actor, loss_value
+
+    def update(self, batch) -> None:
+        loss_actor, loss_value = self.losses(batch)
+        self.opt_actor.zero_grad()
+        self.opt_critic.zero_grad()
+        (loss_actor + loss_value).backward()
+        self.opt_actor.step()
+        self.opt_critic.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(self._target, self._online, self.tau)
+
+    def state_dict(self) -> dict:
+        return {"actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
+                "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for k in ("actor", "critic", "actor_target", "critic_target", "opt_actor", "opt_critic"):
+            getattr(self, k).load_state_dict(state[k])
+
+
+class TorchRLDDPG:
+    """The same update through TorchRL's DDPGLoss and SoftUpdate (``ddpg.update="torchrl"``)."""
+
+    def __init__(self, actor, critic, cfg: dict):
+        self.loss, self.target = make_loss(actor, critic, cfg)
+        self.opt_actor = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=cfg["lr_actor"])
+        self.opt_critic = torch.optim.Adam(self.loss.value_network_params.flatten_keys().values(), lr=cfg["lr_critic"])
+
+    def update(self, batch) -> None:
+        td = self.loss(batch)
+        self.opt_actor.zero_grad()
+        self.opt_critic.zero_grad()
+        (td["loss_actor"] + td["loss_value"]).backward()
+        self.opt_actor.step()
+        self.opt_critic.step()
+        self.target.step()
+
+    def state_dict(self) -> dict:
+        return {"loss": self.loss.state_dict(), "opt_actor": self.opt_actor.state_dict(),
+                "opt_critic": self.opt_critic.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.opt_actor.load_state_dict(state["opt_actor"])
+        self.opt_critic.load_state_dict(state["opt_critic"])
+
+
+def make_updater(actor, critic, cfg: dict):
+    """``cfg["update"]``: ``"direct"`` (default, DirectDDPG) or ``"torchrl"`` (TorchRLDDPG)."""
+    kind = cfg.get("update", "direct")
+    if kind == "direct":
+        return DirectDDPG(actor, critic, cfg)
+    if kind == "torchrl":
+        return TorchRLDDPG(actor, critic, cfg)
+    raise ValueError(f"ddpg.update must be 'direct' or 'torchrl', got {kind!r}")

@@ -22,6 +22,7 @@ Hyperparameters (the paper's table is not available; each value's source):
 | ddpg.batch_size | 64 | Lillicrap et al. 2015 |
 | ddpg.buffer_size | 100000 | all of a 30-minute run fits |
 | ddpg.updates_per_frame | 1 | one update per environment step, as in the issue's throughput target |
+| ddpg.update | direct | `training.factories.DirectDDPG`: TorchRL's DDPGLoss maths written on the modules (tested equal), 3x faster; `torchrl` runs DDPGLoss itself |
 | exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
 | collector.init_random_frames | 2000 | fill the buffer before the first update (about 25 episodes) |
 | env | randomize friction/damping (configs/randomization.toml ranges), plant twin | issue 5 |
@@ -47,7 +48,7 @@ DEFAULT_CONFIG = {
     "seed": 0,
     "env": {"robot": "default", "plant": "twin", "randomize": True, "n_moves": 2},
     "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
-             "buffer_size": 100_000, "updates_per_frame": 1},
+             "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct"},
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
     "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000},
     "eval": {"every_episodes": 50, "duration_s": None},
@@ -208,8 +209,8 @@ def main(argv=None) -> int:
     from torchrl.envs.utils import ExplorationType, set_exploration_type
     from torchrl.record.loggers import CSVLogger, TensorboardLogger  # noqa: F401  (TensorBoard below)
 
-    from training.factories import (ddpg_update, make_actor, make_critic, make_env, make_exploration, make_loss,
-                                    make_replay_buffer)
+    from training.factories import (make_actor, make_critic, make_env, make_exploration, make_replay_buffer,
+                                    make_updater)
 
     seed = int(cfg["seed"])
     random.seed(seed)
@@ -224,17 +225,13 @@ def main(argv=None) -> int:
     cc, dc, ec = cfg["collector"], cfg["ddpg"], cfg["exploration"]
     total = int(cc["total_frames"])
     explore, noise = make_exploration(actor, env, {**ec, "annealing_frames": int(ec["annealing_fraction"] * total)})
-    loss, target = make_loss(actor, critic, dc)
-    opt_actor = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=dc["lr_actor"])
-    opt_critic = torch.optim.Adam(loss.value_network_params.flatten_keys().values(), lr=dc["lr_critic"])
+    updater = make_updater(actor, critic, dc)
     rb = make_replay_buffer(int(dc["buffer_size"]), int(dc["batch_size"]))
     state = {"frames": 0, "episodes": 0, "updates": 0, "best_rmse_mm": float("inf"), "wall_s": 0.0}
 
     if args.resume:
         ck = torch.load(ckpt_path, weights_only=False)
-        loss.load_state_dict(ck["loss"])
-        opt_actor.load_state_dict(ck["opt_actor"])
-        opt_critic.load_state_dict(ck["opt_critic"])
+        updater.load_state_dict(ck["updater"])
         noise.load_state_dict(ck["noise"])
         rb.load_state_dict(ck["replay_buffer"])
         set_rng_states(ck["rng"])
@@ -267,8 +264,7 @@ def main(argv=None) -> int:
     gamma = float(dc["gamma"])
 
     def save_checkpoint():
-        torch.save({"loss": loss.state_dict(), "opt_actor": opt_actor.state_dict(),
-                    "opt_critic": opt_critic.state_dict(), "noise": noise.state_dict(),
+        torch.save({"updater": updater.state_dict(), "noise": noise.state_dict(),
                     "replay_buffer": rb.state_dict(), "rng": rng_states(), "state": state}, out / "checkpoint.tmp")
         os.replace(out / "checkpoint.tmp", ckpt_path)  # never a half-written checkpoint
 
@@ -322,7 +318,7 @@ def main(argv=None) -> int:
             log_f.flush()
             if state["frames"] > int(cc["init_random_frames"]) and len(rb) >= dc["batch_size"]:
                 for _ in range(int(dc["updates_per_frame"] * n)):
-                    ddpg_update(rb, loss, target, opt_actor, opt_critic)
+                    updater.update(rb.sample())
                     state["updates"] += 1
             if state["episodes"] >= next_eval:
                 last_eval = evaluate()
