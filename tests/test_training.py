@@ -101,3 +101,19 @@ def test_direct_update_is_torchrls_ddpg_update():
     target_actor = list(ref.loss.target_actor_network_params.flatten_keys().values())
     for a, b in zip(target_actor, fast.actor_target.parameters()):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_two_worker_processes_collect_and_count_every_episode(tmp_path):
+    """collector.workers=2: two environment processes (TorchRL MultiSyncCollector), the learner
+    here; every finished episode is logged, also those that span collection batches."""
+    out = tmp_path / "w2"
+    args = ["--out", str(out), "--no-progress", "--set", "env.plant=\"pcc\"", "--set", "collector.workers=2",
+            "--set", "collector.total_frames=600", "--set", "collector.frames_per_batch=100",
+            "--set", "collector.init_random_frames=100", "--set", "eval.every_episodes=100",
+            "--set", "eval.duration_s=0.5", "--set", "ddpg.batch_size=16"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rows = list(csv.DictReader(open(out / "log.csv")))
+    assert summary["frames"] == 600 and summary["episodes"] == len(rows) >= 4
+    steps = sum(int(r["steps"]) for r in rows)
+    assert steps <= 600 and steps >= 600 - 2 * 100  # at most one unfinished episode per worker

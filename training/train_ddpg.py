@@ -7,7 +7,8 @@ randomization of tendon friction and joint damping.
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
-``eval.csv`` (deterministic eq. 15 on the nominal twin every ``eval.every_episodes``),
+``eval.csv`` (deterministic eq. 15, or ``eval.trajectory``, on the nominal twin every
+``eval.every_episodes``),
 ``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
 ``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
 for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
@@ -25,6 +26,7 @@ Hyperparameters (the paper's table is not available; each value's source):
 | ddpg.update | direct | `training.factories.DirectDDPG`: TorchRL's DDPGLoss maths written on the modules (tested equal), 3x faster; `torchrl` runs DDPGLoss itself |
 | exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
 | collector.init_random_frames | 2000 | fill the buffer before the first update (about 25 episodes) |
+| collector.workers | 1 | environment worker processes (TorchRL MultiSyncCollector); on this 2-core machine one worker and the learner already fill both cores |
 | env | randomize friction/damping (configs/randomization.toml ranges), plant twin | issue 5 |
 """
 
@@ -50,8 +52,8 @@ DEFAULT_CONFIG = {
     "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
              "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct"},
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
-    "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000},
-    "eval": {"every_episodes": 50, "duration_s": None},
+    "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1},
+    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15"},
     "checkpoint": {"every_episodes": 50},
     "threads": 1,
 }
@@ -109,19 +111,20 @@ def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
     return save_actor(path, weights, {**env_config, **provenance})
 
 
-def evaluate_eq15(actor_file: Path, robot_name: str, duration_s=None) -> dict:
-    """Deterministic eq. 15 on the nominal twin with the exported actor (the NumPy path that
-    the demo and the hardware run)."""
+def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory: str = "eq15") -> dict:
+    """Deterministic tracking of ``trajectory`` (eq15 or eq17) on the nominal twin with the
+    exported actor (the NumPy path that the demo and the hardware run)."""
     from tdcr_twin.control import MTJController
     from tdcr_twin.control.baselines import baseline_params
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.evaluation import track
     from tdcr_twin.plants import TwinPlant
     from tdcr_twin.robot import load
-    from tdcr_twin.trajectories import eq15
+    from tdcr_twin.trajectories import eq15, eq17
 
     robot = load(robot_name)
-    res = track(MTJController(robot, baseline_params()), DRLGainTuner.load(actor_file), TwinPlant(robot), eq15(),
+    traj = {"eq15": eq15, "eq17": eq17}[trajectory]()
+    res = track(MTJController(robot, baseline_params()), DRLGainTuner.load(actor_file), TwinPlant(robot), traj,
                 duration_s=duration_s)
     return res.metrics
 
@@ -149,8 +152,11 @@ def plot_training(out: Path) -> Path | None:
     ax[0].set_ylabel("return")
     ax[1].plot(ep, steps, lw=0.8)
     ax[1].set_ylabel("steps per episode")
-    ax[2].plot(ep, np.convolve(disc, np.ones(win) / win, mode="same"), label="discounted return (avg)")
-    ax[2].plot(ep, np.convolve(q0, np.ones(win) / win, mode="same"), label="critic Q(s0, a0) (avg)")
+    ok = np.isfinite(disc) & np.isfinite(q0)  # episodes seen from their first step
+    if ok.sum() >= win:
+        e_ok = ep[ok][win - 1:]
+        ax[2].plot(e_ok, np.convolve(disc[ok], np.ones(win) / win, mode="valid"), label="discounted return (avg)")
+        ax[2].plot(e_ok, np.convolve(q0[ok], np.ones(win) / win, mode="valid"), label="critic Q(s0, a0) (avg)")
     ax[2].set_ylabel("return")
     for a in ax:
         a.set_xlabel("episode")
@@ -245,8 +251,19 @@ def main(argv=None) -> int:
         print("nothing left to do: total_frames reached", file=sys.stderr)
         return 0
     random_frames = max(0, int(cc["init_random_frames"]) - state["frames"])
-    collector = Collector(env, explore, frames_per_batch=int(cc["frames_per_batch"]), total_frames=remaining,
-                          init_random_frames=random_frames, exploration_type=ExplorationType.RANDOM)
+    workers = int(cc.get("workers", 1))
+    if workers > 1:  # environment worker processes; the learner and the replay buffer stay here
+        import functools
+
+        from torchrl.collectors import MultiSyncCollector
+
+        base = seed + 1000 * (state["episodes"] + 1)
+        collector = MultiSyncCollector([functools.partial(make_env, cfg["env"], base + i) for i in range(workers)],
+                                       explore, frames_per_batch=int(cc["frames_per_batch"]), total_frames=remaining,
+                                       init_random_frames=random_frames, exploration_type=ExplorationType.RANDOM)
+    else:
+        collector = Collector(env, explore, frames_per_batch=int(cc["frames_per_batch"]), total_frames=remaining,
+                              init_random_frames=random_frames, exploration_type=ExplorationType.RANDOM)
     tb = TensorboardLogger(exp_name="ddpg", log_dir=str(out / "tensorboard"))
     log_new = not (out / "log.csv").exists()
     log_f = open(out / "log.csv", "a", newline="")
@@ -271,11 +288,11 @@ def main(argv=None) -> int:
     def evaluate():
         path = export_actor(actor, env_config, out / "actor_last.npz",
                             {"seed": seed, "episodes": state["episodes"], "frames": state["frames"]})
-        m = evaluate_eq15(path, cfg["env"]["robot"], cfg["eval"]["duration_s"])
+        m = evaluate_path(path, cfg["env"]["robot"], cfg["eval"]["duration_s"], cfg["eval"].get("trajectory", "eq15"))
         r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
         ev.writerow([state["episodes"], state["frames"], r["norm"], r["x"], r["y"], r["z"], m["max_error_m"] * 1e3])
         eval_f.flush()
-        tb.log_scalar("eval/eq15_rmse_mm", r["norm"], step=state["frames"])
+        tb.log_scalar("eval/rmse_mm", r["norm"], step=state["frames"])
         if r["norm"] < state["best_rmse_mm"]:
             state["best_rmse_mm"] = r["norm"]
             os.replace(path, out / "actor_best.npz")
@@ -286,6 +303,7 @@ def main(argv=None) -> int:
     bar = tqdm(total=total, initial=state["frames"], unit="frame", disable=args.no_progress, file=sys.stderr)
     t0 = time.perf_counter() - state["wall_s"]
     last_eval = float("nan")
+    pending = {}  # per worker row: the rewards of the episode under way and its first transition
     try:
         for batch in collector:
             n = batch.numel()
@@ -293,33 +311,39 @@ def main(argv=None) -> int:
             state["frames"] += n
             bar.update(n)
             noise.step(n)
-            # Episodes that ended in this batch: return, steps, discounted return, Q at their start.
-            done = batch["next", "done"].reshape(-1)
-            rewards = batch["next", "reward"].reshape(-1)
-            first = batch["is_init"].reshape(-1) if "is_init" in batch.keys() else None
-            ends = torch.nonzero(done).flatten().tolist()
-            start = 0
-            for e in ends:
-                seg = rewards[start:e + 1]
-                steps = int(batch["next", "step_count"].reshape(-1)[e])
-                complete = first is not None and bool(first[start]) and steps == e + 1 - start
-                if complete:
-                    disc = float(sum(gamma**i * float(x) for i, x in enumerate(seg)))
-                    with torch.no_grad():
-                        td0 = batch.reshape(-1)[start:start + 1].clone()
-                        q0 = float(critic(td0)["state_action_value"].squeeze())
+            # Episodes that ended in this batch: return, steps, discounted return and the critic's
+            # Q at their first transition (episodes span batches: each worker's row is carried on).
+            rows = batch.reshape(-1, batch.shape[-1]) if batch.ndim > 1 else batch.unsqueeze(0)
+            for r in range(rows.shape[0]):
+                row = rows[r]
+                done, rewards = row["next", "done"].reshape(-1), row["next", "reward"].reshape(-1)
+                init = row["is_init"].reshape(-1)
+                for t in range(row.shape[0]):
+                    if bool(init[t]) or r not in pending:
+                        pending[r] = {"rewards": [], "td0": row[t:t + 1].clone() if bool(init[t]) else None}
+                    pending[r]["rewards"].append(float(rewards[t]))
+                    if not bool(done[t]):
+                        continue
+                    ep = pending.pop(r)
+                    disc, q0 = float("nan"), float("nan")
+                    if ep["td0"] is not None:  # seen from its first step
+                        disc = float(sum(gamma**i * x for i, x in enumerate(ep["rewards"])))
+                        with torch.no_grad():
+                            q0 = float(critic(ep["td0"])["state_action_value"].squeeze())
                     state["episodes"] += 1
-                    ret = float(batch["next", "episode_reward"].reshape(-1)[e])
+                    ret = float(row["next", "episode_reward"].reshape(-1)[t])
+                    steps = int(row["next", "step_count"].reshape(-1)[t])
                     log.writerow([state["episodes"], state["frames"], ret, steps, disc, q0,
                                   round(time.perf_counter() - t0, 2)])
                     tb.log_scalar("train/return", ret, step=state["frames"])
                     tb.log_scalar("train/steps", steps, step=state["frames"])
-                start = e + 1
             log_f.flush()
             if state["frames"] > int(cc["init_random_frames"]) and len(rb) >= dc["batch_size"]:
                 for _ in range(int(dc["updates_per_frame"] * n)):
                     updater.update(rb.sample())
                     state["updates"] += 1
+                if workers > 1:
+                    collector.update_policy_weights_()  # the workers act with the new weights
             if state["episodes"] >= next_eval:
                 last_eval = evaluate()
                 next_eval += cfg["eval"]["every_episodes"]
