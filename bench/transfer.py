@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from tdcr_twin.control import MTJController  # noqa: E402
-from tdcr_twin.control.baselines import DEFAULT_POLICY, baseline_params, make_tuner  # noqa: E402
+from tdcr_twin.control.baselines import DEFAULT_POLICY, POLICIES, baseline_params, make_tuner  # noqa: E402
 from tdcr_twin.evaluation import track  # noqa: E402
 from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import preset  # noqa: E402
@@ -59,7 +59,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--twins", type=int, default=20)
     ap.add_argument("--policy-default", default=str(DEFAULT_POLICY))
-    ap.add_argument("--policy-long", default=str(DEFAULT_POLICY.with_name("drl_mtj_long.npz")))
+    ap.add_argument("--policy-long", default=str(POLICIES / "drl_mtj_long.npz"))
     args = ap.parse_args()
     t_start = time.perf_counter()
     print(f"{'path':<5} {'robot':<8} {'controller':<10} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "

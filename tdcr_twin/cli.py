@@ -203,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--robot", metavar="FILE.toml", help="robot description file")
     tr.add_argument("--controller", choices=["fixed", "fuzzy", "drl"], default="fixed")
     tr.add_argument("--policy", metavar="FILE.npz", help="with --controller drl: the actor file "
-                    "(default: the shipped tdcr_twin/policies/drl_mtj_default.npz)")
+                    "(default: the one shipped for the robot, tdcr_twin/policies/drl_mtj_NAME.npz)")
     tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz",
                     help="fixed gains (eq. 14 order; default: the tuned baseline)")
     tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "

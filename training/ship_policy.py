@@ -30,10 +30,10 @@ def main():
     command = (run / "command.txt").read_text().strip() if (run / "command.txt").exists() else "(not recorded)"
     evals = (run / "eval.csv").read_text().strip()
     (dest / f"{args.name}.md").write_text(
-        f"# `{args.name}.npz`\n\nThe best actor (lowest eq. 15 RMSE on the nominal twin among the evaluations "
-        f"during training) of:\n\n```\n{command}\n```\n\nseed {cfg['seed']}; summary: `{json.dumps(summary)}`.\n\n"
+        f"# `{args.name}.npz`\n\nThe best actor (lowest {cfg['eval'].get('trajectory', 'eq15')} RMSE on the nominal "
+        f"twin of `{cfg['env'].get('robot', 'default')}` among the evaluations during training) of:\n\n```\n{command}\n```\n\nseed {cfg['seed']}; summary: `{json.dumps(summary)}`.\n\n"
         f"![training curves]({args.name}_training.png)\n\nConfig:\n\n```json\n{json.dumps(cfg, indent=2)}\n```\n\n"
-        f"Evaluations (eq. 15, nominal twin, deterministic actor; mm):\n\n```\n{evals}\n```\n")
+        f"Evaluations ({cfg['eval'].get('trajectory', 'eq15')}, nominal twin, deterministic actor; mm):\n\n```\n{evals}\n```\n")
     print(f"wrote {dest / (args.name + '.npz')}, its curves and {dest / (args.name + '.md')}")
 
 

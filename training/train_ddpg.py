@@ -351,7 +351,7 @@ def main(argv=None) -> int:
                 state["wall_s"] = time.perf_counter() - t0
                 save_checkpoint()
                 next_ckpt += cfg["checkpoint"]["every_episodes"]
-            bar.set_postfix(episodes=state["episodes"], updates=state["updates"], eq15_mm=f"{last_eval:.1f}")
+            bar.set_postfix(episodes=state["episodes"], updates=state["updates"], eval_mm=f"{last_eval:.1f}")
     finally:
         bar.close()
         collector.shutdown()
@@ -362,7 +362,8 @@ def main(argv=None) -> int:
     eval_f.close()
     plot_training(out)
     summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
-               "wall_s": round(state["wall_s"], 1), "eq15_rmse_mm_last": final, "eq15_rmse_mm_best": state["best_rmse_mm"]}
+               "wall_s": round(state["wall_s"], 1), "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),
+               "eval_rmse_mm_last": final, "eval_rmse_mm_best": state["best_rmse_mm"]}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))
     return 0

@@ -18,7 +18,7 @@ from .fuzzy import FuzzyGainTuner
 from .mtj import Gains, MTJParams
 from .tuners import FixedGains
 
-__all__ = ["BASELINES", "CONTROLLERS", "DEFAULT_POLICY", "baseline_params", "make_tuner"]
+__all__ = ["BASELINES", "CONTROLLERS", "DEFAULT_POLICY", "baseline_params", "make_tuner", "shipped_policy"]
 
 # Per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z; K_D x, y, z), and the
 # fuzzy tuner's per-axis (low, high) of each gain and its input scales.
@@ -37,9 +37,16 @@ BASELINES = {'default': {'fixed': [2.373, 2.373, 4.801, 119.1, 119.1, 10.99, 0.0
 
 CONTROLLERS = ("fixed", "fuzzy", "drl")
 
-# The shipped DRL-MTJ actor (training/train_ddpg.py; provenance in its config and in
-# tdcr_twin/policies/README.md).
-DEFAULT_POLICY = Path(__file__).resolve().parents[1] / "policies" / "drl_mtj_default.npz"
+# The shipped DRL-MTJ actors, one per built-in arm that has one (training/train_ddpg.py;
+# provenance in each file's config and in tdcr_twin/policies/drl_mtj_NAME.md).
+POLICIES = Path(__file__).resolve().parents[1] / "policies"
+DEFAULT_POLICY = POLICIES / "drl_mtj_default.npz"
+
+
+def shipped_policy(robot_name: str) -> Path:
+    """The shipped actor of ``robot_name``, or the default arm's if it has none."""
+    own = POLICIES / f"drl_mtj_{robot_name}.npz"
+    return own if own.exists() else DEFAULT_POLICY
 
 
 def baseline_params(**overrides) -> MTJParams:
@@ -57,7 +64,7 @@ def _tuned(robot_name: str) -> dict:
 
 def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = None, policy=None):
     """``"fixed"`` (the tuned gains of ``robot_name``, or ``gains``), ``"fuzzy"`` (its tuned
-    Fuzzy-MTJ) or ``"drl"`` (the actor file ``policy``, default: the shipped one)."""
+    Fuzzy-MTJ) or ``"drl"`` (the actor file ``policy``, default: the one shipped for the robot)."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; available: {list(CONTROLLERS)}")
     if policy is not None and name != "drl":
@@ -67,7 +74,7 @@ def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = 
 
         if gains is not None:
             raise ValueError("explicit gains apply to the fixed controller only, not to 'drl'")
-        tuner = DRLGainTuner.load(DEFAULT_POLICY if policy is None else policy)
+        tuner = DRLGainTuner.load(shipped_policy(robot_name) if policy is None else policy)
         trained_on = tuner.config.get("robot")
         if trained_on != robot_name:
             print(f"note: the policy was trained on robot {trained_on!r}, running it on {robot_name!r}",
