@@ -140,7 +140,7 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
     (out / "results.md").write_text(
         f"# Eq. 15 on the MuJoCo twin of the `{robot.name}` arm\n\n" + "\n".join(table) + "\n\n"
         "Gains: `tdcr_twin/control/baselines.py` (tuned by `training/tune_baselines.py` on a different path); "
-        "DRL-MTJ: the shipped actor `tdcr_twin/policies/drl_mtj_default.npz` (`tdcr_twin/policies/README.md`).\n")
+        "DRL-MTJ: the shipped actor `tdcr_twin/policies/drl_mtj_default.npz` (`tdcr_twin/policies/drl_mtj_default.md`).\n")
     (out / "results.json").write_text(json.dumps({k: v["metrics"] for k, v in runs.items()}, indent=2))
     comparison_plot(runs, out / "comparison.png", f"Eq. 15 on the twin of the {robot.name} arm")
     print(f"\nwrote {out / 'results.md'}, {out / 'comparison.png'} and, per controller, "

@@ -130,7 +130,7 @@ def test_same_seed_same_episode():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"plant": "robot"}, "plant must be 'twin' or 'pcc'"),
+    ({"plant": "robot"}, "plant must be 'twin', 'pcc' or 'mixed'"),
     ({"ordering": "sorted"}, "ordering must be"),
     ({"render_mode": "human"}, "render_mode must be None or 'rgb_array'"),
     ({"plant": "pcc", "render_mode": "rgb_array"}, "needs plant='twin'"),
@@ -150,3 +150,11 @@ def test_renders_rgb_frames_of_the_twin():
     frame = env.render()
     assert frame.shape == (360, 480, 3) and frame.dtype == np.uint8 and frame.std() > 5
     env.close()
+
+
+def test_mixed_plant_draws_both_plants_by_seed():
+    env = MTJGainTuningEnv(plant="mixed", n_moves=1)
+    plants = [env.reset(seed=s)[1]["plant"] for s in range(12)]
+    assert set(plants) == {"twin", "pcc"}
+    assert plants == [env.reset(seed=s)[1]["plant"] for s in range(12)]
+    env.step(np.zeros(9, np.float32))

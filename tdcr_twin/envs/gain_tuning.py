@@ -86,7 +86,8 @@ class MTJGainTuningEnv(gym.Env):
     ``delay_range_steps`` draw camera noise and delay per episode on either plant. The PCC
     plant is quasi-static: friction and damping do not exist there.
 
-    Arguments: ``robot`` (preset name, TOML path or Robot), ``plant`` "twin" | "pcc",
+    Arguments: ``robot`` (preset name, TOML path or Robot), ``plant`` "twin" | "pcc" | "mixed"
+    (each episode on the randomized twin or the PCC plant, even odds),
     ``randomize``, ``ranges`` (RandomizationRanges), ``gain_ranges`` (as
     ``default_gain_ranges`` with ``gain_span``, 2), ``log_scale``, ``ordering``, ``order_weight`` (10, the
     paper's), ``error_unit_m`` (0.01), ``error_bound_m`` (0.1), ``saturation_steps`` (20),
@@ -107,8 +108,8 @@ class MTJGainTuningEnv(gym.Env):
                  termination_steps: int = 20, gain_span: float = 2.0, mtj_params: MTJParams | None = None,
                  render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
-        if plant not in ("twin", "pcc"):
-            raise ValueError(f"plant must be 'twin' or 'pcc', got {plant!r}")
+        if plant not in ("twin", "pcc", "mixed"):
+            raise ValueError(f"plant must be 'twin', 'pcc' or 'mixed', got {plant!r}")
         if ordering not in ("levels", "raw", "off"):
             raise ValueError(f"ordering must be 'levels', 'raw' or 'off', got {ordering!r}")
         if render_mode not in (None, "rgb_array"):
@@ -148,7 +149,7 @@ class MTJGainTuningEnv(gym.Env):
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.controller = MTJController(self.robot, self.params)
         self._twin = None
-        if plant == "twin":
+        if plant in ("twin", "mixed"):
             from ..twin import Twin
 
             self._twin = Twin(self.robot, scene=render_mode is not None)
@@ -207,7 +208,10 @@ class MTJGainTuningEnv(gym.Env):
         delay = int(rng.integers(self.delay_range_steps[0], self.delay_range_steps[1] + 1))
         cam_rng = np.random.default_rng(rng.integers(2**63))
         draw = {}
-        if self.plant_name == "twin":
+        plant = self.plant_name
+        if plant == "mixed":  # a coin per episode: the randomized twin or the quasi-static PCC plant
+            plant = "twin" if rng.random() < 0.5 else "pcc"
+        if plant == "twin":
             if self.randomize_physics:
                 draw = self._twin.randomize(rng, self.ranges)
                 draw["tendon_friction_n"] = draw["tendon_friction_n"].tolist()
@@ -229,7 +233,7 @@ class MTJGainTuningEnv(gym.Env):
         self.reference = self.traj.position([0.0])[0]
         error = self._next_reference() - m.tip_m
         self._last_levels = None
-        info = {"randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
+        info = {"plant": plant, "randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
                 "initial_tensions_n": T0, "duration_s": self.traj.duration_s}
         if self._renderer is not None:
             self._renderer.trace.clear()
