@@ -88,7 +88,7 @@ def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, du
         T, g = control(start, start_vel)
         t_pre += dt
         if from_rest:
-            rows.append((t_pre - dt, start, plant.true_tip_m, T, g.as_vector()))
+            rows.append((t_pre, start, plant.true_tip_m, T, g.as_vector()))  # end of the period, as below
         if np.linalg.norm(plant.true_tip_m - start) < settle_tol_m:
             converged = True
             break

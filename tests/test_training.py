@@ -59,6 +59,10 @@ def test_smoke_training_writes_a_checkpoint_and_resume_continues_the_counters(tm
     assert (out / "training.png").stat().st_size > 10_000
     ck = torch.load(out / "checkpoint.pt", weights_only=False)
     assert ck["state"]["frames"] == 400 and len(ck["replay_buffer"]["_storage"]["_storage"]["observation"]) >= 400
+    # A run killed after its checkpoint had written more log rows: resume drops them.
+    n_logged = len(list(csv.DictReader(open(out / "log.csv"))))
+    with open(out / "log.csv", "a") as f:
+        f.write(f"{n_logged + 1},999,-1,1,-1,-1,0\n")
     assert main(["--out", str(out), "--no-progress", "--resume", "--set", "collector.total_frames=600"]) == 0
     second = json.loads((out / "summary.json").read_text())
     assert second["frames"] == 600 and second["updates"] == 500 and second["episodes"] >= first["episodes"]

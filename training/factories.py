@@ -77,7 +77,9 @@ def make_exploration(actor, env, cfg: dict) -> tuple[TensorDictSequential, nn.Mo
         noise = AdditiveGaussianModule(spec=env.action_spec, sigma_init=cfg["sigma_init"], sigma_end=cfg["sigma_end"],
                                        annealing_num_steps=cfg["annealing_frames"])
     elif cfg["kind"] == "ou":
-        noise = OrnsteinUhlenbeckProcessModule(spec=env.action_spec, sigma=cfg["sigma_init"],
+        # OU anneals a factor eps on its noise from 1 to eps_end: sigma_init -> sigma_end.
+        noise = OrnsteinUhlenbeckProcessModule(spec=env.action_spec, sigma=cfg["sigma_init"], eps_init=1.0,
+                                               eps_end=cfg["sigma_end"] / cfg["sigma_init"],
                                                annealing_num_steps=cfg["annealing_frames"])
     else:
         raise ValueError(f"exploration kind must be 'gaussian' or 'ou', got {cfg['kind']!r}")

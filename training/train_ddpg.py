@@ -100,6 +100,18 @@ def set_rng_states(states: dict) -> None:
     torch.set_rng_state(states["torch"])
 
 
+def trim_log(path: Path, episodes: int) -> None:
+    """Drop the rows of a per-episode CSV beyond ``episodes`` (written after the checkpoint)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    kept = rows[:1] + [r for r in rows[1:] if r and int(r[0]) <= episodes]
+    if len(kept) != len(rows):
+        with open(path, "w", newline="") as f:
+            csv.writer(f).writerows(kept)
+
+
 def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
     """The actor's linear layers and the environment's mappings, for DRLGainTuner."""
     import torch
@@ -243,6 +255,8 @@ def main(argv=None) -> int:
         set_rng_states(ck["rng"])
         state = ck["state"]
         env.set_seed(seed + 1000 * (state["episodes"] + 1))  # fresh episodes, not the first ones again
+        for name in ("log.csv", "eval.csv"):  # rows written after the checkpoint (a killed run) go
+            trim_log(out / name, state["episodes"])
         print(f"resumed at {state['frames']} frames, {state['episodes']} episodes, {state['updates']} updates",
               file=sys.stderr)
 
@@ -356,10 +370,14 @@ def main(argv=None) -> int:
         bar.close()
         collector.shutdown()
         state["wall_s"] = time.perf_counter() - t0
-        save_checkpoint()
+        if all(bool(torch.isfinite(q).all()) for q in list(actor.parameters()) + list(critic.parameters())):
+            save_checkpoint()  # on Ctrl-C or an error too, but never over a good one with broken weights
+        else:
+            print("non-finite network weights: the last checkpoint is kept", file=sys.stderr)
         log_f.close()
     final = evaluate()
     eval_f.close()
+    save_checkpoint()  # with the final evaluation's best actor
     plot_training(out)
     summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
                "wall_s": round(state["wall_s"], 1), "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),

@@ -50,7 +50,7 @@ class MTJGainTuningEnv(gym.Env):
     z. Level a maps to the gain range (low, high) of that gain and axis: on a log scale
     low (high / low) ** ((a + 1) / 2) when ``log_scale`` and low > 0, else linearly.
     Default ranges: ``default_gain_ranges`` (centred on the robot's tuned fixed gains: the
-    action 0 is the fixed baseline).
+    action 0 is the fixed baseline's K_P and K_I, and its K_D where that is at least 0.05).
 
     **Observation** (12,), float32 (eq. 13, scaled):
 
@@ -68,11 +68,14 @@ class MTJGainTuningEnv(gym.Env):
     every useful gain set), ``"raw"`` the gains themselves, ``"off"`` drops the term. On a
     termination the reward also carries the tracking cost of an error at the bound for
     every step left, up to ``termination_steps`` (20): at least the discounted cost of
-    staying at the bound forever for gamma <= 0.95, so ending early never pays. ``info`` holds
+    staying at the bound forever for gamma <= 0.95, so ending early never pays (with
+    ``ordering="raw"`` the order cost, unavoidable there, is not in it: ending early can then
+    pay). ``info`` holds
     every term: ``reward_tracking + reward_order + reward_termination == reward``.
 
     **Episode** (section 3.2): at reset the plant starts straight, random initial tensions in
-    [floor, ``initial_tension_max_n``] are held for 0.5 s, and the reference is
+    [floor, ``initial_tension_max_n``] are held for 0.5 s, the controller then holds the tip
+    reached for 0.5 s with the action-0 gains (as the evaluation's pre-roll), and the reference is
     ``trajectories.random_moves`` from the tip reached: ``n_moves`` minimum-jerk moves of
     ``move_s`` (a range: drawn per episode) between random one-plane bends, each with a 0.5 s
     dwell. **Terminated** when the error norm exceeds ``error_bound_m``, a tension stays at the
@@ -225,10 +228,15 @@ class MTJGainTuningEnv(gym.Env):
         m = self.plant.reset()
         for _ in range(int(round(0.5 / self.params.dt_s))):
             m = self.plant.apply(T0)
+        # Warm-up as the evaluation's pre-roll: 0.5 s of the controller, with the baseline gains,
+        # holding the tip reached, so the first step does not start from an empty integral.
+        self.controller.reset()
+        hold, base = m.tip_m.copy(), self.gains_from_action(np.zeros(9))
+        for _ in range(int(round(0.5 / self.params.dt_s))):
+            m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, hold, np.zeros(3), base))
         move = float(rng.uniform(*self.move_s))
         self.traj = random_moves(self.robot, rng, self.n_moves, move_s=move, start_m=self.plant.true_tip_m)
         self.n_steps = int(round(self.traj.duration_s / self.params.dt_s))
-        self.controller.reset()
         self.k, self.saturated_for, self.m = 0, 0, m
         self.reference = self.traj.position([0.0])[0]
         error = self._next_reference() - m.tip_m
