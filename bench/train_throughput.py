@@ -34,16 +34,11 @@ torch.set_num_threads(1)
 from torchrl.collectors import Collector  # noqa: E402
 from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv  # noqa: E402
 
-from training.factories import (make_actor, make_critic, make_exploration, make_replay_buffer,  # noqa: E402
-                                make_updater)
+from training.factories import make_exploration, make_networks, make_replay_buffer, make_updater  # noqa: E402
 
 
 def build(env, kind: str):
-    actor, critic = make_actor(env), make_critic(env)
-    with torch.no_grad():
-        td = env.fake_tensordict()
-        actor(td)
-        critic(td)
+    actor, critic = make_networks(env)
     updater = make_updater(actor, critic, {"gamma": 0.99, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3,
                                            "update": kind})
     return actor, updater

@@ -38,14 +38,6 @@ def held_out_draw(rng: np.random.Generator, n_tendons: int) -> dict:
     return {"damping_scale": damping, "tendon_friction_n": rng.uniform(2.0, 4.0, n_tendons)}
 
 
-def apply_draw(twin: Twin, draw: dict) -> None:
-    twin.nominal()
-    m, nom = twin._m, twin._nominal
-    m.dof_damping[:] = nom["dof_damping"] * draw["damping_scale"]
-    m.tendon_frictionloss[twin.tendon_ids] = draw["tendon_friction_n"]
-    twin._set_const()
-
-
 def rmse(robot, tuner, plant, traj) -> float:
     try:
         m = track(MTJController(robot, baseline_params()), tuner, plant, traj).metrics
@@ -79,7 +71,7 @@ def main():
             nominal = rmse(robot, tuner(), TwinPlant(twin), traj)
             held = []
             for d in draws:
-                apply_draw(twin, d)
+                twin.set_parameters(**d)
                 held.append(rmse(robot, tuner(), TwinPlant(twin), traj))
             twin.nominal()
             results[name] = (pcc, nominal, np.array(held))

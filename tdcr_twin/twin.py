@@ -324,14 +324,24 @@ class Twin:
         """
         if not isinstance(rng, np.random.Generator):
             raise TypeError("randomize needs a numpy.random.Generator (np.random.default_rng(seed))")
-        self.nominal()
         draw = {
             "damping_scale": float(rng.uniform(*ranges.damping_scale)),
             "stiffness_scale": float(rng.uniform(*ranges.stiffness_scale)),
             "disk_mass_scale": float(rng.uniform(*ranges.disk_mass_scale)),
             "tendon_friction_n": rng.uniform(*ranges.tendon_friction_n, size=self.n_tendons),
         }
+        self.set_parameters(**draw)
+        return draw
+
+    def set_parameters(self, *, damping_scale: float = 1.0, stiffness_scale: float = 1.0,
+                       disk_mass_scale: float = 1.0, tendon_friction_n=0.0) -> None:
+        """Set the randomized parameters to given values (relative to the nominal model; the
+        friction per tendon [N], one number or one per tendon); the state is kept."""
+        self.nominal()
         m, nom = self._m, self._nominal
+        draw = {"damping_scale": damping_scale, "stiffness_scale": stiffness_scale,
+                "disk_mass_scale": disk_mass_scale,
+                "tendon_friction_n": np.broadcast_to(np.asarray(tendon_friction_n, dtype=float), (self.n_tendons,))}
         m.dof_damping[:] = nom["dof_damping"] * draw["damping_scale"]
         m.jnt_stiffness[:] = nom["jnt_stiffness"] * draw["stiffness_scale"]
         m.tendon_frictionloss[self.tendon_ids] = draw["tendon_friction_n"]
@@ -339,7 +349,6 @@ class Twin:
         m.body_mass[disks] = nom["body_mass"][disks] * draw["disk_mass_scale"]
         m.body_inertia[disks] = nom["body_inertia"][disks] * draw["disk_mass_scale"]
         self._set_const()
-        return draw
 
     def _set_const(self) -> None:
         """Recompute the model's derived constants after a parameter change, keeping the state

@@ -10,7 +10,7 @@ import torch
 
 from tdcr_twin.control.drl import DRLGainTuner
 from tdcr_twin.control.tuners import agent_state
-from training.factories import make_actor, make_critic, make_env
+from training.factories import make_actor, make_env, make_networks
 from training.train_ddpg import export_actor, main
 
 
@@ -80,11 +80,7 @@ def test_direct_update_is_torchrls_ddpg_update():
 
     torch.manual_seed(3)
     env = make_env({"plant": "pcc"}, seed=0)
-    actor, critic = make_actor(env), make_critic(env)
-    with torch.no_grad():
-        td = env.fake_tensordict()
-        actor(td)
-        critic(td)
+    actor, critic = make_networks(env)
     actor2, critic2 = copy.deepcopy(actor), copy.deepcopy(critic)
     cfg = {"gamma": 0.95, "tau": 0.05, "lr_actor": 1e-3, "lr_critic": 1e-3}
     ref, fast = TorchRLDDPG(actor, critic, cfg), DirectDDPG(actor2, critic2, cfg)

@@ -70,6 +70,16 @@ def make_critic(env) -> ValueOperator:
     return ValueOperator(CriticNet(n_obs, n_act), in_keys=["observation", "action"])
 
 
+def make_networks(env):
+    """The paper's actor and critic for ``env``, their lazy shapes initialized."""
+    actor, critic = make_actor(env), make_critic(env)
+    with torch.no_grad():
+        td = env.fake_tensordict()
+        actor(td)
+        critic(td)
+    return actor, critic
+
+
 def make_exploration(actor, env, cfg: dict) -> tuple[TensorDictSequential, nn.Module]:
     """The actor followed by annealed exploration noise: Gaussian (``"gaussian"``) or
     Ornstein-Uhlenbeck (``"ou"``, the original DDPG's). Call ``noise.step(frames)``."""

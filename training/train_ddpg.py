@@ -224,22 +224,17 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(int(cfg["threads"]))
     from torchrl.collectors import Collector
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-    from torchrl.record.loggers import CSVLogger, TensorboardLogger  # noqa: F401  (TensorBoard below)
+    from torchrl.envs.utils import ExplorationType
+    from torchrl.record.loggers import TensorboardLogger
 
-    from training.factories import (make_actor, make_critic, make_env, make_exploration, make_replay_buffer,
-                                    make_updater)
+    from training.factories import make_env, make_exploration, make_networks, make_replay_buffer, make_updater
 
     seed = int(cfg["seed"])
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
     env = make_env(cfg["env"], seed=seed)
-    actor, critic = make_actor(env), make_critic(env)
-    with torch.no_grad():  # initialize lazy shapes
-        td = env.fake_tensordict()
-        actor(td)
-        critic(td)
+    actor, critic = make_networks(env)
     cc, dc, ec = cfg["collector"], cfg["ddpg"], cfg["exploration"]
     total = int(cc["total_frames"])
     explore, noise = make_exploration(actor, env, {**ec, "annealing_frames": int(ec["annealing_fraction"] * total)})
@@ -289,9 +284,7 @@ def main(argv=None) -> int:
     ev = csv.writer(eval_f)
     if eval_new:
         ev.writerow(["episode", "frames", "rmse_mm", "rmse_x_mm", "rmse_y_mm", "rmse_z_mm", "max_mm"])
-    probe = make_env({**cfg["env"]}, seed=seed + 7)  # for the exported actor's config
-    env_config = probe.base_env._env.unwrapped.actor_config()
-    probe.close()
+    env_config = env.base_env._env.unwrapped.actor_config()  # for the exported actor
     gamma = float(dc["gamma"])
 
     def save_checkpoint():

@@ -17,9 +17,19 @@ import numpy as np
 
 from .mtj import Gains
 
-__all__ = ["DRLGainTuner", "save_actor", "FORMAT"]
+__all__ = ["DRLGainTuner", "FORMAT", "gains_from_levels", "save_actor"]
 
 FORMAT = "tdcr-twin-actor-1"
+
+
+def gains_from_levels(levels, low, high, log) -> Gains:
+    """Action levels (9,) in [-1, 1] -> gains: low (high / low) ** u where ``log`` (and low > 0),
+    else low + u (high - low), with u = (level + 1) / 2. The map of the gain-tuning environment
+    and of the exported actor."""
+    u = (np.clip(np.asarray(levels, dtype=float), -1.0, 1.0) + 1.0) / 2.0
+    lin = low + u * (high - low)
+    lo, hi = np.where(log, low, 1.0), np.where(log, high, 1.0)
+    return Gains.from_vector(np.where(log, lo * (hi / lo) ** u, lin))
 
 
 def save_actor(path, weights: list[tuple[np.ndarray, np.ndarray]], config: dict) -> Path:
@@ -80,7 +90,4 @@ class DRLGainTuner:
         return np.tanh(W @ x + b)
 
     def gains(self, state, error_rate_m_s=None) -> Gains:
-        u = (self.action(state) + 1.0) / 2.0
-        lin = self.low + u * (self.high - self.low)
-        low, high = np.where(self.log, self.low, 1.0), np.where(self.log, self.high, 1.0)
-        return Gains.from_vector(np.where(self.log, low * (high / low) ** u, lin))
+        return gains_from_levels(self.action(state), self.low, self.high, self.log)

@@ -7,6 +7,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..control.baselines import BASELINES, baseline_params
+from ..control.drl import gains_from_levels
 from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
 from ..plants import PCCPlant, TwinPlant
@@ -147,9 +148,12 @@ class MTJGainTuningEnv(gym.Env):
 
         n = self.robot.n_tendons
         self.action_space = spaces.Box(-1.0, 1.0, shape=(9,), dtype=np.float32)
-        low = np.concatenate([np.full(3, -1.0), np.full(3, -10.0), np.zeros(n)]).astype(np.float32)
-        high = np.concatenate([np.full(3, 1.0), np.full(3, 10.0), np.ones(n)]).astype(np.float32)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        # Observation = clip(agent state * scale): the one definition, also exported with the actor.
+        self._obs_scale = np.concatenate([np.full(3, 1 / self.robot.total_length_m), np.full(3, 1 / self.error_unit_m),
+                                          np.full(n, 1 / self.robot.tendons.working_limit_n)])
+        self._obs_clip = (np.concatenate([np.full(3, -1.0), np.full(3, -10.0), np.zeros(n)]),
+                          np.concatenate([np.full(3, 1.0), np.full(3, 10.0), np.ones(n)]))
+        self.observation_space = spaces.Box(*(c.astype(np.float32) for c in self._obs_clip), dtype=np.float32)
         self.controller = MTJController(self.robot, self.params)
         self._twin = None
         if plant in ("twin", "mixed"):
@@ -182,27 +186,19 @@ class MTJGainTuningEnv(gym.Env):
             raise ValueError(f"action must have 9 entries, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a}")
-        u = (np.clip(a, -1.0, 1.0) + 1.0) / 2.0
-        lin = self.gain_low + u * (self.gain_high - self.gain_low)
-        low, high = np.where(self._log, self.gain_low, 1.0), np.where(self._log, self.gain_high, 1.0)
-        return Gains.from_vector(np.where(self._log, low * (high / low) ** u, lin))
+        return gains_from_levels(a, self.gain_low, self.gain_high, self._log)
 
     def actor_config(self) -> dict:
         """What ``control.drl.DRLGainTuner`` needs to turn an agent state into this
         environment's observation and an action into gains."""
-        n = self.robot.n_tendons
-        scale = [1 / self.robot.total_length_m] * 3 + [1 / self.error_unit_m] * 3 + [1 / self.robot.tendons.working_limit_n] * n
-        clip = [[-1.0, 1.0]] * 3 + [[-10.0, 10.0]] * 3 + [[0.0, 1.0]] * n
-        return {"obs_scale": scale, "obs_clip": clip, "gain_low": self.gain_low.tolist(),
-                "gain_high": self.gain_high.tolist(), "gain_log": self._log.tolist(), "robot": self.robot.name,
-                "dt_s": self.params.dt_s}
+        return {"obs_scale": self._obs_scale.tolist(), "obs_clip": np.column_stack(self._obs_clip).tolist(),
+                "gain_low": self.gain_low.tolist(), "gain_high": self.gain_high.tolist(),
+                "gain_log": self._log.tolist(), "robot": self.robot.name, "dt_s": self.params.dt_s}
 
     # --- episode ----------------------------------------------------------------------------
     def _observation(self, m, error) -> np.ndarray:
-        obs = agent_state(np.clip(m.tip_m / self.robot.total_length_m, -1, 1),
-                          np.clip(error / self.error_unit_m, -10, 10),
-                          np.clip(m.tensions_n / self.robot.tendons.working_limit_n, 0, 1))
-        return obs.astype(np.float32)
+        obs = agent_state(m.tip_m, error, m.tensions_n) * self._obs_scale
+        return np.clip(obs, *self._obs_clip).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -240,7 +236,6 @@ class MTJGainTuningEnv(gym.Env):
         self.k, self.saturated_for, self.m = 0, 0, m
         self.reference = self.traj.position([0.0])[0]
         error = self._next_reference() - m.tip_m
-        self._last_levels = None
         info = {"plant": plant, "randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
                 "initial_tensions_n": T0, "duration_s": self.traj.duration_s}
         if self._renderer is not None:
