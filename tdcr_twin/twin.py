@@ -130,6 +130,7 @@ class Twin:
         self._d = self.physics.data.ptr
         self._index_elements()
         self._wrenches: dict = {}
+        self.series_stiffness_n_m: float | None = None  # set by use_series_actuators
         self._nominal = {
             "dof_damping": self._m.dof_damping.copy(),
             "jnt_stiffness": self._m.jnt_stiffness.copy(),
@@ -190,6 +191,8 @@ class Twin:
         NaN, a wrong shape, a negative tension or one above the working limit raise a
         ValueError: a twin that silently clamped would hide a controller's bug.
         """
+        if self.series:
+            raise RuntimeError("this twin's tendons are driven through series springs: use set_rest_lengths")
         T = np.asarray(tensions_n, dtype=float)
         if T.shape != (self.n_tendons,):
             raise ValueError(f"expected {self.n_tendons} tendon tensions, got shape {T.shape}")
@@ -199,6 +202,49 @@ class Twin:
         if np.any(T < lo) or np.any(T > hi):
             raise ValueError(f"tendon tensions {T} N outside the working range [{lo.min():g}, {hi.max():g}] N")
         self._d.ctrl[self.actuator_ids] = T
+
+    def use_series_actuators(self, stiffness_n_m: float, damping_n_s_m: float = 0.0) -> None:
+        """Drive each tendon through a series spring instead of with a commanded tension, as
+        a servo winding the tendon onto its pulley does: each tendon motor becomes a MuJoCo
+        affine (position) actuator whose control is the spring's rest length L_rest [m]::
+
+            T = clip(k (L - L_rest) + c dL/dt, 0, load-cell range)
+
+        with L the tendon's length, k ``stiffness_n_m`` (tendon, spring and load cell in
+        series) and c ``damping_n_s_m``; the clip makes a slack tendon push nothing. The
+        tension is then physical: it follows from the servo's position and the arm's motion.
+        Command with ``set_rest_lengths``; ``set_tensions`` is refused afterwards."""
+        for name, v, low in (("stiffness_n_m", stiffness_n_m, 0.0), ("damping_n_s_m", damping_n_s_m, -1.0)):
+            if not (np.isfinite(v) and v > low):
+                raise ValueError(f"{name} must be a finite number {'> 0' if low == 0 else '>= 0'}, got {v!r}")
+        m, ids = self._m, self.actuator_ids
+        k, c = float(stiffness_n_m), float(damping_n_s_m)
+        # gear = -1: the actuator length is -L, its velocity -dL/dt (model.py).
+        m.actuator_gaintype[ids] = mujoco.mjtGain.mjGAIN_FIXED
+        m.actuator_gainprm[ids, 0] = -k
+        m.actuator_biastype[ids] = mujoco.mjtBias.mjBIAS_AFFINE
+        m.actuator_biasprm[ids, :3] = [0.0, -k, -c]
+        m.actuator_ctrllimited[ids] = 0
+        m.actuator_forcelimited[ids] = 1
+        limit = self.robot.tendons.load_cell_range_n if self.robot is not None else 294.0
+        m.actuator_forcerange[ids] = [0.0, limit]
+        self.series_stiffness_n_m = k
+        self.reset()
+
+    @property
+    def series(self) -> bool:
+        """True once ``use_series_actuators`` was called."""
+        return self.series_stiffness_n_m is not None
+
+    def set_rest_lengths(self, lengths_m) -> None:
+        """Series-spring rest lengths (n_tendons,) [m] (``use_series_actuators``): a tendon
+        is in tension where its length exceeds it."""
+        if not self.series:
+            raise RuntimeError("set_rest_lengths needs use_series_actuators() first")
+        L = np.asarray(lengths_m, dtype=float)
+        if L.shape != (self.n_tendons,) or not np.all(np.isfinite(L)) or np.any(L <= 0):
+            raise ValueError(f"expected {self.n_tendons} finite positive rest lengths, got {lengths_m!r}")
+        self._d.ctrl[self.actuator_ids] = L
 
     def set_gravity(self, gravity_m_s2) -> None:
         """Gravity vector [m/s^2] in the base frame; (0, 0, 0) turns it off."""
@@ -292,6 +338,9 @@ class Twin:
         mujoco.mj_resetDataKeyframe(self._m, self._d, self.home_key)
         self._wrenches = {}
         mujoco.mj_forward(self._m, self._d)
+        if self.series:  # springs at rest on the straight arm: no tension
+            self._d.ctrl[self.actuator_ids] = self._d.ten_length[self.tendon_ids]
+            mujoco.mj_forward(self._m, self._d)
         self._stale = False
 
     # --- readers (copies) ----------------------------------------------------------------

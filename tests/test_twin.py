@@ -472,3 +472,40 @@ def test_settle_rejects_bad_arguments(kwargs, message):
 def test_a_wrench_on_the_fixed_base_is_refused():
     with pytest.raises(ValueError, match="fixed to the world"):
         Twin(preset("rao2021")).set_wrench("base", force_n=(1, 0, 0))
+
+
+# --- series-spring (servo) actuation ---------------------------------------------------------
+def test_series_springs_give_hookes_law_tension_and_the_tension_driven_shape():
+    """T = k (L - L_rest) at rest, a slack tendon pulls nothing, and the settled shape is the
+    one the tension-driven twin reaches with the same tensions (an independent path)."""
+    k = 3000.0
+    twin = Twin(preset("default"))
+    twin.use_series_actuators(k, 5.0)
+    L0 = twin.tendon_lengths()
+    assert np.allclose(twin.tendon_tensions(), 0.0)
+    rest = L0 - np.array([0.006, 0.001, 0.001, 0.0, 0.0, 0.002])
+    rest[3] += 0.003  # tendon 4 slack: its rest length beyond the straight length
+    twin.set_rest_lengths(rest)
+    assert twin.settle(tol_m_s=1e-7).converged
+    T, L = twin.tendon_tensions(), twin.tendon_lengths()
+    taut = L > rest
+    assert not taut[3] and T[3] == 0.0
+    assert np.allclose(T[taut], k * (L - rest)[taut], rtol=1e-6, atol=1e-6)
+    assert T[0] > 5.0
+    ref = Twin(preset("default"))
+    tip = settled_tip(ref, T)
+    assert np.linalg.norm(tip - twin.tip_position()) < 1e-4
+
+
+def test_series_twin_refuses_tension_commands_and_bad_rest_lengths():
+    twin = Twin(preset("default"))
+    with pytest.raises(RuntimeError, match="use_series_actuators"):
+        twin.set_rest_lengths(np.full(6, 0.3))
+    with pytest.raises(ValueError, match="stiffness"):
+        twin.use_series_actuators(-1.0)
+    twin.use_series_actuators(2000.0)
+    with pytest.raises(RuntimeError, match="set_rest_lengths"):
+        twin.set_tensions(np.zeros(6))
+    for bad in (np.full(5, 0.3), np.array([0.3, 0.3, np.nan, 0.3, 0.3, 0.3]), np.full(6, -0.1)):
+        with pytest.raises(ValueError, match="rest lengths"):
+            twin.set_rest_lengths(bad)

@@ -5,8 +5,10 @@ the one that drives the hardware.
 """
 
 from .fuzzy import FuzzyGainTuner
+from .inner import TensionPI, TensionPIParams
 from .mtj import Gains, MTJController, MTJParams
 from .slack import SLACK_STRATEGIES, SlackHandler
 from .tuners import FixedGains, GainTuner
 
-__all__ = ["FixedGains", "FuzzyGainTuner", "GainTuner", "Gains", "MTJController", "MTJParams", "SLACK_STRATEGIES", "SlackHandler"]
+__all__ = ["FixedGains", "FuzzyGainTuner", "GainTuner", "Gains", "MTJController", "MTJParams", "SLACK_STRATEGIES", "SlackHandler",
+           "TensionPI", "TensionPIParams"]

@@ -1,0 +1,92 @@
+"""The cascade controller of the paper's Figure 11, free of any I/O: the outer MTJ loop (with
+its gain tuner) turns the tip error into desired tensions, the inner per-tendon PI turns the
+tension error into servo goal positions. ``hardware.run`` feeds it the rig's measurements;
+tests and benches can feed it anything that measures the same quantities.
+
+Tendon lengths for the Jacobian come from the servos (the paper's section 2: pulley radius
+times servo angle), corrected for the series compliance::
+
+    L_i = L_straight,i - rho * winding_i + T_i / k
+
+(L_straight: the tendon's length on the straight arm; winding: the servo angle from its
+taut-straight position; T / k: the stretch of the spring, tendon and load cell.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tdcr_twin.control import MTJController, MTJParams, TensionPI, TensionPIParams
+from tdcr_twin.control.tuners import agent_state
+
+from .config import RigConfig
+from .safety import SafetyMonitor
+
+__all__ = ["Cascade", "straight_tendon_lengths"]
+
+
+def straight_tendon_lengths(robot) -> np.ndarray:
+    """(n_tendons,) tendon lengths on the straight arm [m]: from the base disk to the end disk
+    of each tendon's segment."""
+    ends = np.cumsum([s.length_m for s in robot.segments])
+    return np.concatenate([np.full(len(s.tendon_angles_deg), ends[k]) for k, s in enumerate(robot.segments)])
+
+
+class Cascade:
+    """Outer MTJ + inner tension PI + safety clamps for one robot on one rig.
+
+    tuner: a gain tuner (fixed, fuzzy or the DRL actor; ``tdcr_twin.control.baselines``).
+    params: MTJ parameters; their period must be the rig's outer period.
+    """
+
+    def __init__(self, robot, rig: RigConfig, tuner, params: MTJParams, safety: SafetyMonitor | None = None):
+        if abs(params.dt_s - rig.outer_period_s) > 1e-12:
+            raise ValueError(f"MTJ period {params.dt_s} s differs from the rig's outer period "
+                             f"{rig.outer_period_s} s (inner.period_s x inner.outer_every)")
+        self.robot, self.rig, self.tuner = robot, rig, tuner
+        self.n = robot.n_tendons
+        if self.n != len(rig.servos.ids):
+            raise ValueError(f"robot {robot.name!r} has {self.n} tendons, the rig {len(rig.servos.ids)} servos")
+        self.mtj = MTJController(robot, params)
+        lo, hi = rig.servos.winding_range_rad()
+        self.pi = TensionPI(self.n, TensionPIParams.from_stiffness(
+            rig.inner.series_stiffness_n_m, rig.servos.pulley_radius_m, bandwidth_hz=rig.inner.bandwidth_hz,
+            rate_limit_rad_s=rig.inner.rate_limit_rad_s, angle_min_rad=lo, angle_max_rad=hi,
+            dt_s=rig.inner.period_s))
+        self.safety = safety if safety is not None else SafetyMonitor(rig.safety, self.n)
+        self.straight_m = straight_tendon_lengths(robot)
+        self.desired_n = np.full(self.n, rig.safety.min_pretension_n)
+        self.gains = None
+
+    def reset(self, ticks) -> None:
+        """Start both loops at the servos' present positions (bumpless)."""
+        self.mtj.reset()
+        self.tuner.reset()
+        self.pi.reset(self.rig.servos.winding_rad(ticks))
+        self.desired_n = np.full(self.n, self.rig.safety.min_pretension_n)
+
+    def tendon_lengths(self, ticks, tensions_n) -> np.ndarray:
+        """Servo-derived tendon lengths (n,) [m] (module docstring)."""
+        winding = self.rig.servos.winding_rad(ticks)
+        T = np.maximum(np.asarray(tensions_n, float), 0.0)
+        return self.straight_m - self.rig.servos.pulley_radius_m * winding + T / self.rig.inner.series_stiffness_n_m
+
+    def outer(self, t_s: float, tip_m, ticks, tensions_n, reference_m, reference_velocity_m_s) -> np.ndarray:
+        """One MTJ step: desired tensions (n,) [N], clamped by the safety layer."""
+        tip = np.asarray(tip_m, float)
+        e = np.asarray(reference_m, float) - tip
+        state = agent_state(tip, e, tensions_n)
+        edot = np.asarray(reference_velocity_m_s, float) - self.mtj.velocity
+        self.gains = self.tuner.gains(state, edot)
+        T = self.mtj.step(tip, self.tendon_lengths(ticks, tensions_n), reference_m, reference_velocity_m_s, self.gains)
+        self.desired_n = self.safety.desired(T, t_s)
+        return self.desired_n.copy()
+
+    def hold(self, t_s: float, tensions_n) -> np.ndarray:
+        """Set desired tensions directly (the pretension phase), clamped like the MTJ's."""
+        self.desired_n = self.safety.desired(np.asarray(tensions_n, float), t_s)
+        return self.desired_n.copy()
+
+    def inner(self, measured_n) -> np.ndarray:
+        """One PI step on the latest load-cell tensions: servo goal positions (n,) [ticks]."""
+        return self.rig.servos.ticks(self.pi.step(self.desired_n, measured_n))

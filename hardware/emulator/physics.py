@@ -1,0 +1,252 @@
+"""The emulated robot's body: the MuJoCo twin driven by servo models through series springs,
+load cells on the tendons, and the physics thread that keeps the devices' registers in step.
+
+Servo model (AX-12A, per tendon), every physics step dt:
+
+- torque on: the output angle moves towards the goal position at the servo's speed (the
+  moving-speed register, 0 = the no-load maximum 114 rpm) and stops inside the compliance
+  margin; it cannot wind further against more than its stall torque (1.5 N m);
+- torque off: the shaft is free; the tendon unwinds the pulley until it goes slack;
+- backlash: the pulley follows the output shaft with a dead band ``backlash_rad``;
+- the present-position register is the shaft angle in ticks (0.29 degree resolution), the
+  present load its torque as a fraction of stall torque with the direction bit.
+
+The pulley winds the tendon's series spring (``Twin.use_series_actuators``): rest length
+L_rest = L_straight - r (phi - phi_zero) with phi the pulley angle, so tension is physical.
+Load cells read that tension plus Gaussian noise and a slow drift; raw counts are
+``offset + gain T``; the range is the load cell's (294 N) and a reading beyond it saturates.
+Fault switches (``Faults``) change behaviour while it runs.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from ..config import TICKS_PER_RAD, RigConfig
+
+__all__ = ["EmulatorConfig", "Faults", "RobotBody"]
+
+DEFAULT_EMULATOR = Path(__file__).resolve().parents[2] / "configs" / "emulator.toml"
+AX12A_STALL_TORQUE_NM = 1.5     # AX-12A datasheet, at 12 V
+AX12A_NO_LOAD_SPEED_RAD_S = 114 * 2 * np.pi / 60  # 114 rpm at 12 V
+RPM_PER_SPEED_UNIT = 0.111
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """The robot the emulator pretends to be, where it differs from the rig file's nominal
+    numbers (the controller does not see these: they are the real robot's unknowns).
+
+    damping_scale, stiffness_scale: on the twin's joint damping and bending stiffness;
+    tendon_friction_n: Coulomb friction of every tendon [N]; backlash_rad: pulley dead band;
+    zero_tick_error: the true taut-straight positions minus the rig file's [ticks];
+    series_stiffness_n_m: the true series stiffness (0: the rig file's);
+    loadcell_noise_n: standard deviation [N]; loadcell_drift_n_s: drift rate [N/s];
+    loadcell_counts_per_n, loadcell_offset_counts: the cells' raw scale and zero;
+    camera_fps, camera_width, camera_height: the virtual cameras;
+    timestep_s: physics timestep; time_scale: wall seconds per simulated second (> 1: the
+    emulator runs slower than real time and says so); seed: every random draw.
+    """
+
+    damping_scale: float = 1.5
+    stiffness_scale: float = 1.0
+    tendon_friction_n: float = 0.5
+    backlash_rad: float = 0.003
+    zero_tick_error: int = 0
+    series_stiffness_n_m: float = 0.0
+    loadcell_noise_n: float = 0.05
+    loadcell_drift_n_s: float = 0.002
+    loadcell_counts_per_n: float = 1000.0
+    loadcell_offset_counts: int = 8000
+    camera_fps: float = 30.0
+    camera_width: int = 640
+    camera_height: int = 480
+    timestep_s: float = 0.005
+    time_scale: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not np.isfinite(v):
+                raise ValueError(f"emulator {f.name} must be finite, got {v!r}")
+        positive = ("damping_scale", "stiffness_scale", "loadcell_counts_per_n", "camera_fps", "timestep_s",
+                    "time_scale", "camera_width", "camera_height")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"emulator {name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("tendon_friction_n", "backlash_rad", "series_stiffness_n_m", "loadcell_noise_n"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"emulator {name} must be >= 0, got {getattr(self, name)!r}")
+
+    @classmethod
+    def load(cls, path: str | Path = DEFAULT_EMULATOR, **overrides) -> "EmulatorConfig":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ValueError(f"emulator file {path} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        names = {f.name: f.type for f in fields(cls)}
+        for key in data:
+            if key not in names:
+                raise ValueError(f"{path}: unknown key {key!r} (allowed: {', '.join(names)})")
+        data = {**data, **{k: v for k, v in overrides.items() if v is not None}}
+        return cls(**{k: (float(v) if names[k] == "float" else v) for k, v in data.items()})
+
+
+@dataclass
+class Faults:
+    """Fault switches, changed while the emulator runs (the physics thread reads them).
+
+    over_tension_n: extra tension pulled into each tendon (n,) [N], as if the tendon snagged;
+    camera_dropout: names of the virtual cameras that stop sending frames.
+    The bus's packet faults (drop_rate, corrupt_rate) and the board's stale and freeze
+    switches live on the bus and the board device.
+    """
+
+    over_tension_n: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    camera_dropout: set = field(default_factory=set)
+
+
+class RobotBody:
+    """The twin, six servo models and the load cells, stepped by ``run`` in a thread.
+
+    servos: the six emulated AX-12A devices in tendon order; board: the emulated load-cell
+    board; lock: the RLock the bus holds while it touches registers; video: optional
+    ``VirtualCameras``-like object with ``render()`` and a server with ``publish``.
+    """
+
+    def __init__(self, rig: RigConfig, cfg: EmulatorConfig, servos, board, lock, *, video=None, server=None,
+                 robot=None):
+        from tdcr_twin.model import ModelOptions
+        from tdcr_twin.robot import load
+        from tdcr_twin.twin import Twin
+
+        self.rig, self.cfg = rig, cfg
+        self.robot = robot if robot is not None else load(rig.robot)
+        self.twin = Twin(self.robot, ModelOptions(timestep_s=cfg.timestep_s), scene=video is not None)
+        self.twin.set_parameters(damping_scale=cfg.damping_scale, stiffness_scale=cfg.stiffness_scale,
+                                 tendon_friction_n=cfg.tendon_friction_n)
+        self.k = cfg.series_stiffness_n_m or rig.inner.series_stiffness_n_m
+        self.twin.use_series_actuators(self.k, damping_n_s_m=0.02 * self.k * cfg.timestep_s)
+        self.servos, self.board, self.lock = list(servos), board, lock
+        self.video, self.server = video, server
+        self.faults = Faults(over_tension_n=np.zeros(self.twin.n_tendons))
+        self.rng = np.random.default_rng(cfg.seed)
+        self.r = rig.servos.pulley_radius_m
+        n = self.twin.n_tendons
+        self.straight_lengths = self.twin.tendon_lengths()
+        self.zero_ticks = np.asarray(rig.servos.zero_ticks, float) + cfg.zero_tick_error
+        # servo shaft angles [rad of the 0-300 degree range]; pulleys start where the tendons are just slack
+        self.shaft = self.zero_ticks / TICKS_PER_RAD - 0.02
+        self.pulley = self.shaft.copy()
+        self.drift = np.zeros(n)
+        self.tare_counts = np.full(n, float(cfg.loadcell_offset_counts))
+        self.tension = np.zeros(n)
+        self.steps = 0
+        self.behind_s = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._next_frame_s = 0.0
+        self.error: BaseException | None = None
+        self._publish_registers()
+
+    # --- one physics step ----------------------------------------------------------------
+    def step(self) -> None:
+        dt = self.cfg.timestep_s
+        s = self.rig.servos
+        with self.lock:
+            torque = np.array([sv.torque_enabled() for sv in self.servos])
+            goal = np.array([sv.goal_position() for sv in self.servos], float) / TICKS_PER_RAD
+            speed_reg = np.array([sv.moving_speed() for sv in self.servos], float)
+            margin = np.array([max(sv.compliance()[0], sv.compliance()[1]) for sv in self.servos], float)
+        speed = np.where(speed_reg == 0, AX12A_NO_LOAD_SPEED_RAD_S,
+                         np.minimum(speed_reg * RPM_PER_SPEED_UNIT * 2 * np.pi / 60, AX12A_NO_LOAD_SPEED_RAD_S))
+        winding_sign = s.direction  # +1: increasing angle winds
+        err = goal - self.shaft
+        move = np.where(np.abs(err) > margin / TICKS_PER_RAD, np.clip(err, -speed * dt, speed * dt), 0.0)
+        stalled = self.tension * self.r >= AX12A_STALL_TORQUE_NM
+        move = np.where(stalled & (np.sign(move) == winding_sign), 0.0, move)
+        self.shaft = np.where(torque, self.shaft + move, self.shaft)
+        # a free shaft: the tendon unwinds the pulley until it is slack
+        slack_winding = (self.straight_lengths - self.twin.tendon_lengths()) / self.r
+        free_slack = self.zero_ticks / TICKS_PER_RAD + winding_sign * slack_winding
+        self.shaft = np.where(~torque & (winding_sign * (self.shaft - free_slack) > 0), free_slack, self.shaft)
+        half = self.cfg.backlash_rad / 2
+        self.pulley = np.clip(self.pulley, self.shaft - half, self.shaft + half)
+        winding = winding_sign * (self.pulley - self.zero_ticks / TICKS_PER_RAD)
+        rest = self.straight_lengths - self.r * winding - self.faults.over_tension_n / self.k
+        self.twin.set_rest_lengths(np.maximum(rest, 1e-3))
+        self.twin.step(1)
+        self.tension = self.twin.tendon_tensions()
+        self.steps += 1
+        self.drift += self.cfg.loadcell_drift_n_s * dt * self.rng.choice([-1.0, 1.0], size=self.drift.size)
+        self._publish_registers()
+        if self.video is not None and self.twin.time_s >= self._next_frame_s - 1e-9:
+            self._next_frame_s += 1.0 / self.cfg.camera_fps
+            for name, image in self.video.render().items():
+                if name not in self.faults.camera_dropout:
+                    self.server.publish(name, image)
+
+    def _publish_registers(self) -> None:
+        cfg = self.cfg
+        measured = self.tension + self.drift + cfg.loadcell_noise_n * self.rng.standard_normal(self.tension.size)
+        rng_n = self.robot.tendons.load_cell_range_n
+        saturated = np.abs(measured) >= rng_n
+        measured = np.clip(measured, -rng_n, rng_n)
+        raw = np.round(cfg.loadcell_offset_counts + cfg.loadcell_counts_per_n * measured).astype(np.int64)
+        ticks = np.clip(np.round(self.shaft * TICKS_PER_RAD), 0, 1023).astype(int)
+        load = np.clip(np.round(1023 * self.tension * self.r / AX12A_STALL_TORQUE_NM), 0, 1023).astype(int)
+        over = self.tension > self.rig.safety.trip_limit_n
+        t_us = int(round(self.twin.time_s * 1e6))
+        with self.lock:
+            if self.board.tare_requested():
+                self.tare_counts = raw.astype(float)
+                self.board.clear_tare()
+            board_n = (raw - self.tare_counts) / cfg.loadcell_counts_per_n
+            for sv, tick, ld in zip(self.servos, ticks, load, strict=True):
+                # present load: the winding direction is CCW for direction +1 (bit 10 set)
+                sv.set_state(int(tick), 0, int(ld) | (1024 if self.rig.servos.direction > 0 and ld else 0))
+            self.board.set_sample(t_us, board_n, raw, saturated, over)
+            self.board.tick(t_us)
+
+    # --- the thread ----------------------------------------------------------------------
+    def settle_slack(self, seconds: float = 0.5) -> None:
+        """Let the arm come to rest before the devices go live."""
+        for _ in range(int(round(seconds / self.cfg.timestep_s))):
+            self.step()
+
+    def run(self, duration_s: float | None = None) -> None:
+        """Step in (scaled) real time until ``stop()`` or ``duration_s`` of simulated time."""
+        scale = self.cfg.time_scale
+        t_wall0, t_sim0 = time.monotonic(), self.twin.time_s
+        try:
+            while not self._stop.is_set():
+                sim = self.twin.time_s - t_sim0
+                if duration_s is not None and sim >= duration_s:
+                    break
+                lag = time.monotonic() - (t_wall0 + sim * scale)
+                if lag < 0:
+                    time.sleep(min(-lag, 0.05))
+                    continue
+                self.behind_s = max(self.behind_s, lag)
+                self.step()
+        except BaseException as exc:  # noqa: BLE001 - reported by the owner of the thread
+            self.error = exc
+
+    def start(self, duration_s: float | None = None) -> None:
+        self._thread = threading.Thread(target=self.run, args=(duration_s,), name="emulator-physics", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
