@@ -68,9 +68,9 @@ class SafetyMonitor:
                                  f"{self.limits.trip_limit_n:g} N")
         if sample.stale:
             raise self.trip(t_s, "the load-cell board flags its sample stale")
-        if np.any(sample.saturated):
-            i = int(np.flatnonzero(sample.saturated)[0])
-            raise self.trip(t_s, f"load cell {i + 1} saturated")
+        if sample.saturated:
+            cells = np.flatnonzero(sample.saturated_cells) + 1
+            raise self.trip(t_s, f"load cell(s) {cells.tolist()} saturated")
         if self._last_sequence is not None and sample.sequence == self._last_sequence:
             self._same_sequence += 1
             if self._same_sequence >= self.limits.loadcell_stall_cycles:

@@ -13,8 +13,8 @@
   <worldbody>
     <light name="key" pos="0.6 -0.6 0.800" dir="-0.5 0.5 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
     <geom name="floor" type="plane" size="0.600 0.600 0.01" pos="0 0 -0.020" material="grid"/>
-    <camera name="cam_xz" pos="0 -1.040 0.180" xyaxes="1 0 0 0 0 1" fovy="45"/>
-    <camera name="cam_yz" pos="1.040 0 0.180" xyaxes="0 1 0 0 0 1" fovy="45"/>
+    <camera name="cam_xz" pos="0 -1.040 0.280" xyaxes="1 0 0 0 0 1" fovy="45"/>
+    <camera name="cam_yz" pos="1.040 0 0.280" xyaxes="0 1 0 0 0 1" fovy="45"/>
     <camera name="cam_iso" pos="0.800 -0.800 0.600" xyaxes="0.707 0.707 0 -0.252 0.252 0.935" fovy="45"/>
   </worldbody>
 </mujoco>

@@ -353,7 +353,7 @@
                                                             <site name="disk_s2_10_hole_5" class="hole" pos="-0.0216506350946 0.0125 0"/>
                                                             <site name="disk_s2_10_hole_6" class="hole" pos="0 -0.025 0"/>
                                                             <site name="tip" class="/" type="sphere" group="4" size="0.0009"/>
-                                                            <geom name="tip_marker" class="/" type="sphere" group="1" size="0.012" mass="0" pos="0 0 0.0087" rgba="1 0.85 0 1"/>
+                                                            <geom name="tip_marker" class="/" type="sphere" contype="0" conaffinity="0" group="1" size="0.0315393504213" mass="0" rgba="1 0.85 0 1"/>
                                                             </body>
                                                             </body>
                                                             </body>

@@ -220,11 +220,14 @@ def build_mjcf(robot: Robot, options: ModelOptions = ModelOptions()) -> mjcf.Roo
                                                   pos=_fmt(holes[i])))
             parent = disk_body
     # The tip: a site at the last disk's centre (what the sensor reads) and the bright
-    # marker the cameras track, a massless ball standing on the disk's top face.
+    # marker the cameras track, a massless ball centred on the tip disk and just larger than
+    # it (a hollow ball over the last disk): its centre is the tip from every side, and no
+    # tilt of the disk hides it (a ball standing on the disk's face disappears behind the
+    # disk as soon as the disk tilts away from a camera).
     parent.add("site", name="tip", type="sphere", size=[_f(0.3 * robot.disk.thickness_m)], group=4)
-    marker = 0.4 * robot.disk.radius_m
+    marker = 1.05 * np.hypot(robot.disk.radius_m, robot.disk.thickness_m / 2)
     parent.add("geom", name="tip_marker", type="sphere", size=[_f(marker)], mass=0, group=1,
-               pos=[0, 0, _f(robot.disk.thickness_m / 2 + 0.6 * marker)], rgba=[1.0, 0.85, 0.0, 1.0])
+               contype=0, conaffinity=0, rgba=[1.0, 0.85, 0.0, 1.0])
 
     for i in range(robot.n_tendons):
         t = root.tendon.add("spatial", name=tendon_name(i + 1), dclass="tendon")
@@ -267,7 +270,8 @@ def write_model(robot: Robot, path: str | Path, options: ModelOptions = ModelOpt
 
 
 def scene_xml(robot_file: str = "tdcr.xml", length_m: float = 0.4) -> str:
-    """A scene that includes the arm file: floor, lights, the rig's two cameras."""
+    """A scene that includes the arm file: floor, lights, the rig's two cameras. They look
+    horizontally from 0.7 L high, near the tip's working height, and see the whole workspace."""
     L = length_m
     return f"""<!-- The rig around the arm: floor, lights and the two cameras of the real setup.
      cam_xz looks along +y at the xz plane, cam_yz along -x at the yz plane. -->
@@ -284,8 +288,8 @@ def scene_xml(robot_file: str = "tdcr.xml", length_m: float = 0.4) -> str:
   <worldbody>
     <light name="key" pos="0.6 -0.6 {2.0 * L:.3f}" dir="-0.5 0.5 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
     <geom name="floor" type="plane" size="{1.5 * L:.3f} {1.5 * L:.3f} 0.01" pos="0 0 {-0.02:.3f}" material="grid"/>
-    <camera name="cam_xz" pos="0 {-2.6 * L:.3f} {0.45 * L:.3f}" xyaxes="1 0 0 0 0 1" fovy="45"/>
-    <camera name="cam_yz" pos="{2.6 * L:.3f} 0 {0.45 * L:.3f}" xyaxes="0 1 0 0 0 1" fovy="45"/>
+    <camera name="cam_xz" pos="0 {-2.6 * L:.3f} {0.7 * L:.3f}" xyaxes="1 0 0 0 0 1" fovy="45"/>
+    <camera name="cam_yz" pos="{2.6 * L:.3f} 0 {0.7 * L:.3f}" xyaxes="0 1 0 0 0 1" fovy="45"/>
     <camera name="cam_iso" pos="{2.0 * L:.3f} {-2.0 * L:.3f} {1.5 * L:.3f}" xyaxes="0.707 0.707 0 -0.252 0.252 0.935" fovy="45"/>
   </worldbody>
 </mujoco>

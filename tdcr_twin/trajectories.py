@@ -214,6 +214,30 @@ def random_moves(robot, rng: np.random.Generator, n_moves: int, *, move_s: float
     return point_to_point(np.array(targets), move_s=move_s, dwell_s=dwell_s, name=name)
 
 
+def with_ripple(traj: Trajectory, amplitude_m: float, rate_rad_s: float, direction, *, name: str | None = None
+                ) -> Trajectory:
+    """``traj`` plus a sinusoidal ripple ``amplitude_m sin(rate_rad_s t)`` along the unit vector
+    ``direction``: fast reference content (eq. 15 has a 25 mm ripple at 14 rad/s) added to a
+    training path without its being eq. 15. Starts at zero displacement."""
+    d = np.asarray(direction, dtype=float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+        raise ValueError(f"direction must be 3 finite numbers, not all zero, got {direction!r}")
+    if not (np.isfinite(amplitude_m) and amplitude_m >= 0 and np.isfinite(rate_rad_s) and rate_rad_s >= 0):
+        raise ValueError(f"amplitude and rate must be finite and >= 0, got {amplitude_m!r}, {rate_rad_s!r}")
+    d = d / np.linalg.norm(d)
+    a, w = float(amplitude_m), float(rate_rad_s)
+
+    def pos(t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return traj.position(t) + a * np.sin(w * t)[:, None] * d
+
+    def vel(t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return traj.velocity(t) + a * w * np.cos(w * t)[:, None] * d
+
+    return Trajectory(name or f"{traj.name}+ripple", traj.duration_s, pos, vel)
+
+
 class UnreachablePathError(ValueError):
     """A path leaves the workspace; ``time_s`` is the first unreachable sample."""
 

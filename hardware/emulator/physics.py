@@ -121,7 +121,10 @@ class RobotBody:
 
     servos: the six emulated AX-12A devices in tendon order; board: the emulated load-cell
     board; lock: the RLock the bus holds while it touches registers; video: optional
-    ``VirtualCameras``-like object with ``render()`` and a server with ``publish``.
+    ``video(twin)`` that builds the virtual cameras (an object with ``render() -> {name:
+    image}`` and ``close()``), called in the physics thread because rendering must happen in
+    the thread that owns the GL context and the twin; server: where frames are published
+    (``publish(name, image)``, ``MJPEGServer``).
     """
 
     def __init__(self, rig: RigConfig, cfg: EmulatorConfig, servos, board, lock, *, video=None, server=None,
@@ -132,13 +135,14 @@ class RobotBody:
 
         self.rig, self.cfg = rig, cfg
         self.robot = robot if robot is not None else load(rig.robot)
-        self.twin = Twin(self.robot, ModelOptions(timestep_s=cfg.timestep_s), scene=video is not None)
+        self.twin = Twin(self.robot, ModelOptions(timestep_s=cfg.timestep_s))
         self.twin.set_parameters(damping_scale=cfg.damping_scale, stiffness_scale=cfg.stiffness_scale,
                                  tendon_friction_n=cfg.tendon_friction_n)
         self.k = cfg.series_stiffness_n_m or rig.inner.series_stiffness_n_m
         self.twin.use_series_actuators(self.k, damping_n_s_m=0.02 * self.k * cfg.timestep_s)
         self.servos, self.board, self.lock = list(servos), board, lock
-        self.video, self.server = video, server
+        self.video_factory, self.server = video, server
+        self._frames = _RenderThread(self, video, server) if video is not None else None
         self.faults = Faults(over_tension_n=np.zeros(self.twin.n_tendons))
         self.rng = np.random.default_rng(cfg.seed)
         self.r = rig.servos.pulley_radius_m
@@ -157,6 +161,7 @@ class RobotBody:
         self._thread: threading.Thread | None = None
         self._next_frame_s = 0.0
         self.error: BaseException | None = None
+        self.schedule = None  # schedule(body, t_s): fault injection, called every step
         self._publish_registers()
 
     # --- one physics step ----------------------------------------------------------------
@@ -188,13 +193,13 @@ class RobotBody:
         self.twin.step(1)
         self.tension = self.twin.tendon_tensions()
         self.steps += 1
+        if self.schedule is not None:
+            self.schedule(self, self.twin.time_s)
         self.drift += self.cfg.loadcell_drift_n_s * dt * self.rng.choice([-1.0, 1.0], size=self.drift.size)
         self._publish_registers()
-        if self.video is not None and self.twin.time_s >= self._next_frame_s - 1e-9:
+        if self._frames is not None and self.twin.time_s >= self._next_frame_s - 1e-9:
             self._next_frame_s += 1.0 / self.cfg.camera_fps
-            for name, image in self.video.render().items():
-                if name not in self.faults.camera_dropout:
-                    self.server.publish(name, image)
+            self._frames.request(self.twin._d.qpos.copy(), set(self.faults.camera_dropout))
 
     def _publish_registers(self) -> None:
         cfg = self.cfg
@@ -208,8 +213,10 @@ class RobotBody:
         over = self.tension > self.rig.safety.trip_limit_n
         t_us = int(round(self.twin.time_s * 1e6))
         with self.lock:
-            if self.board.tare_requested():
-                self.tare_counts = raw.astype(float)
+            mask = int(self.board.tare_requested())
+            if mask:  # zero the requested cells at their present raw counts
+                cells = np.array([(mask >> i) & 1 for i in range(raw.size)], bool)
+                self.tare_counts = np.where(cells, raw.astype(float), self.tare_counts)
                 self.board.clear_tare()
             board_n = (raw - self.tare_counts) / cfg.loadcell_counts_per_n
             for sv, tick, ld in zip(self.servos, ticks, load, strict=True):
@@ -243,6 +250,8 @@ class RobotBody:
             self.error = exc
 
     def start(self, duration_s: float | None = None) -> None:
+        if self._frames is not None:
+            self._frames.start()
         self._thread = threading.Thread(target=self.run, args=(duration_s,), name="emulator-physics", daemon=True)
         self._thread.start()
 
@@ -250,3 +259,64 @@ class RobotBody:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
+        if self._frames is not None:
+            self._frames.stop()
+
+
+class _RenderThread:
+    """Renders the cameras in their own thread, from snapshots of the arm's joint positions,
+    so that the physics (and with it the load-cell samples) never waits for a frame: a CPU
+    renderer takes about 12 ms a view. MuJoCo releases the GIL while it renders. The thread
+    owns its GL context and a second, render-only twin; a snapshot that arrives while a
+    frame is being drawn replaces the waiting one (the newest state wins)."""
+
+    def __init__(self, body: RobotBody, factory, server):
+        self.body, self.factory, self.server = body, factory, server
+        self._cv = threading.Condition()
+        self._pending = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._loop, name="emulator-cameras", daemon=True)
+        self.frames = 0
+        self.error: BaseException | None = None
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def request(self, qpos: np.ndarray, dropout: set) -> None:
+        with self._cv:
+            self._pending = (qpos, dropout)
+            self._cv.notify()
+
+    def _loop(self) -> None:
+        from tdcr_twin.model import ModelOptions
+        from tdcr_twin.twin import Twin
+
+        cams = None
+        try:
+            view = Twin(self.body.robot, ModelOptions(timestep_s=self.body.cfg.timestep_s), scene=True)
+            cams = self.factory(view)
+            while True:
+                with self._cv:
+                    while self._pending is None and not self._stop:
+                        self._cv.wait(0.1)
+                    if self._stop:
+                        return
+                    qpos, dropout = self._pending
+                    self._pending = None
+                view._d.qpos[:] = qpos
+                view._stale = True
+                for name, image in cams.render().items():
+                    if name not in dropout:
+                        self.server.publish(name, image)
+                self.frames += 1
+        except BaseException as exc:  # noqa: BLE001 - reported by the emulator
+            self.error = exc
+        finally:
+            if cams is not None:
+                cams.close()
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(timeout=5)

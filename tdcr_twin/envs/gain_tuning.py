@@ -12,7 +12,7 @@ from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
 from ..plants import PCCPlant, TwinPlant
 from ..robot import Robot, load
-from ..trajectories import random_moves
+from ..trajectories import random_moves, with_ripple
 from ..twin import RandomizationRanges
 
 __all__ = ["MTJGainTuningEnv", "default_gain_ranges", "ordering_violations"]
@@ -97,7 +97,9 @@ class MTJGainTuningEnv(gym.Env):
     paper's), ``error_unit_m`` (0.01), ``error_bound_m`` (0.1), ``saturation_steps`` (20),
     ``n_moves`` (2), ``move_s`` ((1.0, 2.0)), ``initial_tension_max_n`` (5.0),
     ``noise_range_m`` ((0, 0)), ``delay_range_steps`` ((0, 0)), ``termination_steps`` (20),
-    ``mtj_params`` (the
+    ``ripple_m`` ((0, 0): off) and ``ripple_rad_s`` ((5, 20)): a sinusoidal ripple of drawn
+    amplitude and rate along a random horizontal direction added to the moves (fast content
+    like eq. 15's, ``trajectories.with_ripple``), ``mtj_params`` (the
     baselines'), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
     """
 
@@ -110,6 +112,7 @@ class MTJGainTuningEnv(gym.Env):
                  move_s: tuple[float, float] = (1.0, 2.0), initial_tension_max_n: float = 5.0,
                  noise_range_m: tuple[float, float] = (0.0, 0.0), delay_range_steps: tuple[int, int] = (0, 0),
                  termination_steps: int = 20, gain_span: float = 2.0, mtj_params: MTJParams | None = None,
+                 ripple_m: tuple[float, float] = (0.0, 0.0), ripple_rad_s: tuple[float, float] = (5.0, 20.0),
                  render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
         if plant not in ("twin", "pcc", "mixed"):
@@ -129,6 +132,10 @@ class MTJGainTuningEnv(gym.Env):
         if not (isinstance(termination_steps, int) and termination_steps >= 0):
             raise ValueError(f"termination_steps must be an integer >= 0, got {termination_steps!r}")
         self.termination_steps = termination_steps
+        if not (0 <= ripple_m[0] <= ripple_m[1] and 0 <= ripple_rad_s[0] <= ripple_rad_s[1]):
+            raise ValueError(f"ripple_m and ripple_rad_s must be (low, high) with 0 <= low <= high, "
+                             f"got {ripple_m!r}, {ripple_rad_s!r}")
+        self.ripple_m, self.ripple_rad_s = tuple(ripple_m), tuple(ripple_rad_s)
         if not (isinstance(n_moves, int) and n_moves >= 1):
             raise ValueError(f"n_moves must be an integer >= 1, got {n_moves!r}")
         if not (0 < move_s[0] <= move_s[1]):
@@ -232,12 +239,17 @@ class MTJGainTuningEnv(gym.Env):
             m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, hold, np.zeros(3), base))
         move = float(rng.uniform(*self.move_s))
         self.traj = random_moves(self.robot, rng, self.n_moves, move_s=move, start_m=self.plant.true_tip_m)
+        ripple = (0.0, 0.0)
+        if self.ripple_m[1] > 0:
+            ripple = (float(rng.uniform(*self.ripple_m)), float(rng.uniform(*self.ripple_rad_s)))
+            theta = rng.uniform(-np.pi, np.pi)
+            self.traj = with_ripple(self.traj, ripple[0], ripple[1], [np.cos(theta), np.sin(theta), 0.0])
         self.n_steps = int(round(self.traj.duration_s / self.params.dt_s))
         self.k, self.saturated_for, self.m = 0, 0, m
         self.reference = self.traj.position([0.0])[0]
         error = self._next_reference() - m.tip_m
         info = {"plant": plant, "randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
-                "initial_tensions_n": T0, "duration_s": self.traj.duration_s}
+                "initial_tensions_n": T0, "duration_s": self.traj.duration_s, "ripple": ripple}
         if self._renderer is not None:
             self._renderer.trace.clear()
         return self._observation(m, error), info

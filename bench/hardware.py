@@ -1,0 +1,120 @@
+"""The hardware stack against the emulator: bus cycle time, and tracking along the full eq. 17
+circle with fixed, fuzzy and DRL gains.
+
+    .venv/bin/python bench/hardware.py [--time-scale 1.5] [--skip-tracking] [--duration S]
+
+1. Bus cycle (no cameras): one GroupSyncWrite of six goals, six present-position reads, one
+   read of the load-cell sample block, through the unmodified dynamixel-sdk on the
+   emulator's pseudo-terminal at 1 Mbps (the emulator adds each device's return delay and
+   the bytes' wire time). Median and 99th percentile over 300 cycles, against the inner
+   (10 ms) and outer (50 ms) periods.
+2. Tracking: ``python -m hardware.run`` in its own process against the emulator (configs/
+   emulator.toml: damping scale 1.8 and tendon friction 0.3 N, away from the training
+   ranges' centre of 1.25 and 1 N; backlash, load-cell noise and drift, 20 fps cameras), the
+   whole eq. 17 circle after the pre-roll. RMSE of the camera tip against the reference
+   (eq. 16), and of the twin's true marker position seen by nobody but this bench.
+"""
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from hardware.config import RigConfig  # noqa: E402
+from hardware.emulator.__main__ import Emulator  # noqa: E402
+from hardware.emulator.physics import EmulatorConfig  # noqa: E402
+
+
+def bus_cycle(rig: RigConfig, n: int = 300) -> dict:
+    from hardware.loadcells import LoadCellBoard
+    from hardware.servos import ServoBus
+
+    with Emulator(rig, EmulatorConfig.load(), cameras=False, out="runs/bench_hardware/emulator") as emu:
+        emu.start()
+        with ServoBus(emu.info["port"], baud=rig.baud, servo_ids=rig.servos.ids) as bus:
+            bus.configure(return_delay=0, angle_limits=(rig.servos.min_ticks, rig.servos.max_ticks))
+            board = LoadCellBoard(bus, board_id=rig.board_id)
+            board.set_return_delay(0)
+            goals = np.array(rig.servos.zero_ticks)
+            times = {"sync-write 6 goals": [], "read 6 positions": [], "read board": [], "whole cycle": []}
+            for _ in range(n):
+                t0 = time.perf_counter()
+                bus.write_goals(goals)
+                t1 = time.perf_counter()
+                bus.read_positions()
+                t2 = time.perf_counter()
+                board.read()
+                t3 = time.perf_counter()
+                for k, v in zip(times, (t1 - t0, t2 - t1, t3 - t2, t3 - t0), strict=True):
+                    times[k].append(v)
+            errors = dict(bus.error_counts)
+    return {k: (float(np.median(v)), float(np.percentile(v, 99))) for k, v in times.items()} | {"errors": errors}
+
+
+def tracking(controller: str, time_scale: float, duration: float | None, out: Path) -> dict:
+    rig = RigConfig.load()
+    with Emulator(rig, EmulatorConfig.load(time_scale=time_scale), out=out / "emulator") as emu:
+        info = emu.start()
+        cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
+               "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(time_scale),
+               "--trajectory", "eq17", "--controller", controller, "--out", str(out / controller), "--no-progress"]
+        if duration is not None:
+            cmd += ["--duration", str(duration)]
+        t0 = time.time()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        wall = time.time() - t0
+        lag = emu.body.behind_s
+    summary = json.loads((out / controller / "summary.json").read_text())
+    m = summary.get("metrics", {})
+    return {"status": summary["status"], "rc": proc.returncode, "wall_s": wall, "lag_s": lag,
+            "rmse_mm": m.get("rmse_m", {}).get("norm", float("nan")) * 1e3,
+            "max_mm": m.get("max_error_m", float("nan")) * 1e3, "overruns": summary.get("overruns"),
+            "cycles": summary.get("cycles"), "stderr": proc.stderr[-2000:]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--time-scale", type=float, default=1.5)
+    ap.add_argument("--duration", type=float, help="track only the first SECONDS of eq. 17")
+    ap.add_argument("--skip-tracking", action="store_true")
+    ap.add_argument("--out", default="runs/bench_hardware")
+    args = ap.parse_args(argv)
+    t_start = time.time()
+    rig = RigConfig.load()
+    cyc = bus_cycle(rig)
+    print(f"bus cycle on the emulator at {rig.baud} bit/s (300 cycles; inner period "
+          f"{rig.inner.period_s * 1e3:.0f} ms, outer {rig.outer_period_s * 1e3:.0f} ms)")
+    print(f"{'transaction':<22} {'median':>9} {'p99':>9}")
+    for k, (med, p99) in ((k, v) for k, v in cyc.items() if k != "errors"):
+        print(f"{k:<22} {med * 1e3:7.2f}ms {p99 * 1e3:7.2f}ms")
+    print(f"bus errors: {cyc['errors'] or 'none'}\n")
+    if not args.skip_tracking:
+        out = Path(args.out)
+        print(f"eq. 17 on the emulator (time scale {args.time_scale:g}; damping 1.8x, friction 0.3 N)")
+        print(f"{'gains':<7} {'RMSE':>8} {'max':>8} {'cycles':>7} {'overruns':>9} {'emu lag':>8} {'wall':>7}  status")
+        for controller in ("fixed", "fuzzy", "drl"):
+            r = tracking(controller, args.time_scale, args.duration, out)
+            print(f"{controller:<7} {r['rmse_mm']:6.1f}mm {r['max_mm']:6.1f}mm {r['cycles'] or 0:7d} "
+                  f"{r['overruns'] or 0:9d} {r['lag_s'] * 1e3:6.0f}ms {r['wall_s']:6.0f}s  {r['status']}", flush=True)
+            if r["rc"] != 0:
+                print(r["stderr"])
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\nwall {time.time() - t_start:.0f} s, peak memory {peak:.0f} MB (this process; the controller runs in "
+          "its own)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

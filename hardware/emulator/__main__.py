@@ -1,0 +1,252 @@
+"""python -m hardware.emulator: the twin as the robot, on a pseudo-terminal and two MJPEG streams.
+
+    python -m hardware.emulator [--rig configs/rig.toml] [--config configs/emulator.toml]
+        [--time-scale F] [--seed N] [--fault SPEC ...] [--duration S] [--out DIR]
+
+It prints the serial device, the camera sources and their calibration files to pass to
+``python -m hardware.run`` (and writes them to ``DIR/emulator.json``), then runs until
+Ctrl-C, SIGTERM or ``--duration`` seconds of simulated time.
+
+Faults (``--fault``, repeatable; times in simulated seconds, END optional = to the end):
+
+    drop:RATE@START[-END]          withhold that fraction of the bus's answers
+    corrupt:RATE@START[-END]       flip one byte of that fraction of the answers
+    stale@START[-END]              the load-cell board flags its sample stale
+    freeze@START[-END]             the board's sample and sequence number stop (no flag)
+    camera:NAME@START[-END]        camera NAME (cam_xz, cam_yz) sends no frames
+    overtension:TENDON:N@START[-END]  pull N newtons more into tendon TENDON (1-6)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from ..config import DEFAULT_RIG, RigConfig  # noqa: E402
+from .physics import DEFAULT_EMULATOR, EmulatorConfig, RobotBody  # noqa: E402
+
+CAMERAS = ("cam_xz", "cam_yz")
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    args: tuple
+    start_s: float
+    end_s: float
+
+    @classmethod
+    def parse(cls, spec: str) -> "Fault":
+        """'KIND[:ARG...]@START[-END]' (module docstring)."""
+        head, at, when = spec.partition("@")
+        if not at:
+            raise ValueError(f"fault {spec!r}: needs @START[-END] (simulated seconds)")
+        kind, *args = head.split(":")
+        start, dash, end = when.partition("-")
+        try:
+            t0, t1 = float(start), (float(end) if dash else float("inf"))
+        except ValueError:
+            raise ValueError(f"fault {spec!r}: START and END must be numbers of seconds") from None
+        if not (0 <= t0 < t1):
+            raise ValueError(f"fault {spec!r}: needs 0 <= START < END")
+        need = {"drop": 1, "corrupt": 1, "stale": 0, "freeze": 0, "camera": 1, "overtension": 2}
+        if kind not in need:
+            raise ValueError(f"fault {spec!r}: unknown kind {kind!r}; kinds: {', '.join(need)}")
+        if len(args) != need[kind]:
+            raise ValueError(f"fault {spec!r}: {kind} takes {need[kind]} argument(s), got {len(args)}")
+        try:
+            if kind in ("drop", "corrupt"):
+                args = (float(args[0]),)
+                if not 0 <= args[0] <= 1:
+                    raise ValueError
+            elif kind == "overtension":
+                args = (int(args[0]), float(args[1]))
+                if not (1 <= args[0] <= 6 and args[1] >= 0):
+                    raise ValueError
+            elif kind == "camera" and args[0] not in CAMERAS:
+                raise ValueError
+        except ValueError:
+            raise ValueError(f"fault {spec!r}: bad argument(s) {args}") from None
+        return cls(kind, tuple(args), t0, t1)
+
+
+class Emulator:
+    """The emulated robot: devices on an ``EmulatedBus``, the ``RobotBody`` physics thread and
+    (unless ``cameras=False``) two virtual cameras behind an ``MJPEGServer``."""
+
+    def __init__(self, rig: RigConfig, cfg: EmulatorConfig, *, faults=(), cameras: bool = True,
+                 out: str | Path = "runs/emulator"):
+        from .bus import EmulatedBus
+        from .devices import AX12A, LoadCellBoardDevice
+
+        self.rig, self.cfg = rig, cfg
+        self.lock = threading.RLock()
+        self.servos = [AX12A(i, lock=self.lock) for i in rig.servos.ids]
+        self.board = LoadCellBoardDevice(rig.board_id, lock=self.lock)
+        self.bus = EmulatedBus({d.id: d for d in [*self.servos, self.board]}, lock=self.lock, baud=rig.baud,
+                               seed=cfg.seed)
+        self.server = None
+        video = None
+        if cameras:
+            from .video import MJPEGServer, VirtualCameras
+
+            self.server = MJPEGServer(CAMERAS)
+            w, h = cfg.camera_width, cfg.camera_height
+
+            def video(twin):
+                import mujoco
+
+                cams = VirtualCameras(twin, CAMERAS, w, h)
+                # the tendons (90 capsules) cost a third of the render time and the tracker
+                # needs only the marker
+                cams.option.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = False
+                return cams
+
+        self.body = RobotBody(rig, cfg, self.servos, self.board, self.lock, video=video, server=self.server)
+        self.faults = [f if isinstance(f, Fault) else Fault.parse(f) for f in faults]
+        self.body.schedule = self._apply_faults
+        self.out = Path(out)
+        self.info: dict = {}
+
+    def _apply_faults(self, body, t: float) -> None:
+        drop = corrupt = 0.0
+        stale = freeze = False
+        dropout: set = set()
+        over = body.faults.over_tension_n * 0.0
+        for f in self.faults:
+            if not f.start_s <= t < f.end_s:
+                continue
+            if f.kind == "drop":
+                drop = max(drop, f.args[0])
+            elif f.kind == "corrupt":
+                corrupt = max(corrupt, f.args[0])
+            elif f.kind == "stale":
+                stale = True
+            elif f.kind == "freeze":
+                freeze = True
+            elif f.kind == "camera":
+                dropout.add(f.args[0])
+            elif f.kind == "overtension":
+                over[f.args[0] - 1] += f.args[1]
+        self.bus.drop_rate, self.bus.corrupt_rate = drop, corrupt
+        with self.lock:
+            self.board.stale, self.board.freeze = stale, freeze
+        body.faults.camera_dropout = dropout
+        body.faults.over_tension_n = over
+
+    def camera_models(self) -> list[Path]:
+        """Write the virtual cameras' exact calibration files (what a checkerboard calibration
+        of a perfect camera gives) and return their paths."""
+        from tdcr_twin.twin import Twin
+
+        from ..cameras import CameraModel
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        rig_scene = Twin(self.body.robot, scene=True)  # the cameras are fixed in the world
+        m, d = rig_scene.physics.model.ptr, rig_scene._fresh()
+        paths = []
+        for name in CAMERAS:
+            model = CameraModel.from_mujoco(m, d, name, self.cfg.camera_width, self.cfg.camera_height)
+            paths.append(model.save(self.out / f"{name}.json", info={"source": "hardware.emulator"}))
+        return paths
+
+    def start(self, duration_s: float | None = None) -> dict:
+        self.body.settle_slack(0.5)
+        port = self.bus.start()
+        info = {"port": port, "time_scale": self.cfg.time_scale, "robot": self.body.robot.name}
+        if self.server is not None:
+            self.server.start()
+            info["cameras"] = [self.server.url(n) for n in CAMERAS]
+            info["camera_models"] = [str(p) for p in self.camera_models()]
+        self.body.start(duration_s)
+        cams = (f" --cameras {','.join(info['cameras'])} --camera-models {','.join(info['camera_models'])}"
+                if "cameras" in info else "")
+        info["run_command"] = (f"python -m hardware.run --port {port}{cams} --time-scale {self.cfg.time_scale:g} "
+                               "--trajectory eq17 --controller drl")
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "emulator.json").write_text(json.dumps(info, indent=2))
+        self.info = info
+        return info
+
+    def alive(self) -> bool:
+        t = self.body._thread
+        return t is not None and t.is_alive()
+
+    @property
+    def error(self) -> BaseException | None:
+        """What stopped the physics or the cameras, if anything did."""
+        frames = self.body._frames
+        return self.body.error or (frames.error if frames is not None else None)
+
+    def stop(self) -> None:
+        self.body.stop()
+        self.bus.stop()
+        if self.server is not None:
+            self.server.stop()
+
+    def __enter__(self) -> "Emulator":
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.stop()
+        return False
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m hardware.emulator", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=__doc__[__doc__.index("Faults"):])
+    p.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (the same as hardware.run's)")
+    p.add_argument("--config", default=str(DEFAULT_EMULATOR), help="the emulated robot's unknowns")
+    p.add_argument("--time-scale", type=float, help="wall seconds per simulated second (default: the config's)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--fault", action="append", default=[], help="fault injection (see below)")
+    p.add_argument("--duration", type=float, help="stop after SECONDS of simulated time")
+    p.add_argument("--no-cameras", action="store_true", help="serial devices only")
+    p.add_argument("--out", default="runs/emulator", help="where emulator.json and the camera models go")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        rig = RigConfig.load(args.rig)
+        cfg = EmulatorConfig.load(args.config, time_scale=args.time_scale, seed=args.seed)
+        faults = [Fault.parse(f) for f in args.fault]
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
+    with Emulator(rig, cfg, faults=faults, cameras=not args.no_cameras, out=args.out) as emu:
+        info = emu.start(args.duration)
+        print(f"serial device:  {info['port']}")
+        if "cameras" in info:
+            print(f"cameras:        {','.join(info['cameras'])}")
+            print(f"camera models:  {','.join(info['camera_models'])}")
+        print(f"time scale:     {cfg.time_scale:g} wall s per robot s"
+              + (" (slower than real time)" if cfg.time_scale > 1 else ""))
+        print(f"robot:          {info['robot']}; faults: {', '.join(args.fault) or 'none'}")
+        print(f"run:            {info['run_command']}", flush=True)
+        while not stop.is_set() and emu.alive() and emu.error is None:
+            time.sleep(0.1)
+        if emu.error is not None:
+            print(f"error: the emulator stopped: {emu.error!r}", file=sys.stderr)
+            return 1
+        print(f"emulator stopped at t = {emu.body.twin.time_s:.2f} s; "
+              f"largest lag behind the time scale {emu.body.behind_s * 1e3:.0f} ms", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,334 @@
+"""Run the cascade controller on the robot (or on the emulator, which is the same to it).
+
+    python -m hardware.run --port /dev/ttyUSB0 --cameras /dev/video0,/dev/video2 \\
+        --camera-models cam_xz.json,cam_yz.json --trajectory eq17 --controller drl [--policy FILE]
+
+One fixed-period cycle at the load-cell rate (``inner.period_s`` of the rig file, times
+``--time-scale`` against an emulator that runs slower than real time):
+
+    read the board -> check (safety) -> [every outer_every cycles: read servos and the
+    camera tip, MTJ step with the gain tuner -> desired tensions, clamped] -> tension PI ->
+    sync-write six goal positions -> log
+
+Phases: pretension (every tendon to the minimum pretension), pre-roll (hold the path's start
+until the tip is there, at most ``--preroll-s``), track (the path, its time from the board's
+clock so that a slow emulator or a late cycle does not shift the reference). A cycle that
+starts more than one period late is counted as an overrun and flagged in the log.
+
+Whatever ends the run (the end of the path, a safety trip, Ctrl-C, SIGTERM, an exception):
+torque off on every servo, port closed, log flushed; then the plots and the RMSE table of
+the track phase (paper Figure 13) are written to ``--out``. Exit status: 0 done, 3 tripped,
+130 interrupted, 1 error. ``--estop`` only turns the torque off on every servo and exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .config import DEFAULT_RIG, RigConfig
+from .log import CycleLog, load_log, tracking_result
+from .safety import Trip
+
+__all__ = ["CascadeRun", "main"]
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived: stop like a trip (torque off), but say why."""
+
+
+class CascadeRun:
+    """The cycle and its phases on an open ``Rig`` (module docstring)."""
+
+    def __init__(self, rig, cascade, trajectory, log: CycleLog, *, time_scale: float = 1.0,
+                 duration_s: float | None = None, preroll_s: float = 8.0, preroll_tol_m: float = 0.003,
+                 progress: bool = True):
+        self.rig, self.cascade, self.traj, self.log = rig, cascade, trajectory, log
+        cfg = rig.cfg
+        self.period_s = cfg.inner.period_s
+        self.wall_period_s = cfg.inner.period_s * time_scale
+        self.every = cfg.inner.outer_every
+        self.duration_s = trajectory.duration_s if duration_s is None else float(duration_s)
+        self.preroll_s, self.preroll_tol_m = preroll_s, preroll_tol_m
+        self.progress = progress
+        self.cycle = 0
+        self.overruns = 0
+        self.phase = "pretension"
+        self._t0_us: int | None = None
+        self._last_us: int | None = None
+        self._wrap_us = 0
+        self._deadline: float | None = None
+        self._ticks = np.zeros(cascade.n, dtype=int)
+        self._tip = np.full(3, np.nan)
+        self._tip_valid = False
+        self._reproj = float("nan")
+        self._ref = np.full(3, np.nan)
+        self._goal = np.zeros(cascade.n, dtype=int)
+        self.pretension_ticks: np.ndarray | None = None
+        self._last_sample = None
+
+    # --- time ----------------------------------------------------------------------------
+    def board_time_s(self, sample) -> float:
+        """Seconds since the run's first sample, from the board's microsecond clock (32-bit:
+        unwrapped)."""
+        us = int(sample.timestamp_us)
+        if self._t0_us is None:
+            self._t0_us = us
+        elif us < self._last_us:
+            self._wrap_us += 1 << 32
+        self._last_us = us
+        return (us + self._wrap_us - self._t0_us) * 1e-6
+
+    def wait(self) -> bool:
+        """Sleep until the next cycle's start; True if this cycle started late (overrun)."""
+        now = time.monotonic()
+        if self._deadline is None:
+            self._deadline = now
+        self._deadline += self.wall_period_s
+        late = now - self._deadline
+        if late > self.wall_period_s:  # more than a whole period behind: do not try to catch up
+            self.overruns += 1
+            self._deadline = now
+            return True
+        if late < 0:
+            time.sleep(-late)
+        return False
+
+    # --- one cycle ---------------------------------------------------------------------------
+    def cycle_once(self, outer) -> tuple[float, object]:
+        """read -> check -> (outer) -> inner -> write -> log. ``outer(t, sample)`` is called on
+        outer cycles and returns the reference (3,) or None (hold)."""
+        overrun = self.wait()
+        sample = self.rig.read_board()
+        safety = self.cascade.safety
+        if sample is None:  # failed twice: the last sample again (its sequence counts as stalled)
+            if self._last_sample is None:
+                raise safety.trip(0.0, "no load-cell sample at the start")
+            sample = self._last_sample
+            safety.flags.add("board_read_failed")
+        self._last_sample = sample
+        t = self.board_time_s(sample)
+        safety.check_loadcells(sample, t)
+        T = np.asarray(sample.tensions_n, dtype=float)
+        if self.cycle % self.every == 0:
+            self._ticks = self.rig.read_servos(self._ticks)
+            reading = self.rig.latest_tip()
+            self._tip_valid = bool(reading is not None and reading.valid)
+            self._tip = reading.tip_m if self._tip_valid else np.full(3, np.nan)
+            self._reproj = float(np.nanmax(reading.reprojection_px)) if self._tip_valid else float("nan")
+            ref = outer(t, T)
+            if ref is not None:
+                self._ref = ref
+        self._goal = self.cascade.inner(T)
+        self.rig.write_goals(self._goal)
+        g = self.cascade.gains.as_vector() if self.cascade.gains is not None else np.full(9, np.nan)
+        L = self.cascade.tendon_lengths(self._ticks, T)
+        flags = sorted(safety.flags | ({"overrun"} if overrun else set()))
+        row = {"wall_s": time.monotonic(), "t_s": t, "phase": self.phase, "cycle": self.cycle,
+               "tip_valid": int(self._tip_valid), "reprojection_px": self._reproj,
+               "sequence": int(sample.sequence), "overrun": int(overrun), "flags": "|".join(flags)}
+        for i, a in enumerate("xyz"):
+            row[f"ref_{a}_m"], row[f"tip_{a}_m"] = float(self._ref[i]), float(self._tip[i])
+        for i in range(9):
+            row[f"k{i + 1}"] = float(g[i])
+        for i in range(self.cascade.n):
+            row[f"Td{i + 1}_n"], row[f"T{i + 1}_n"] = float(self.cascade.desired_n[i]), float(T[i])
+            row[f"goal{i + 1}"], row[f"pos{i + 1}"] = int(self._goal[i]), int(self._ticks[i])
+            row[f"L{i + 1}_m"] = float(L[i])
+        self.log.write(**row)
+        safety.flags.clear()
+        self.cycle += 1
+        return t, sample
+
+    def _outer_mtj(self, reference_at):
+        def outer(t, T):
+            ref, vel = reference_at(t)
+            self.cascade.safety.check_tip(self._tip_valid, "" if self._tip_valid else "tip invalid", t)
+            if self._tip_valid:
+                self.cascade.outer(t, self._tip, self._ticks, T, ref, vel)
+            return ref
+        return outer
+
+    # --- phases ------------------------------------------------------------------------------
+    def run(self) -> dict:
+        rig, casc, lim = self.rig, self.cascade, self.rig.cfg.safety
+        ticks = rig.read_servos()
+        rig.write_goals(ticks)  # hold where they are, then power: no jump
+        rig.torque(True)
+        casc.reset(ticks)
+        self._ticks = ticks
+        # 1. pretension
+        self.phase = "pretension"
+        target = np.full(casc.n, lim.min_pretension_n)
+        good, t = 0, 0.0
+        t_start = None
+
+        def pretension(t, T):
+            casc.hold(t, target)
+            return None  # no reference yet
+
+        while good < 20:
+            t, sample = self.cycle_once(pretension)
+            t_start = t if t_start is None else t_start
+            err = np.abs(np.asarray(sample.tensions_n) - target)
+            good = good + 1 if np.all(err < max(0.3, 0.3 * lim.min_pretension_n)) else 0
+            if t - t_start > lim.pretension_timeout_s:
+                worst = int(np.argmax(err))
+                raise casc.safety.trip(t, f"pretension not reached in {lim.pretension_timeout_s:g} s "
+                                          f"(tendon {worst + 1} off by {err[worst]:.2f} N)")
+        self.pretension_ticks = self._ticks.copy()
+        # 2. pre-roll at the path's start
+        self.phase = "preroll"
+        start = self.traj.sample([0.0])[0][0]
+        t_pre0, near_since = t, None
+        hold = self._outer_mtj(lambda t: (start, np.zeros(3)))
+        while t - t_pre0 < self.preroll_s:
+            t, _ = self.cycle_once(hold)
+            if self._tip_valid and np.linalg.norm(self._tip - start) < self.preroll_tol_m:
+                near_since = t if near_since is None else near_since
+                if t - near_since > 0.5:
+                    break
+            else:
+                near_since = None
+        preroll_s = t - t_pre0
+        # 3. track
+        self.phase = "track"
+        t_track0 = t
+
+        def reference_at(t):
+            p, v = self.traj.sample([min(t - t_track0, self.duration_s)])
+            return p[0], v[0]
+
+        track = self._outer_mtj(reference_at)
+        n_report = 0
+        while t - t_track0 < self.duration_s:
+            t, _ = self.cycle_once(track)
+            if self.progress and (t - t_track0) >= n_report * self.duration_s / 10:
+                print(f"\r  {self.traj.name}: {100 * (t - t_track0) / self.duration_s:5.1f} %", end="",
+                      file=sys.stderr, flush=True)
+                n_report += 1
+        if self.progress:
+            print(file=sys.stderr)
+        return {"preroll_s": preroll_s, "cycles": self.cycle, "overruns": self.overruns,
+                "pretension_ticks": self.pretension_ticks.tolist()}
+
+
+def load_trajectory(name: str):
+    from tdcr_twin.trajectories import eq15, eq17, from_csv
+
+    return {"eq15": eq15, "eq17": eq17}.get(name, lambda: from_csv(name))()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.splitlines()[0])
+    p.add_argument("--port", required=True, help="serial device of the main board (/dev/ttyUSB0, or the emulator's)")
+    p.add_argument("--cameras", help="two camera sources A,B (index, /dev/videoN or URL): xz view first")
+    p.add_argument("--camera-models", help="their calibration files A.json,B.json (python -m hardware.calibrate)")
+    p.add_argument("--trajectory", default="eq17", help="eq17, eq15 or FILE.csv (t,x,y,z)")
+    p.add_argument("--controller", default="drl", choices=["drl", "fuzzy", "fixed"])
+    p.add_argument("--policy", help="DRL actor file (default: the one shipped for the rig's robot)")
+    p.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (default configs/rig.toml)")
+    p.add_argument("--loadcell-calibration", help="per-cell calibration file (python -m hardware.calibrate loadcells)")
+    p.add_argument("--duration", type=float, help="track only the first SECONDS of the path")
+    p.add_argument("--preroll-s", type=float, default=8.0, help="longest hold at the path's start [s]")
+    p.add_argument("--time-scale", type=float, default=1.0,
+                   help="wall seconds per robot second (the emulator prints its own)")
+    p.add_argument("--out", default="runs/hardware", help="output folder (log.csv, plots, results)")
+    p.add_argument("--estop", action="store_true", help="only turn the torque off on every servo and exit")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def estop(cfg: RigConfig, port: str) -> int:
+    from .servos import ServoBus
+
+    bus = ServoBus(port, baud=cfg.baud, servo_ids=cfg.servos.ids)
+    bus.open()
+    try:
+        ok = bus.torque_off_all()
+    finally:
+        bus.close()
+    print("torque off on every servo" if ok else "torque off sent; some servos did not confirm it")
+    return 0 if ok else 1
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = RigConfig.load(args.rig)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.estop:
+        return estop(cfg, args.port)
+    if not (args.time_scale > 0 and np.isfinite(args.time_scale)):
+        raise SystemExit(f"--time-scale must be > 0, got {args.time_scale}")
+    if not args.cameras or not args.camera_models:
+        raise SystemExit("--cameras A,B and --camera-models A.json,B.json are needed (two cameras)")
+    from tdcr_twin.control.baselines import baseline_params, make_tuner
+    from tdcr_twin.robot import load
+
+    from .cascade import Cascade
+    from .rig import Rig
+
+    robot = load(cfg.robot)
+    traj = load_trajectory(args.trajectory)
+    tuner = make_tuner(args.controller, robot.name, policy=args.policy)
+    cascade = Cascade(robot, cfg, tuner, baseline_params(dt_s=cfg.outer_period_s))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = CycleLog(out / "log.csv")
+    rig = Rig(cfg, port=args.port, cameras=args.cameras.split(","), camera_models=args.camera_models.split(","),
+              calibration=args.loadcell_calibration, time_scale=args.time_scale)
+
+    def on_signal(signum, frame):
+        raise Interrupted(f"signal {signal.Signals(signum).name}")
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    status, code, info = "done", 0, {}
+    try:
+        rig.open()
+        first = rig.wait_for_tip(5.0 * args.time_scale)
+        if first is None or not first.valid:
+            raise Trip(f"no valid camera tip at the start ({first.reason if first is not None else 'no frames'})")
+        info = CascadeRun(rig, cascade, traj, log, time_scale=args.time_scale, duration_s=args.duration,
+                          preroll_s=args.preroll_s, progress=not args.no_progress).run()
+    except Trip as exc:
+        status, code = f"tripped: {exc.reason}", 3
+    except Interrupted as exc:
+        status, code = f"interrupted ({exc})", 130
+    except Exception as exc:  # noqa: BLE001 - any failure ends with the torque off, then is reported
+        status, code = f"error: {exc!r}", 1
+        traceback.print_exc()
+    finally:
+        rig.close()
+        log.close()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    trips = [{"t_s": t, "reason": r} for t, r in cascade.safety.trips]
+    summary = {"status": status, "torque_off_confirmed": rig.torque_off_ok, "controller": args.controller,
+               "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}
+    print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
+    try:
+        res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
+                              limit_n=cfg.safety.soft_limit_n)
+        from tdcr_twin.evaluation import write_outputs
+
+        write_outputs(res, out, title=f"{args.controller} on the rig ({traj.name})")
+        summary["metrics"] = res.metrics
+        print((out / "results.md").read_text())
+    except ValueError as exc:
+        print(f"no tracking results: {exc}", file=sys.stderr)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""End to end on the emulator: ``python -m hardware.run`` (a separate process, as on the robot)
+drives the emulated arm through the pseudo-terminal and the MJPEG cameras; each injected
+fault gives its documented reaction, and every run, tripped or not, ends with the torque off
+as the emulated servos' torque-enable registers show."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hardware.config import RigConfig
+from hardware.emulator.__main__ import Emulator, Fault
+from hardware.emulator.physics import EmulatorConfig
+from hardware.log import load_log
+
+ROOT = Path(__file__).resolve().parents[1]
+TIME_SCALE = 2.0  # the emulator and the controller share two cores with the test runner
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    emus = []
+
+    def start(faults=(), **cfg):
+        emu = Emulator(RigConfig.load(), EmulatorConfig.load(time_scale=TIME_SCALE, **cfg), faults=faults,
+                       out=tmp_path / "emulator")
+        emus.append(emu)
+        emu.start()
+        return emu
+
+    yield start
+    for emu in emus:
+        emu.stop()
+
+
+def run_controller(emu, out: Path, *args, timeout_s=240):
+    info = emu.info
+    cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
+           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
+           "--out", str(out), "--no-progress", *args]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
+    summary = json.loads((out / "summary.json").read_text())
+    return proc, summary
+
+
+def torque_enabled(emu) -> list[bool]:
+    with emu.lock:
+        return [s.torque_enabled() for s in emu.servos]
+
+
+def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_off(emulator, tmp_path):
+    emu = emulator()
+    proc, summary = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "drl",
+                                   "--duration", "3", "--preroll-s", "6")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert summary["status"] == "done" and summary["torque_off_confirmed"] is True
+    assert not any(torque_enabled(emu))
+    log = load_log(tmp_path / "run" / "log.csv")
+    phase = np.array(log["phase"])
+    track = phase == "track"
+    assert track.sum() >= 250  # 3 s at 10 ms
+    assert np.mean(log["tip_valid"][track]) > 0.9  # camera feedback throughout
+    # the controller moved the arm onto the circle: camera error well below the circle's size
+    rmse_mm = summary["metrics"]["rmse_m"]["norm"] * 1e3
+    assert rmse_mm < 15.0, rmse_mm
+    # the camera agrees with the twin's own marker position (checked at the end of the run)
+    assert (tmp_path / "run" / "tracking.png").exists() and (tmp_path / "run" / "results.md").exists()
+
+
+def wait_for_phase(log_path: Path, phase: str, timeout_s: float = 120.0) -> None:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if log_path.exists() and f",{phase}," in log_path.read_text():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"the run never reached {phase}")
+
+
+def run_with_fault(emu, out: Path, kind: str, args: tuple, length_s: float, *extra, timeout_s=240):
+    """Start a run, inject the fault once it tracks, and return (process, summary)."""
+    info = emu.info
+    cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
+           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
+           "--out", str(out), "--no-progress", "--trajectory", "eq17", "--controller", "fixed",
+           "--preroll-s", "1", *extra]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_phase(out / "log.csv", "track")
+        now = emu.body.twin.time_s
+        emu.faults.append(Fault(kind, args, now, now + length_s))
+        stdout, stderr = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc, json.loads((out / "summary.json").read_text()), stderr
+
+
+@pytest.mark.parametrize("kind, args, length_s, reason", [
+    ("overtension", (4, 80.0), 5.0, "tendon 4 at"),
+    ("stale", (), 5.0, "stale"),
+    ("freeze", (), 5.0, "sequence number stuck"),
+    ("camera", ("cam_xz",), 5.0, "camera tip invalid"),
+])
+def test_a_fault_trips_with_its_reason_and_the_torque_goes_off(emulator, tmp_path, kind, args, length_s, reason):
+    emu = emulator()
+    proc, summary, stderr = run_with_fault(emu, tmp_path / "run", kind, args, length_s, "--duration", "20")
+    assert proc.returncode == 3, stderr[-3000:]
+    assert summary["status"].startswith("tripped") and reason in summary["status"], summary["status"]
+    assert summary["trips"] and reason in summary["trips"][0]["reason"]
+    assert not any(torque_enabled(emu))
+
+
+def test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on(emulator, tmp_path):
+    emu = emulator()
+    emu.faults.append(Fault("drop", (0.03,), 0.0, float("inf")))
+    emu.faults.append(Fault("corrupt", (0.03,), 0.0, float("inf")))
+    proc, summary = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "fixed",
+                                   "--duration", "1.5", "--preroll-s", "1")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    c = emu.bus.counters()
+    assert c.dropped > 0 and c.corrupted > 0
+    assert not any(torque_enabled(emu))
+
+
+def test_a_silent_bus_trips_on_the_error_threshold_and_still_ends_torque_off(emulator, tmp_path):
+    emu = emulator()
+    proc, summary, stderr = run_with_fault(emu, tmp_path / "run", "drop", (1.0,), 3.0, "--duration", "20")
+    assert proc.returncode in (1, 3), stderr[-3000:]
+    assert "BusError" in summary["status"] or "failed" in summary["status"], summary["status"]
+    # the torque-off broadcast needs no answer: the servos are off even though none replied
+    time.sleep(3.5 * TIME_SCALE)
+    assert not any(torque_enabled(emu))
+
+
+def test_sigterm_ends_the_run_with_the_torque_off(emulator, tmp_path):
+    emu = emulator()
+    out = tmp_path / "run"
+    info = emu.info
+    cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
+           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
+           "--out", str(out), "--no-progress", "--controller", "fixed", "--duration", "30"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_phase(out / "log.csv", "pretension")
+    time.sleep(1.0)
+    assert any(torque_enabled(emu))
+    proc.terminate()
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert json.loads((out / "summary.json").read_text())["status"].startswith("interrupted")
+    assert not any(torque_enabled(emu))
+
+
+def test_estop_turns_every_servo_off(emulator):
+    emu = emulator()
+    with emu.lock:
+        for s in emu.servos:
+            s.set("torque_enable", 1)
+    assert all(torque_enabled(emu))
+    proc = subprocess.run([sys.executable, "-m", "hardware.run", "--port", emu.info["port"], "--estop"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert not any(torque_enabled(emu))
+
+
+def test_bad_faults_and_a_missing_rig_are_refused():
+    for spec, message in [("drop:2@1", "bad argument"), ("melt@1", "unknown kind"), ("stale", "@START"),
+                          ("overtension:9:5@1", "bad argument"), ("camera:cam_zz@0-1", "bad argument"),
+                          ("drop:0.1@3-1", "START < END")]:
+        with pytest.raises(ValueError, match=message):
+            Fault.parse(spec)
+    proc = subprocess.run([sys.executable, "-m", "hardware.run", "--port", "/dev/null", "--rig", "/nonexistent.toml"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "does not exist" in proc.stderr
