@@ -77,7 +77,7 @@ def load_log(path: str | Path) -> dict:
     return cols
 
 
-def tracking_result(log: dict, *, floor_n: float, limit_n: float):
+def tracking_result(log: dict, *, floor_n: float, limit_n: float, preroll_converged: bool = True):
     """The track phase's rows with a valid camera tip as a ``TrackingResult`` (time from the
     phase's start, reference, camera tip, measured tensions, gains), metrics computed."""
     from tdcr_twin.evaluation import TrackingResult
@@ -92,6 +92,6 @@ def tracking_result(log: dict, *, floor_n: float, limit_n: float):
     tip = np.column_stack([log[f"tip_{a}_m"][keep] for a in "xyz"])
     T = np.column_stack([log[f"T{i}_n"][keep] for i in range(1, 7)])
     G = np.column_stack([log[f"k{i}"][keep] for i in range(1, 10)])
-    res = TrackingResult(t - t[0], ref, tip, T, G, float(pre[-1] - pre[0]) if pre.size else 0.0, True)
+    res = TrackingResult(t - t[0], ref, tip, T, G, float(pre[-1] - pre[0]) if pre.size else 0.0, preroll_converged)
     res.compute_metrics(floor_n, limit_n)
     return res

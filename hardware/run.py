@@ -187,13 +187,14 @@ class CascadeRun:
         # 2. pre-roll at the path's start
         self.phase = "preroll"
         start = self.traj.sample([0.0])[0][0]
-        t_pre0, near_since = t, None
+        t_pre0, near_since, converged = t, None, False
         hold = self._outer_mtj(lambda t: (start, np.zeros(3)))
         while t - t_pre0 < self.preroll_s:
             t, _ = self.cycle_once(hold)
             if self._tip_valid and np.linalg.norm(self._tip - start) < self.preroll_tol_m:
                 near_since = t if near_since is None else near_since
                 if t - near_since > 0.5:
+                    converged = True
                     break
             else:
                 near_since = None
@@ -216,7 +217,7 @@ class CascadeRun:
                 n_report += 1
         if self.progress:
             print(file=sys.stderr)
-        return {"preroll_s": preroll_s, "cycles": self.cycle, "overruns": self.overruns,
+        return {"preroll_s": preroll_s, "preroll_converged": converged, "cycles": self.cycle, "overruns": self.overruns,
                 "pretension_ticks": self.pretension_ticks.tolist()}
 
 
@@ -318,7 +319,7 @@ def main(argv=None) -> int:
     print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
     try:
         res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
-                              limit_n=cfg.safety.soft_limit_n)
+                              limit_n=cfg.safety.soft_limit_n, preroll_converged=bool(info.get("preroll_converged")))
         from tdcr_twin.evaluation import write_outputs
 
         write_outputs(res, out, title=f"{args.controller} on the rig ({traj.name})")

@@ -305,6 +305,10 @@ class ServoBus:
         port = self._port()
         for _ in range(2):
             data, result, error = self.packet_handler.readTxRx(port, device_id, address, length)
+            if result == COMM_SUCCESS and len(data) != length:
+                # a late status packet of an earlier request from the same device (the SDK
+                # matches replies by ID only): the wrong reply, never data to decode
+                result = COMM_RX_CORRUPT
             if self._record(device_id, address, result, error, check=check) is None:
                 return bytes(data)
         return None

@@ -210,6 +210,25 @@ def test_corrupted_replies_are_counted_and_retried(rig, bus):
     assert 60 >= rig.emulator.counters().answered >= 30 + corrupted // 2
 
 
+def test_a_reply_of_the_wrong_length_is_refused_and_retried(rig, bus, monkeypatch):
+    """The SDK matches a status packet to its request by ID only: a late answer to an earlier
+    WRITE of the same servo (no parameters) passes as the answer to a READ. Its length gives
+    it away; it is counted as corrupt and the read is tried again, never decoded."""
+    rig.servos[2].set_state(321, 0, 0)
+    real = bus.packet_handler.readTxRx
+    calls = []
+
+    def late_write_status_first(port, dxl_id, address, length):
+        calls.append(length)
+        if len(calls) == 1:
+            return [], 0, 0  # COMM_SUCCESS with the write's empty parameter list
+        return real(port, dxl_id, address, length)
+
+    monkeypatch.setattr(bus.packet_handler, "readTxRx", late_write_status_first)
+    assert bus.read(2, 36, 2) == 321
+    assert len(calls) == 2 and bus.error_counts["corrupt"] == 1
+
+
 def test_dropped_replies_are_timeouts_and_past_the_threshold_raise(rig, bus):
     bus.error_threshold = 2
     rig.emulator.drop_rate = 1.0

@@ -38,15 +38,28 @@ def emulator(tmp_path):
         emu.stop()
 
 
-def run_controller(emu, out: Path, *args, timeout_s=240):
+def start_run(emu, out: Path, *args) -> subprocess.Popen:
+    """``python -m hardware.run`` against ``emu`` in its own process."""
     info = emu.info
     cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
            "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
            "--out", str(out), "--no-progress", *args]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
-    summary = json.loads((out / "summary.json").read_text())
-    return proc, summary
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc: subprocess.Popen, out: Path, timeout_s: float = 240) -> tuple[int, dict, str]:
+    """Wait for the run; (exit status, summary.json, standard error)."""
+    try:
+        _, stderr = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, json.loads((out / "summary.json").read_text()), stderr
+
+
+def run_controller(emu, out: Path, *args):
+    return finish(start_run(emu, out, *args), out)
 
 
 def torque_enabled(emu) -> list[bool]:
@@ -56,9 +69,9 @@ def torque_enabled(emu) -> list[bool]:
 
 def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_off(emulator, tmp_path):
     emu = emulator()
-    proc, summary = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "drl",
-                                   "--duration", "3", "--preroll-s", "6")
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    code, summary, stderr = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "drl",
+                                           "--duration", "3", "--preroll-s", "6")
+    assert code == 0, stderr[-3000:]
     assert summary["status"] == "done" and summary["torque_off_confirmed"] is True
     assert not any(torque_enabled(emu))
     log = load_log(tmp_path / "run" / "log.csv")
@@ -73,33 +86,23 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
     assert (tmp_path / "run" / "tracking.png").exists() and (tmp_path / "run" / "results.md").exists()
 
 
-def wait_for_phase(log_path: Path, phase: str, timeout_s: float = 120.0) -> None:
+def wait_for_phase(proc: subprocess.Popen, log_path: Path, phase: str, timeout_s: float = 120.0) -> None:
     t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
+    while time.monotonic() < t_end and proc.poll() is None:
         if log_path.exists() and f",{phase}," in log_path.read_text():
             return
         time.sleep(0.2)
-    raise AssertionError(f"the run never reached {phase}")
+    _, stderr = proc.communicate(timeout=30) if proc.poll() is None else ("", proc.stderr.read())
+    raise AssertionError(f"the run never reached {phase}: {stderr[-3000:]}")
 
 
-def run_with_fault(emu, out: Path, kind: str, args: tuple, length_s: float, *extra, timeout_s=240):
-    """Start a run, inject the fault once it tracks, and return (process, summary)."""
-    info = emu.info
-    cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
-           "--out", str(out), "--no-progress", "--trajectory", "eq17", "--controller", "fixed",
-           "--preroll-s", "1", *extra]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for_phase(out / "log.csv", "track")
-        now = emu.body.twin.time_s
-        emu.faults.append(Fault(kind, args, now, now + length_s))
-        stdout, stderr = proc.communicate(timeout=timeout_s)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    return proc, json.loads((out / "summary.json").read_text()), stderr
+def run_with_fault(emu, out: Path, kind: str, args: tuple, length_s: float, *extra):
+    """Start a run on fixed gains, inject the fault once it tracks; (status, summary, stderr)."""
+    proc = start_run(emu, out, "--trajectory", "eq17", "--controller", "fixed", "--preroll-s", "1", *extra)
+    wait_for_phase(proc, out / "log.csv", "track")
+    now = emu.body.twin.time_s
+    emu.faults.append(Fault(kind, args, now, now + length_s))
+    return finish(proc, out)
 
 
 @pytest.mark.parametrize("kind, args, length_s, reason", [
@@ -110,8 +113,8 @@ def run_with_fault(emu, out: Path, kind: str, args: tuple, length_s: float, *ext
 ])
 def test_a_fault_trips_with_its_reason_and_the_torque_goes_off(emulator, tmp_path, kind, args, length_s, reason):
     emu = emulator()
-    proc, summary, stderr = run_with_fault(emu, tmp_path / "run", kind, args, length_s, "--duration", "20")
-    assert proc.returncode == 3, stderr[-3000:]
+    code, summary, stderr = run_with_fault(emu, tmp_path / "run", kind, args, length_s, "--duration", "20")
+    assert code == 3, stderr[-3000:]
     assert summary["status"].startswith("tripped") and reason in summary["status"], summary["status"]
     assert summary["trips"] and reason in summary["trips"][0]["reason"]
     assert not any(torque_enabled(emu))
@@ -121,9 +124,9 @@ def test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on(emulator,
     emu = emulator()
     emu.faults.append(Fault("drop", (0.03,), 0.0, float("inf")))
     emu.faults.append(Fault("corrupt", (0.03,), 0.0, float("inf")))
-    proc, summary = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "fixed",
-                                   "--duration", "1.5", "--preroll-s", "1")
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    code, summary, stderr = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "fixed",
+                                           "--duration", "1.5", "--preroll-s", "1")
+    assert code == 0, stderr[-3000:]
     c = emu.bus.counters()
     assert c.dropped > 0 and c.corrupted > 0
     assert not any(torque_enabled(emu))
@@ -131,8 +134,8 @@ def test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on(emulator,
 
 def test_a_silent_bus_trips_on_the_error_threshold_and_still_ends_torque_off(emulator, tmp_path):
     emu = emulator()
-    proc, summary, stderr = run_with_fault(emu, tmp_path / "run", "drop", (1.0,), 3.0, "--duration", "20")
-    assert proc.returncode in (1, 3), stderr[-3000:]
+    code, summary, stderr = run_with_fault(emu, tmp_path / "run", "drop", (1.0,), 3.0, "--duration", "20")
+    assert code in (1, 3), stderr[-3000:]
     assert "BusError" in summary["status"] or "failed" in summary["status"], summary["status"]
     # the torque-off broadcast needs no answer: the servos are off even though none replied
     time.sleep(3.5 * TIME_SCALE)
@@ -142,18 +145,13 @@ def test_a_silent_bus_trips_on_the_error_threshold_and_still_ends_torque_off(emu
 def test_sigterm_ends_the_run_with_the_torque_off(emulator, tmp_path):
     emu = emulator()
     out = tmp_path / "run"
-    info = emu.info
-    cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
-           "--out", str(out), "--no-progress", "--controller", "fixed", "--duration", "30"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_for_phase(out / "log.csv", "pretension")
+    proc = start_run(emu, out, "--controller", "fixed", "--duration", "30")
+    wait_for_phase(proc, out / "log.csv", "pretension")
     time.sleep(1.0)
     assert any(torque_enabled(emu))
     proc.terminate()
-    proc.communicate(timeout=60)
-    assert proc.returncode == 130
-    assert json.loads((out / "summary.json").read_text())["status"].startswith("interrupted")
+    code, summary, _ = finish(proc, out, 60)
+    assert code == 130 and summary["status"].startswith("interrupted")
     assert not any(torque_enabled(emu))
 
 
