@@ -358,7 +358,10 @@ class ServoBus:
         port = self._port()
         failures = []
         for _ in range(2):
-            model, result, error = self.packet_handler.ping(port, device_id)
+            try:
+                model, result, error = self.packet_handler.ping(port, device_id)
+            except IndexError:  # the SDK indexes a reply too short to be the model number's
+                model, result, error = 0, COMM_RX_CORRUPT, 0
             kind = self._record(device_id, ADDR_MODEL_NUMBER, result, error, check=True)
             if kind is None:
                 return int(model)

@@ -122,11 +122,14 @@ def test_a_fault_trips_with_its_reason_and_the_torque_goes_off(emulator, tmp_pat
 
 def test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on(emulator, tmp_path):
     emu = emulator()
-    emu.faults.append(Fault("drop", (0.03,), 0.0, float("inf")))
-    emu.faults.append(Fault("corrupt", (0.03,), 0.0, float("inf")))
-    code, summary, stderr = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "fixed",
-                                           "--duration", "1.5", "--preroll-s", "1")
+    out = tmp_path / "run"
+    proc = start_run(emu, out, "--trajectory", "eq17", "--controller", "fixed", "--preroll-s", "1", "--duration", "3")
+    wait_for_phase(proc, out / "log.csv", "track")
+    now = emu.body.twin.time_s
+    emu.faults += [Fault("drop", (0.03,), now, float("inf")), Fault("corrupt", (0.03,), now, float("inf"))]
+    code, summary, stderr = finish(proc, out)
     assert code == 0, stderr[-3000:]
+    assert summary["status"] == "done"
     c = emu.bus.counters()
     assert c.dropped > 0 and c.corrupted > 0
     assert not any(torque_enabled(emu))

@@ -161,6 +161,7 @@ class Emulator:
 
     def start(self, duration_s: float | None = None) -> dict:
         self.body.settle_slack(0.5)
+        self.body.start_cameras()  # before the bus goes live: see _RenderThread.start
         port = self.bus.start()
         info = {"port": port, "time_scale": self.cfg.time_scale, "robot": self.body.robot.name}
         if self.server is not None:

@@ -249,9 +249,13 @@ class RobotBody:
         except BaseException as exc:  # noqa: BLE001 - reported by the owner of the thread
             self.error = exc
 
-    def start(self, duration_s: float | None = None) -> None:
-        if self._frames is not None:
+    def start_cameras(self) -> None:
+        """Start the camera thread (if any) and wait until it renders."""
+        if self._frames is not None and not self._frames.ready.is_set():
             self._frames.start()
+
+    def start(self, duration_s: float | None = None) -> None:
+        self.start_cameras()
         self._thread = threading.Thread(target=self.run, args=(duration_s,), name="emulator-physics", daemon=True)
         self._thread.start()
 
@@ -278,9 +282,16 @@ class _RenderThread:
         self._thread = threading.Thread(target=self._loop, name="emulator-cameras", daemon=True)
         self.frames = 0
         self.error: BaseException | None = None
+        self.ready = threading.Event()
 
-    def start(self) -> None:
+    def start(self, timeout_s: float = 60.0) -> None:
+        """Start the thread and wait until its cameras exist: building them (a scene model, a
+        GL context) is Python-heavy for about a second, and the bus answers late meanwhile."""
         self._thread.start()
+        if not self.ready.wait(timeout_s):
+            raise RuntimeError(f"the virtual cameras were not ready within {timeout_s:g} s")
+        if self.error is not None:
+            raise RuntimeError(f"the virtual cameras failed: {self.error!r}") from self.error
 
     def request(self, qpos: np.ndarray, dropout: set) -> None:
         with self._cv:
@@ -295,6 +306,8 @@ class _RenderThread:
         try:
             view = Twin(self.body.robot, ModelOptions(timestep_s=self.body.cfg.timestep_s), scene=True)
             cams = self.factory(view)
+            cams.render()  # the first frame compiles the renderer's shaders
+            self.ready.set()
             while True:
                 with self._cv:
                     while self._pending is None and not self._stop:
@@ -312,6 +325,7 @@ class _RenderThread:
         except BaseException as exc:  # noqa: BLE001 - reported by the emulator
             self.error = exc
         finally:
+            self.ready.set()
             if cams is not None:
                 cams.close()
 
