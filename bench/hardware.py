@@ -8,11 +8,13 @@ circle with fixed, fuzzy and DRL gains.
    emulator's pseudo-terminal at 1 Mbps (the emulator adds each device's return delay and
    the bytes' wire time). Median and 99th percentile over 300 cycles, against the inner
    (10 ms) and outer (50 ms) periods.
-2. Tracking: ``python -m hardware.run`` in its own process against the emulator (configs/
+2. Camera triangulation: the marker found in two rendered views and triangulated, against
+   the twin's marker centre, over 20 seeded shapes, at 640x480 and 1280x960.
+3. Tracking: ``python -m hardware.run`` in its own process against the emulator (configs/
    emulator.toml: damping scale 1.8 and tendon friction 0.3 N, away from the training
    ranges' centre of 1.25 and 1 N; backlash, load-cell noise and drift, 20 fps cameras), the
    whole eq. 17 circle after the pre-roll. RMSE of the camera tip against the reference
-   (eq. 16), and of the twin's true marker position seen by nobody but this bench.
+   (eq. 16), as the run's own results.md reports it.
 """
 
 import argparse
@@ -63,6 +65,40 @@ def bus_cycle(rig: RigConfig, n: int = 300) -> dict:
     return {k: (float(np.median(v)), float(np.percentile(v, 99))) for k, v in times.items()} | {"errors": errors}
 
 
+def camera_accuracy(n: int = 20, seed: int = 0) -> list[tuple]:
+    """Triangulated marker against the twin's marker centre on rendered frames of ``n`` seeded
+    shapes (two random tendons, 0-10 N, settled), at two resolutions."""
+    from hardware.cameras import detect_marker, triangulate
+    from hardware.emulator.video import VirtualCameras
+    from tdcr_twin.robot import preset
+    from tdcr_twin.twin import Twin
+
+    rows = []
+    for w, h in ((640, 480), (1280, 960)):
+        rng = np.random.default_rng(seed)
+        twin = Twin(preset("default"), scene=True)
+        cams = VirtualCameras(twin, ("cam_xz", "cam_yz"), w, h)
+        models = cams.models()
+        errs, refused = [], 0
+        for _ in range(n):
+            T = np.zeros(6)
+            T[rng.choice(6, 2, replace=False)] = rng.uniform(0, 10, 2)
+            twin.reset()
+            twin.set_tensions(T)
+            twin.settle(max_time_s=5)
+            images = cams.render()
+            uv = [detect_marker(images[c]) for c in ("cam_xz", "cam_yz")]
+            if any(u is None for u in uv):
+                refused += 1
+                continue
+            xyz, _ = triangulate([models["cam_xz"], models["cam_yz"]], np.array(uv))
+            errs.append(np.linalg.norm(xyz - cams.marker_position()))
+        cams.close()
+        e = np.array(errs)
+        rows.append((w, h, float(np.sqrt(np.mean(e**2))), float(e.max()), refused))
+    return rows
+
+
 def tracking(controller: str, time_scale: float, duration: float | None, out: Path) -> dict:
     rig = RigConfig.load()
     with Emulator(rig, EmulatorConfig.load(time_scale=time_scale), out=out / "emulator") as emu:
@@ -100,6 +136,10 @@ def main(argv=None) -> int:
     for k, (med, p99) in ((k, v) for k, v in cyc.items() if k != "errors"):
         print(f"{k:<22} {med * 1e3:7.2f}ms {p99 * 1e3:7.2f}ms")
     print(f"bus errors: {cyc['errors'] or 'none'}\n")
+    print("camera triangulation on rendered frames (20 seeded shapes of the default arm)")
+    for w, h, rms, worst, refused in camera_accuracy():
+        print(f"  {w}x{h}: RMS {rms * 1e3:.2f} mm, max {worst * 1e3:.2f} mm, refused {refused}")
+    print()
     if not args.skip_tracking:
         out = Path(args.out)
         print(f"eq. 17 on the emulator (time scale {args.time_scale:g}; damping 1.8x, friction 0.3 N)")
