@@ -87,6 +87,10 @@ class Cascade:
         self.desired_n = self.safety.desired(np.asarray(tensions_n, float), t_s)
         return self.desired_n.copy()
 
-    def inner(self, measured_n) -> np.ndarray:
-        """One PI step on the latest load-cell tensions: servo goal positions (n,) [ticks]."""
-        return self.rig.servos.ticks(self.pi.step(self.desired_n, measured_n))
+    def inner(self, measured_n, dt_s: float | None = None, t_s: float = 0.0) -> np.ndarray:
+        """One PI step on the latest load-cell tensions (``dt_s`` since the last, from the
+        board's clock): servo goal positions (n,) [ticks]. Trips if a tendon's loop has sat at
+        its angle limit, far from its target, for too long."""
+        goals = self.rig.servos.ticks(self.pi.step(self.desired_n, measured_n, dt_s))
+        self.safety.check_tension_loop(self.pi.at_limit, self.desired_n - np.asarray(measured_n, float), t_s)
+        return goals

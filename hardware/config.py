@@ -90,7 +90,9 @@ class SafetyLimits:
     measured tension above it trips (torque off) [N]; pretension_timeout_s: the taut-up
     phase must finish within it; loadcell_stall_cycles: inner cycles without a new
     load-cell sample before a trip; tip_lost_s: how long the camera tip may be invalid
-    before a trip [s]; serial_error_threshold: consecutive bus failures before a trip."""
+    before a trip [s]; serial_error_threshold: consecutive bus failures before a trip;
+    negative_tension_n: a reading below minus this trips [N]; stuck_s: how long a tension
+    loop may sit at its angle limit more than 1 N from its target [s]."""
 
     min_pretension_n: float = 1.0
     soft_limit_n: float = 40.0
@@ -99,6 +101,8 @@ class SafetyLimits:
     loadcell_stall_cycles: int = 5
     tip_lost_s: float = 0.5
     serial_error_threshold: int = 3
+    negative_tension_n: float = 2.0
+    stuck_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -140,7 +144,8 @@ class RigConfig:
             (0 <= f.min_pretension_n < f.soft_limit_n < f.trip_limit_n,
              "safety: 0 <= min_pretension_n < soft_limit_n < trip_limit_n"),
             (f.pretension_timeout_s > 0 and f.tip_lost_s > 0 and f.loadcell_stall_cycles >= 1
-             and f.serial_error_threshold >= 1, "safety timeouts and thresholds must be > 0"),
+             and f.serial_error_threshold >= 1 and f.negative_tension_n > 0 and f.stuck_s > 0,
+             "safety timeouts and thresholds must be > 0"),
             (self.baud > 0, "baud must be > 0"),
         ]
         for ok, message in checks:

@@ -158,8 +158,9 @@ class Rig:
         it and raises BusError past its threshold)."""
         return self.board.read()
 
-    def read_servos(self, last=None) -> np.ndarray:
-        """Present positions (6,) [ticks]; a servo that failed twice keeps ``last``'s value."""
+    def read_servos(self, last=None, *, with_missing: bool = False):
+        """Present positions (6,) [ticks]; a servo that failed twice keeps ``last``'s value
+        (without ``last`` that is an error). With ``with_missing``: (positions, missing mask)."""
         pos = self.bus.read_positions()
         bad = ~np.isfinite(pos)
         if np.any(bad):
@@ -169,7 +170,8 @@ class Rig:
                                device_id=self.cfg.servos.ids[int(np.flatnonzero(bad)[0])], address=36,
                                failures=self.bus.recent_failures)
             pos = np.where(bad, last, pos)
-        return pos.astype(int)
+        pos = pos.astype(int)
+        return (pos, bad) if with_missing else pos
 
     def latest_tip(self):
         if self.tip.error is not None:

@@ -63,7 +63,10 @@ class CascadeRun:
         self.phase = "pretension"
         self._t0_us: int | None = None
         self._last_us: int | None = None
-        self._wrap_us = 0
+        self._elapsed_us = 0
+        self._t_prev: float | None = None
+        self._tip_seqs = None
+        self.stop_requested: str | None = None  # set by the signal handler, acted on each cycle
         self._deadline: float | None = None
         self._ticks = np.zeros(cascade.n, dtype=int)
         self._tip = np.full(3, np.nan)
@@ -73,18 +76,29 @@ class CascadeRun:
         self._goal = np.zeros(cascade.n, dtype=int)
         self.pretension_ticks: np.ndarray | None = None
         self._last_sample = None
+        self._missing = np.zeros(cascade.n, dtype=int)
+        self.max_tip_age_s = 0.25 * time_scale
+        self._tip_reason = ""
 
     # --- time ----------------------------------------------------------------------------
+    MAX_CLOCK_STEP_S = 1.0  # board time between two reads beyond this: a reset or a bad reply
+
     def board_time_s(self, sample) -> float:
-        """Seconds since the run's first sample, from the board's microsecond clock (32-bit:
-        unwrapped)."""
+        """Seconds since the run's first sample, from the board's 32-bit microsecond clock:
+        each step is the modular difference to the last, so that the wrap after 71.6 minutes
+        is no jump; a step backwards or of more than a second trips (a board reset, or a
+        reply that is not the board's latest)."""
         us = int(sample.timestamp_us)
         if self._t0_us is None:
-            self._t0_us = us
-        elif us < self._last_us:
-            self._wrap_us += 1 << 32
+            self._t0_us, self._last_us, self._elapsed_us = us, us, 0
+            return 0.0
+        step = (us - self._last_us) % (1 << 32)
+        if step > self.MAX_CLOCK_STEP_S * 1e6:
+            signed = (us - self._last_us + (1 << 31)) % (1 << 32) - (1 << 31)
+            raise self.cascade.safety.trip(self._elapsed_us * 1e-6, f"the board's clock jumped by {signed * 1e-6:+.3f} s")
         self._last_us = us
-        return (us + self._wrap_us - self._t0_us) * 1e-6
+        self._elapsed_us += step
+        return self._elapsed_us * 1e-6
 
     def wait(self) -> bool:
         """Sleep until the next cycle's start; True if this cycle started late (overrun)."""
@@ -102,10 +116,23 @@ class CascadeRun:
         return False
 
     # --- one cycle ---------------------------------------------------------------------------
+    def read_servos(self) -> np.ndarray:
+        """Present positions; a servo that failed twice keeps its last position, and one that
+        failed on more than ``serial_error_threshold`` outer cycles in a row trips."""
+        pos, missing = self.rig.read_servos(self._ticks, with_missing=True)
+        self._missing = np.where(missing, self._missing + 1, 0)
+        worst = int(np.argmax(self._missing))
+        if self._missing[worst] > self.rig.cfg.safety.serial_error_threshold:
+            raise self.cascade.safety.trip(self._elapsed_us * 1e-6, f"servo {self.rig.cfg.servos.ids[worst]} gave "
+                                           f"no position on {self._missing[worst]} reads in a row")
+        return pos
+
     def cycle_once(self, outer) -> tuple[float, object]:
         """read -> check -> (outer) -> inner -> write -> log. ``outer(t, sample)`` is called on
         outer cycles and returns the reference (3,) or None (hold)."""
         overrun = self.wait()
+        if self.stop_requested:
+            raise Interrupted(self.stop_requested)
         sample = self.rig.read_board()
         safety = self.cascade.safety
         if sample is None:  # failed twice: the last sample again (its sequence counts as stalled)
@@ -118,15 +145,22 @@ class CascadeRun:
         safety.check_loadcells(sample, t)
         T = np.asarray(sample.tensions_n, dtype=float)
         if self.cycle % self.every == 0:
-            self._ticks = self.rig.read_servos(self._ticks)
+            self._ticks = self.read_servos()
             reading = self.rig.latest_tip()
-            self._tip_valid = bool(reading is not None and reading.valid)
+            fresh = (reading is not None and reading.seqs != self._tip_seqs
+                     and time.monotonic() - reading.t_s <= self.max_tip_age_s)
+            self._tip_valid = bool(fresh and reading.valid)
+            self._tip_seqs = reading.seqs if reading is not None else None
+            self._tip_reason = ("no camera reading yet" if reading is None else reading.reason or
+                                "no new camera frames" if not fresh else "")
             self._tip = reading.tip_m if self._tip_valid else np.full(3, np.nan)
             self._reproj = float(np.nanmax(reading.reprojection_px)) if self._tip_valid else float("nan")
             ref = outer(t, T)
             if ref is not None:
                 self._ref = ref
-        self._goal = self.cascade.inner(T)
+        dt = None if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        self._goal = self.cascade.inner(T, dt, t)
         self.rig.write_goals(self._goal)
         g = self.cascade.gains.as_vector() if self.cascade.gains is not None else np.full(9, np.nan)
         L = self.cascade.tendon_lengths(self._ticks, T)
@@ -150,7 +184,7 @@ class CascadeRun:
     def _outer_mtj(self, reference_at):
         def outer(t, T):
             ref, vel = reference_at(t)
-            self.cascade.safety.check_tip(self._tip_valid, "" if self._tip_valid else "tip invalid", t)
+            self.cascade.safety.check_tip(self._tip_valid, "" if self._tip_valid else self._tip_reason, t)
             if self._tip_valid:
                 self.cascade.outer(t, self._tip, self._ticks, T, ref, vel)
             return ref
@@ -253,11 +287,15 @@ def estop(cfg: RigConfig, port: str) -> int:
     bus = ServoBus(port, baud=cfg.baud, servo_ids=cfg.servos.ids)
     bus.open()
     try:
-        ok = bus.torque_off_all()
+        verified = bus.torque_off_all(raise_on_failure=False)
     finally:
         bus.close()
-    print("torque off on every servo" if ok else "torque off sent; some servos did not confirm it")
-    return 0 if ok else 1
+    unconfirmed = [i for i, ok in verified.items() if not ok]
+    if unconfirmed:
+        print(f"torque off sent to every servo; servo(s) {unconfirmed} did not confirm it: cut their power")
+        return 1
+    print("torque off on every servo (each one read back)")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -277,7 +315,8 @@ def main(argv=None) -> int:
     from tdcr_twin.robot import load
 
     from .cascade import Cascade
-    from .rig import Rig
+    from .rig import Rig, RigError
+    from .servos import BusError
 
     robot = load(cfg.robot)
     traj = load_trajectory(args.trajectory)
@@ -289,8 +328,13 @@ def main(argv=None) -> int:
     rig = Rig(cfg, port=args.port, cameras=args.cameras.split(","), camera_models=args.camera_models.split(","),
               calibration=args.loadcell_calibration, time_scale=args.time_scale)
 
+    runner = CascadeRun(rig, cascade, traj, log, time_scale=args.time_scale, duration_s=args.duration,
+                        preroll_s=args.preroll_s, progress=not args.no_progress)
+
     def on_signal(signum, frame):
-        raise Interrupted(f"signal {signal.Signals(signum).name}")
+        # only a flag: raising inside an SDK transaction would leave the port busy and the
+        # torque-off broadcast refused; the cycle acts on it at its next start
+        runner.stop_requested = f"signal {signal.Signals(signum).name}"
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     status, code, info = "done", 0, {}
@@ -298,21 +342,27 @@ def main(argv=None) -> int:
         rig.open()
         first = rig.wait_for_tip(5.0 * args.time_scale)
         if first is None or not first.valid:
-            raise Trip(f"no valid camera tip at the start ({first.reason if first is not None else 'no frames'})")
-        info = CascadeRun(rig, cascade, traj, log, time_scale=args.time_scale, duration_s=args.duration,
-                          preroll_s=args.preroll_s, progress=not args.no_progress).run()
+            raise cascade.safety.trip(0.0, "no valid camera tip at the start "
+                                           f"({first.reason if first is not None else 'no frames'})")
+        info = runner.run()
     except Trip as exc:
         status, code = f"tripped: {exc.reason}", 3
+    except (BusError, RigError) as exc:  # the serial watchdog and a rig not as described: trips too
+        cascade.safety.trip(runner._elapsed_us * 1e-6, str(exc))
+        status, code = f"tripped: {exc}", 3
     except Interrupted as exc:
         status, code = f"interrupted ({exc})", 130
     except Exception as exc:  # noqa: BLE001 - any failure ends with the torque off, then is reported
         status, code = f"error: {exc!r}", 1
         traceback.print_exc()
     finally:
+        for s in previous:  # a second Ctrl-C must not cut the shutdown short
+            signal.signal(s, signal.SIG_IGN)
         rig.close()
         log.close()
         for s, h in previous.items():
             signal.signal(s, h)
+    info = {"cycles": runner.cycle, "overruns": runner.overruns, **info}
     trips = [{"t_s": t, "reason": r} for t, r in cascade.safety.trips]
     summary = {"status": status, "torque_off_confirmed": rig.torque_off_ok, "controller": args.controller,
                "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}

@@ -15,8 +15,9 @@ Failure policy:
 - status bits that mean "refused" (instruction, range, angle limit) raise ``BusError`` at once:
   retrying cannot help; the hardware alarm bits (voltage, overheating, overload) come with
   valid data: they are counted, kept in ``last_error_bits`` and do not fail the transaction;
-- when more than ``error_threshold`` transactions in a row failed, ``BusError`` is raised,
-  naming the device, the address and the failures.
+- when more than ``error_threshold`` transactions in a row failed, on the bus or on one
+  device (a dead servo among live ones), ``BusError`` is raised, naming the device, the
+  address and the failures.
 
 Positions are ticks 0-1023 over 0-300 degrees; ``ServoGeometry`` maps ticks to pulley angle
 and tendon length change.
@@ -205,6 +206,7 @@ class ServoBus:
         self.error_counts: Counter[str] = Counter()
         self.last_error_bits: dict[int, int] = {}
         self._recent: list[str] = []
+        self._recent_by_device: dict[int, list[str]] = {}
         self._limits = {i: (0, TICKS_MAX) for i in self.servo_ids}
 
     # ----------------------------------------------------------- lifecycle
@@ -268,11 +270,17 @@ class ServoBus:
             self.last_error_bits.pop(device_id, None)
         if kind is None:
             self._recent.clear()
+            self._recent_by_device.pop(device_id, None)
             return None
         self._recent.append(kind)
-        if check and len(self._recent) > self.error_threshold:
-            failures = list(self._recent)
+        mine = self._recent_by_device.setdefault(device_id, [])
+        mine.append(kind)
+        # one dead device among live ones: its own failures in a row count as well (the
+        # others' successes would otherwise reset the bus-wide count every cycle)
+        if check and (len(self._recent) > self.error_threshold or len(mine) > self.error_threshold):
+            failures = list(mine) if len(mine) > self.error_threshold else list(self._recent)
             self._recent.clear()
+            self._recent_by_device.pop(device_id, None)
             summary = ", ".join(f"{k} x{n}" for k, n in Counter(failures).items())
             raise BusError(
                 f"{self.port_name}: device {device_id} address {address}: {len(failures)} consecutive "
@@ -457,10 +465,20 @@ class ServoBus:
         ``{id: verified}``; with ``raise_on_failure`` a BusError lists the unverified servos.
         """
         verified = {i: False for i in self.servo_ids}
-        try:
-            self.write_bytes(p.BROADCAST_ID, ADDR_TORQUE_ENABLE, b"\x00", check=False)
-        except Exception:  # noqa: BLE001 - keep going: the per-servo path below still runs
-            pass
+        port = self.port_handler
+        if port is not None:
+            # an interrupted transaction (a signal, an exception inside the SDK) leaves the
+            # port marked busy, and the SDK would refuse the broadcast with COMM_PORT_BUSY
+            port.is_using = False
+            try:
+                port.clearPort()
+            except Exception:  # noqa: BLE001 - a port that cannot be flushed may still write
+                pass
+        for _ in range(3):  # the broadcast has no answer to confirm it: send it more than once
+            try:
+                self.write_bytes(p.BROADCAST_ID, ADDR_TORQUE_ENABLE, b"\x00", check=False)
+            except Exception:  # noqa: BLE001 - keep going: the per-servo path below still runs
+                pass
         for i in self.servo_ids:
             for _ in range(max(1, attempts)):
                 try:

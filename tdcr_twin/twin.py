@@ -214,9 +214,10 @@ class Twin:
         series) and c ``damping_n_s_m``; the clip makes a slack tendon push nothing. The
         tension is then physical: it follows from the servo's position and the arm's motion.
         Command with ``set_rest_lengths``; ``set_tensions`` is refused afterwards."""
-        for name, v, low in (("stiffness_n_m", stiffness_n_m, 0.0), ("damping_n_s_m", damping_n_s_m, -1.0)):
-            if not (np.isfinite(v) and v > low):
-                raise ValueError(f"{name} must be a finite number {'> 0' if low == 0 else '>= 0'}, got {v!r}")
+        if not (np.isfinite(stiffness_n_m) and stiffness_n_m > 0):
+            raise ValueError(f"stiffness_n_m must be a finite number > 0, got {stiffness_n_m!r}")
+        if not (np.isfinite(damping_n_s_m) and damping_n_s_m >= 0):
+            raise ValueError(f"damping_n_s_m must be a finite number >= 0, got {damping_n_s_m!r}")
         m, ids = self._m, self.actuator_ids
         k, c = float(stiffness_n_m), float(damping_n_s_m)
         # gear = -1: the actuator length is -L, its velocity -dL/dt (model.py).

@@ -242,6 +242,16 @@ def test_dropped_replies_are_timeouts_and_past_the_threshold_raise(rig, bus):
     assert bus.read(4, 36, 2) == 512 and bus.consecutive_failures == 0
 
 
+def test_one_dead_servo_among_live_ones_raises(rig, bus):
+    """The others' successes must not hide a servo that never answers."""
+    bus.error_threshold = 3
+    rig.servos[3].set("baud_rate", 34)  # servo 3 now listens at 57600 bit/s: deaf on this line
+    with pytest.raises(BusError, match="device 3") as info:
+        for _ in range(5):
+            bus.read_positions()
+    assert info.value.device_id == 3 and set(info.value.failures) == {"timeout"}
+
+
 def test_torque_off_all_while_replies_are_dropped(rig, bus):
     bus.torque(True)
     assert all(s.torque_enabled() for s in rig.servos.values())

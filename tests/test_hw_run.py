@@ -5,6 +5,7 @@ as the emulated servos' torque-enable registers show."""
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -77,7 +78,8 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
     log = load_log(tmp_path / "run" / "log.csv")
     phase = np.array(log["phase"])
     track = phase == "track"
-    assert track.sum() >= 250  # 3 s at 10 ms
+    t_track = log["t_s"][track]
+    assert t_track[-1] - t_track[0] >= 2.9 and track.sum() >= 150  # 3 s of board time, cycles of 10 ms
     assert np.mean(log["tip_valid"][track]) > 0.9  # camera feedback throughout
     # the controller moved the arm onto the circle: camera error well below the circle's size
     rmse_mm = summary["metrics"]["rmse_m"]["norm"] * 1e3
@@ -138,23 +140,25 @@ def test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on(emulator,
 def test_a_silent_bus_trips_on_the_error_threshold_and_still_ends_torque_off(emulator, tmp_path):
     emu = emulator()
     code, summary, stderr = run_with_fault(emu, tmp_path / "run", "drop", (1.0,), 3.0, "--duration", "20")
-    assert code in (1, 3), stderr[-3000:]
-    assert "BusError" in summary["status"] or "failed" in summary["status"], summary["status"]
+    assert code == 3, stderr[-3000:]
+    assert summary["status"].startswith("tripped") and "consecutive failures" in summary["status"]
+    assert summary["trips"] and "consecutive failures" in summary["trips"][0]["reason"]
     # the torque-off broadcast needs no answer: the servos are off even though none replied
-    time.sleep(3.5 * TIME_SCALE)
     assert not any(torque_enabled(emu))
 
 
-def test_sigterm_ends_the_run_with_the_torque_off(emulator, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_the_run_with_the_torque_off(emulator, tmp_path, sig):
     emu = emulator()
     out = tmp_path / "run"
     proc = start_run(emu, out, "--controller", "fixed", "--duration", "30")
     wait_for_phase(proc, out / "log.csv", "pretension")
     time.sleep(1.0)
     assert any(torque_enabled(emu))
-    proc.terminate()
+    proc.send_signal(sig)
     code, summary, _ = finish(proc, out, 60)
-    assert code == 130 and summary["status"].startswith("interrupted")
+    assert code == 130 and summary["status"] == f"interrupted (signal {sig.name})", summary["status"]
+    assert summary["cycles"] > 0 and "overruns" in summary
     assert not any(torque_enabled(emu))
 
 

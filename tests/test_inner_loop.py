@@ -36,22 +36,69 @@ def test_tracks_a_tension_step_without_overshoot_at_the_designed_speed():
     assert np.all(history[49] > 0.95 * target)
 
 
-def test_rate_limit_and_range_hold_the_angle_and_the_integral_does_not_wind_up():
-    p = params(rate_limit_rad_s=1.0, angle_max_rad=1.2)
+def test_a_rate_limited_step_does_not_wind_up_the_integral():
+    """Under a slow rate limit the angle crawls for about a second; an integral that kept
+    integrating meanwhile would carry the tension far past its target (about 50 % here, the
+    naive loop below); conditional integration stops it."""
+    p = params(rate_limit_rad_s=0.5)
+    theta0 = np.zeros(6)
+    target = np.full(6, 20.0)  # 0.44 rad of winding: 0.9 s at 0.5 rad/s
+
+    def peak(step):
+        T, a, top = spring(np.zeros(6), theta0), np.zeros(6), 0.0
+        for _ in range(400):
+            a = step(a, T)
+            T = spring(a, theta0)
+            top = max(top, float(T.max()))
+        return top, T
+
     pi = TensionPI(6, p)
     pi.reset(np.zeros(6))
-    theta0 = np.zeros(6)
-    T = spring(np.zeros(6), theta0)
-    prev = np.zeros(6)
+    prev = [np.zeros(6)]
+
+    def conditional(a, T):
+        out = pi.step(target, T)
+        assert np.all(np.abs(out - prev[0]) <= 0.5 * DT + 1e-12)  # the rate limit holds
+        prev[0] = out
+        return out
+
+    top, T = peak(conditional)
+    assert top <= 20.0 * 1.02 and np.allclose(T, target, atol=1e-3)
+
+    naive = {"i": np.zeros(6)}
+
+    def plain(a, T):  # the same PI, integrating always (only the range clips it)
+        e = target - T
+        naive["i"] = np.clip(naive["i"] + p.ki_rad_per_n_s * e * DT, p.angle_min_rad, p.angle_max_rad)
+        cmd = np.clip(naive["i"] + p.kp_rad_per_n * e, p.angle_min_rad, p.angle_max_rad)
+        return a + np.clip(cmd - a, -0.5 * DT, 0.5 * DT)
+
+    assert peak(plain)[0] > 20.0 * 1.3
+
+
+def test_the_range_limit_holds_and_flags_the_tendon():
+    p = params(angle_max_rad=1.2)
+    pi = TensionPI(6, p)
+    pi.reset(np.zeros(6))
+    T = spring(np.zeros(6), np.zeros(6))
     for _ in range(400):  # 200 N cannot be reached inside the range (k rho 1.2 = 54 N)
         a = pi.step(np.full(6, 200.0), T)
-        assert np.all(np.abs(a - prev) <= 1.0 * DT + 1e-12)
-        assert np.all(a <= 1.2 + 1e-12)
-        prev, T = a, spring(a, theta0)
-    assert np.all(pi.integral <= 1.2 + 1e-12)
-    # asked for less, it comes off the limit at once (no wound-up integral to unwind)
-    a = pi.step(np.full(6, 10.0), T)
-    assert np.all(a < 1.2)
+        T = spring(a, np.zeros(6))
+    assert np.all(a == 1.2) and np.all(pi.at_limit)
+    a = pi.step(np.full(6, 10.0), T)  # asked for less, it comes off the limit
+    assert np.all(a < 1.2) and not np.any(pi.at_limit)
+
+
+def test_measured_dt_scales_the_step_within_bounds():
+    p = params(rate_limit_rad_s=100.0)
+    a, b, c = (TensionPI(1, TensionPIParams(**{**p.__dict__})) for _ in range(3))
+    for pi in (a, b, c):
+        pi.reset(np.zeros(1))
+    da = a.step([10.0], [0.0])
+    db = b.step([10.0], [0.0], dt_s=2 * DT)
+    dc = c.step([10.0], [0.0], dt_s=100 * DT)  # a clock glitch: clipped to 3 periods
+    ki_part = p.ki_rad_per_n_s * 10.0 * DT
+    assert np.isclose(db - da, ki_part) and np.isclose(dc - da, 2 * ki_part)
 
 
 def test_reset_is_bumpless_and_bad_inputs_are_refused():

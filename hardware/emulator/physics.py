@@ -173,12 +173,13 @@ class RobotBody:
             goal = np.array([sv.goal_position() for sv in self.servos], float) / TICKS_PER_RAD
             speed_reg = np.array([sv.moving_speed() for sv in self.servos], float)
             margin = np.array([max(sv.compliance()[0], sv.compliance()[1]) for sv in self.servos], float)
+            torque_frac = np.array([sv.torque_limit() for sv in self.servos], float) / 1023.0
         speed = np.where(speed_reg == 0, AX12A_NO_LOAD_SPEED_RAD_S,
                          np.minimum(speed_reg * RPM_PER_SPEED_UNIT * 2 * np.pi / 60, AX12A_NO_LOAD_SPEED_RAD_S))
         winding_sign = s.direction  # +1: increasing angle winds
         err = goal - self.shaft
         move = np.where(np.abs(err) > margin / TICKS_PER_RAD, np.clip(err, -speed * dt, speed * dt), 0.0)
-        stalled = self.tension * self.r >= AX12A_STALL_TORQUE_NM
+        stalled = self.tension * self.r >= AX12A_STALL_TORQUE_NM * torque_frac  # the torque-limit register
         move = np.where(stalled & (np.sign(move) == winding_sign), 0.0, move)
         self.shaft = np.where(torque, self.shaft + move, self.shaft)
         # a free shaft: the tendon unwinds the pulley until it is slack
@@ -210,7 +211,7 @@ class RobotBody:
         raw = np.round(cfg.loadcell_offset_counts + cfg.loadcell_counts_per_n * measured).astype(np.int64)
         ticks = np.clip(np.round(self.shaft * TICKS_PER_RAD), 0, 1023).astype(int)
         load = np.clip(np.round(1023 * self.tension * self.r / AX12A_STALL_TORQUE_NM), 0, 1023).astype(int)
-        over = self.tension > self.rig.safety.trip_limit_n
+        over = np.zeros(self.tension.size, bool)  # the board applies its own threshold register
         t_us = int(round(self.twin.time_s * 1e6))
         with self.lock:
             mask = int(self.board.tare_requested())
@@ -219,9 +220,11 @@ class RobotBody:
                 self.tare_counts = np.where(cells, raw.astype(float), self.tare_counts)
                 self.board.clear_tare()
             board_n = (raw - self.tare_counts) / cfg.loadcell_counts_per_n
+            # present load: bit 10 set = a CW load; the tendon loads the servo in its winding
+            # direction, which is CCW (increasing ticks) for direction +1
+            cw = 1024 if self.rig.servos.direction < 0 else 0
             for sv, tick, ld in zip(self.servos, ticks, load, strict=True):
-                # present load: the winding direction is CCW for direction +1 (bit 10 set)
-                sv.set_state(int(tick), 0, int(ld) | (1024 if self.rig.servos.direction > 0 and ld else 0))
+                sv.set_state(int(tick), 0, int(ld) | (cw if ld else 0))
             self.board.set_sample(t_us, board_n, raw, saturated, over)
             self.board.tick(t_us)
 

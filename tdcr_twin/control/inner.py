@@ -84,6 +84,7 @@ class TensionPI:
         self.params = params
         self.integral = np.zeros(n_tendons)
         self.angle = np.zeros(n_tendons)
+        self.at_limit = np.zeros(n_tendons, bool)  # outputs at the angle range's ends
 
     def reset(self, angles_rad) -> None:
         a = self._vec("angles_rad", angles_rad)
@@ -97,13 +98,18 @@ class TensionPI:
             raise ValueError(f"{name} must be {self.n} finite numbers, got {v!r}")
         return v
 
-    def step(self, desired_n, measured_n) -> np.ndarray:
-        """desired_n, measured_n: (n,) [N] -> commanded winding angles (n,) [rad]."""
+    def step(self, desired_n, measured_n, dt_s: float | None = None) -> np.ndarray:
+        """desired_n, measured_n: (n,) [N] -> commanded winding angles (n,) [rad].
+
+        dt_s: the time since the last step as the measurements' timestamps give it (default
+        the nominal period); clipped to 0.5-3 periods so that a clock glitch cannot make a
+        large step."""
         p = self.params
+        dt = p.dt_s if dt_s is None else float(np.clip(dt_s, 0.5 * p.dt_s, 3.0 * p.dt_s))
         e = self._vec("desired_n", desired_n) - self._vec("measured_n", measured_n)
-        trial = np.clip(self.integral + p.ki_rad_per_n_s * e * p.dt_s, p.angle_min_rad, p.angle_max_rad)
+        trial = np.clip(self.integral + p.ki_rad_per_n_s * e * dt, p.angle_min_rad, p.angle_max_rad)
         command = np.clip(trial + p.kp_rad_per_n * e, p.angle_min_rad, p.angle_max_rad)
-        step = p.rate_limit_rad_s * p.dt_s
+        step = p.rate_limit_rad_s * dt
         out = self.angle + np.clip(command - self.angle, -step, step)
         # Anti-windup (conditional integration): no new integral where the output is held by
         # the rate limit or the angle range in the direction the error pushes.
@@ -111,4 +117,5 @@ class TensionPI:
         range_held = ((command >= p.angle_max_rad) & (e > 0)) | ((command <= p.angle_min_rad) & (e < 0))
         self.integral = np.where(rate_held | range_held, self.integral, trial)
         self.angle = out
+        self.at_limit = (out <= p.angle_min_rad) | (out >= p.angle_max_rad)
         return out.copy()
