@@ -3,8 +3,9 @@ that a crash or a trip loses nothing, and a loader that gives the twin-side tool
 use (``tdcr_twin.evaluation.TrackingResult`` for the tables and plots of the paper's Figure 13).
 
 Columns: wall_s (monotonic wall clock), t_s (board clock from the run's start), phase
-(pretension, preroll, track), cycle, ref_{x,y,z}_m, tip_{x,y,z}_m (camera), tip_valid,
-reprojection_px, k1..k9 (eq. 14 order), Td1..Td6_n (desired), T1..T6_n (measured), goal1..6
+(pretension, preroll, track, harmonic), cycle, ref_{x,y,z}_m, tip_{x,y,z}_m (camera),
+tip_valid, reprojection_px, tip_age_s (how old the camera frames were at the cycle, in robot
+seconds: wall age / time scale), k1..k9 (eq. 14 order), Td1..Td6_n (desired), T1..T6_n (measured), goal1..6
 and pos1..6 [ticks], L1..L6_m (servo-derived lengths), sequence (load-cell sample),
 overrun (the cycle started late), flags ('|'-separated).
 """
@@ -19,7 +20,7 @@ import numpy as np
 __all__ = ["COLUMNS", "CycleLog", "load_log", "tracking_result"]
 
 COLUMNS = (["wall_s", "t_s", "phase", "cycle", "ref_x_m", "ref_y_m", "ref_z_m", "tip_x_m", "tip_y_m", "tip_z_m",
-            "tip_valid", "reprojection_px"] + [f"k{i}" for i in range(1, 10)]
+            "tip_valid", "reprojection_px", "tip_age_s"] + [f"k{i}" for i in range(1, 10)]
            + [f"Td{i}_n" for i in range(1, 7)] + [f"T{i}_n" for i in range(1, 7)]
            + [f"goal{i}" for i in range(1, 7)] + [f"pos{i}" for i in range(1, 7)]
            + [f"L{i}_m" for i in range(1, 7)] + ["sequence", "overrun", "flags"])

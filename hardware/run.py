@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import DEFAULT_RIG, RigConfig
+from .config import DEFAULT_RIG, TICKS_PER_RAD, RigConfig
 from .log import CycleLog, load_log, tracking_result
 from .safety import Trip
 
@@ -78,6 +78,8 @@ class CascadeRun:
         self._last_sample = None
         self._missing = np.zeros(cascade.n, dtype=int)
         self.max_tip_age_s = 0.25 * time_scale
+        self.time_scale = float(time_scale)
+        self._tip_age = float("nan")
         self._tip_reason = ""
 
     # --- time ----------------------------------------------------------------------------
@@ -127,9 +129,10 @@ class CascadeRun:
                                            f"no position on {self._missing[worst]} reads in a row")
         return pos
 
-    def cycle_once(self, outer) -> tuple[float, object]:
+    def cycle_once(self, outer, goals=None) -> tuple[float, object]:
         """read -> check -> (outer) -> inner -> write -> log. ``outer(t, sample)`` is called on
-        outer cycles and returns the reference (3,) or None (hold)."""
+        outer cycles and returns the reference (3,) or None (hold); ``goals(t)``, if given,
+        sets the servo goals instead of the tension loop (the harmonic validation input)."""
         overrun = self.wait()
         if self.stop_requested:
             raise Interrupted(self.stop_requested)
@@ -155,18 +158,20 @@ class CascadeRun:
                                 "no new camera frames" if not fresh else "")
             self._tip = reading.tip_m if self._tip_valid else np.full(3, np.nan)
             self._reproj = float(np.nanmax(reading.reprojection_px)) if self._tip_valid else float("nan")
+            self._tip_age = ((time.monotonic() - reading.t_s) / self.time_scale if self._tip_valid
+                             else float("nan"))
             ref = outer(t, T)
             if ref is not None:
                 self._ref = ref
         dt = None if self._t_prev is None else t - self._t_prev
         self._t_prev = t
-        self._goal = self.cascade.inner(T, dt, t)
+        self._goal = self.cascade.inner(T, dt, t) if goals is None else goals(t)
         self.rig.write_goals(self._goal)
         g = self.cascade.gains.as_vector() if self.cascade.gains is not None else np.full(9, np.nan)
         L = self.cascade.tendon_lengths(self._ticks, T)
         flags = sorted(safety.flags | ({"overrun"} if overrun else set()))
         row = {"wall_s": time.monotonic(), "t_s": t, "phase": self.phase, "cycle": self.cycle,
-               "tip_valid": int(self._tip_valid), "reprojection_px": self._reproj,
+               "tip_valid": int(self._tip_valid), "reprojection_px": self._reproj, "tip_age_s": self._tip_age,
                "sequence": int(sample.sequence), "overrun": int(overrun), "flags": "|".join(flags)}
         for i, a in enumerate("xyz"):
             row[f"ref_{a}_m"], row[f"tip_{a}_m"] = float(self._ref[i]), float(self._tip[i])
@@ -191,33 +196,71 @@ class CascadeRun:
         return outer
 
     # --- phases ------------------------------------------------------------------------------
-    def run(self) -> dict:
+    def run_harmonic(self, amplitude_m: float, period_s: float, cycles: float) -> dict:
+        """Paper section 5.3's input: after the pretension, every servo winds a harmonic of
+        ``amplitude_m`` of tendon with a 120-degree phase shift between the three tendons of
+        a segment (a bend that turns about the backbone), around a bias of the same amplitude
+        so that every tendon stays taut; the tension loop is off, the cameras and the servo
+        angles are logged (phase 'harmonic') for ``tdcr-twin validate-kinematics``."""
+        self.pretension()
+        s = self.rig.cfg.servos
+        k = np.concatenate([np.arange(len(seg.tendon_angles_deg)) for seg in self.cascade.robot.segments])
+        phase = 2 * np.pi * k / 3
+        base = self.rig.cfg.servos.winding_rad(self.pretension_ticks)
+        amp = amplitude_m / s.pulley_radius_m
+        self.phase = "harmonic"
+        t0 = self._t_last
+
+        def goals(t):
+            tau = t - t0
+            ramp = min(1.0, tau / period_s)  # the bias comes in over the first period
+            return s.ticks(base + amp * (ramp + ramp * np.sin(2 * np.pi * tau / period_s - phase)))
+
+        def record(t, T):
+            return None
+
+        t0 = t = self._t_last
+        while t - t0 < (cycles + 1) * period_s:
+            t, _ = self.cycle_once(record, goals)
+        return {"cycles": self.cycle, "overruns": self.overruns, "harmonic": [amplitude_m, period_s, cycles]}
+
+    def pretension(self) -> None:
+        """Torque on at the present positions, then every tendon to the minimum pretension."""
         rig, casc, lim = self.rig, self.cascade, self.rig.cfg.safety
         ticks = rig.read_servos()
         rig.write_goals(ticks)  # hold where they are, then power: no jump
         rig.torque(True)
         casc.reset(ticks)
         self._ticks = ticks
-        # 1. pretension
         self.phase = "pretension"
         target = np.full(casc.n, lim.min_pretension_n)
-        good, t = 0, 0.0
+        t = 0.0
         t_start = None
 
-        def pretension(t, T):
+        def hold(t, T):
             casc.hold(t, target)
             return None  # no reference yet
 
-        while good < 20:
-            t, sample = self.cycle_once(pretension)
+        # done when each tendon's error, averaged over the last 20 cycles, is within the larger
+        # of 0.3 N and two servo ticks' worth of tension (a position servo dithers by a tick)
+        per_tick = self.rig.cfg.inner.series_stiffness_n_m * self.rig.cfg.servos.pulley_radius_m / TICKS_PER_RAD
+        tol = max(0.3, 0.3 * lim.min_pretension_n, 2 * per_tick)
+        recent: list[np.ndarray] = []
+        while not (len(recent) == 20 and np.all(np.mean(recent, axis=0) < tol)):
+            t, sample = self.cycle_once(hold)
             t_start = t if t_start is None else t_start
             err = np.abs(np.asarray(sample.tensions_n) - target)
-            good = good + 1 if np.all(err < max(0.3, 0.3 * lim.min_pretension_n)) else 0
+            recent = (recent + [err])[-20:]
             if t - t_start > lim.pretension_timeout_s:
                 worst = int(np.argmax(err))
                 raise casc.safety.trip(t, f"pretension not reached in {lim.pretension_timeout_s:g} s "
                                           f"(tendon {worst + 1} off by {err[worst]:.2f} N)")
         self.pretension_ticks = self._ticks.copy()
+        self._t_last = t
+
+    def run(self) -> dict:
+        self.pretension()  # 1.
+        t = self._t_last
         # 2. pre-roll at the path's start
         self.phase = "preroll"
         start = self.traj.sample([0.0])[0][0]
@@ -261,6 +304,16 @@ def load_trajectory(name: str):
     return {"eq15": eq15, "eq17": eq17}.get(name, lambda: from_csv(name))()
 
 
+def _harmonic(text: str) -> tuple[float, float, float]:
+    try:
+        amp_mm, period, cycles = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected AMP_MM,PERIOD_S,CYCLES, got {text!r}") from None
+    if not (0 < amp_mm <= 20 and period > 0 and cycles > 0):
+        raise argparse.ArgumentTypeError(f"need 0 < AMP_MM <= 20, PERIOD_S > 0, CYCLES > 0, got {text!r}")
+    return amp_mm * 1e-3, period, cycles
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.splitlines()[0])
     p.add_argument("--port", required=True, help="serial device of the main board (/dev/ttyUSB0, or the emulator's)")
@@ -276,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="wall seconds per robot second (the emulator prints its own)")
     p.add_argument("--out", default="runs/hardware", help="output folder (log.csv, plots, results)")
+    p.add_argument("--harmonic", type=_harmonic, metavar="AMP_MM,PERIOD_S,CYCLES",
+                   help="instead of tracking: harmonic servo inputs for tdcr-twin validate-kinematics (e.g. 5,6,2)")
     p.add_argument("--estop", action="store_true", help="only turn the torque off on every servo and exit")
     p.add_argument("--no-progress", action="store_true")
     return p
@@ -344,7 +399,7 @@ def main(argv=None) -> int:
         if first is None or not first.valid:
             raise cascade.safety.trip(0.0, "no valid camera tip at the start "
                                            f"({first.reason if first is not None else 'no frames'})")
-        info = runner.run()
+        info = runner.run() if args.harmonic is None else runner.run_harmonic(*args.harmonic)
     except Trip as exc:
         status, code = f"tripped: {exc.reason}", 3
     except (BusError, RigError) as exc:  # the serial watchdog and a rig not as described: trips too
@@ -367,7 +422,12 @@ def main(argv=None) -> int:
     summary = {"status": status, "torque_off_confirmed": rig.torque_off_ok, "controller": args.controller,
                "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}
     print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
+    if args.harmonic is not None:
+        print(f"harmonic inputs logged to {out / 'log.csv'}: tdcr-twin validate-kinematics --log "
+              f"{out / 'log.csv'} --robot {robot.name} --out {out}", file=sys.stderr)
     try:
+        if args.harmonic is not None:
+            raise ValueError("a harmonic run tracks no path")
         res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
                               limit_n=cfg.safety.soft_limit_n, preroll_converged=bool(info.get("preroll_converged")))
         from tdcr_twin.evaluation import write_outputs

@@ -138,6 +138,48 @@ def cmd_track(args) -> int:
     return 0
 
 
+def cmd_validate_kinematics(args) -> int:
+    """Section 5.3: harmonic inputs on the robot or the emulator (with --port), or an existing
+    log (--log); FK and J dL/dt against the camera; table and Figure 12-style plot."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from .kinematics_validation import from_log, plot_validation
+
+    out = Path(args.out)
+    log = Path(args.log) if args.log else out / "log.csv"
+    if args.port:
+        if not (args.cameras and args.camera_models):
+            raise ValueError("with --port, --cameras and --camera-models are needed too")
+        cmd = [sys.executable, "-m", "hardware.run", "--port", args.port, "--cameras", args.cameras,
+               "--camera-models", args.camera_models, "--time-scale", str(args.time_scale),
+               "--harmonic", args.harmonic, "--out", str(out), "--no-progress"]
+        if args.rig:
+            cmd += ["--rig", args.rig]
+        code = subprocess.call(cmd)
+        if code != 0:
+            print(f"the harmonic run ended with status {code} (see {out / 'summary.json'})", file=sys.stderr)
+            return code
+    elif not args.log:
+        raise ValueError("give --log FILE, or --port with --cameras and --camera-models to record one")
+    robot = robot_mod.load(args.robot)
+    res = from_log(robot, log, phase=None if args.all_phases else "harmonic", window=args.window)
+    m = res.metrics
+    out.mkdir(parents=True, exist_ok=True)
+    plot_validation(res, out / "kinematics.png", title=f"{robot.name}: kinematics and Jacobian against the camera")
+    (out / "kinematics.json").write_text(json.dumps(m, indent=2))
+    fk, fk0, v = m["fk_rmse_m"], m["fk_rmse_offset_removed_m"], m["velocity_rmse_m_s"]
+    print(f"{m['samples']} camera samples every {m['sample_period_s'] * 1e3:.0f} ms")
+    print(f"{'':28} {'x':>8} {'y':>8} {'z':>8} {'norm':>8}")
+    print(f"{'FK RMSE [mm]':28}" + "".join(f" {fk[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
+    print(f"{'FK RMSE, offset removed [mm]':28}" + "".join(f" {fk0[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
+    print(f"{'J dL/dt RMSE [mm/s]':28}" + "".join(f" {v[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
+    print(f"(camera speed RMS {m['camera_speed_rms_m_s'] * 1e3:.1f} mm/s); wrote {out / 'kinematics.png'}")
+    return 0
+
+
 def cmd_robot_show(args) -> int:
     robot = robot_mod.load(args.name)
     print(robot_mod.dumps_toml(robot), end="")
@@ -219,6 +261,20 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--json", action="store_true", help="last line of standard output: one JSON object")
     tr.add_argument("--no-check", action="store_true", help="skip the reachability check of the path")
     tr.set_defaults(func=cmd_track)
+
+    kv = sub.add_parser("validate-kinematics", help="FK and Jacobian against the camera (harmonic inputs)")
+    kv.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
+    kv.add_argument("--log", help="an existing hardware log (log.csv)")
+    kv.add_argument("--port", help="record first: the robot's (or the emulator's) serial device")
+    kv.add_argument("--cameras", help="with --port: two camera sources A,B")
+    kv.add_argument("--camera-models", help="with --port: their calibration files A.json,B.json")
+    kv.add_argument("--rig", help="with --port: rig file (default configs/rig.toml)")
+    kv.add_argument("--time-scale", type=float, default=1.0, help="with --port: as for hardware.run")
+    kv.add_argument("--harmonic", default="5,6,2", help="with --port: AMP_MM,PERIOD_S,CYCLES of the inputs")
+    kv.add_argument("--window", type=int, default=9, help="Savitzky-Golay window [camera samples]")
+    kv.add_argument("--all-phases", action="store_true", help="use every logged row, not only the harmonic phase")
+    kv.add_argument("--out", required=True, help="output folder")
+    kv.set_defaults(func=cmd_validate_kinematics)
 
     rb = sub.add_parser("robot", help="robot descriptions")
     rsub = rb.add_subparsers(dest="robot_command", required=True)

@@ -1,0 +1,170 @@
+"""Kinematics and Jacobian validation from a run's log (paper section 5.3, Figure 12).
+
+With harmonic tendon inputs (``python -m hardware.run --harmonic``) the robot's tendon
+lengths L(t) (servo angles times pulley radius, stretch corrected) and the camera tip p(t)
+are logged. Two checks of the constant-curvature model the controller relies on:
+
+- forward kinematics: FK(L(t)) against p(t), RMSE per axis, raw and after removing the
+  mean offset (a marker or camera-frame offset shifts every sample alike);
+- the Jacobian: J(L) dL/dt against dp/dt, both derivatives from the same Savitzky-Golay
+  filter (SciPy) over the camera samples, RMSE per axis.
+
+    tdcr-twin validate-kinematics --log runs/hw/log.csv --robot long --out runs/kin
+
+Works on any CSV with the columns ``t_s``, ``tip_{x,y,z}_m``, ``L1_m``..``Ln_m`` (and
+optionally ``phase``, ``tip_valid`` and ``tip_age_s``), which is what ``hardware.log``
+writes. With ``tip_age_s`` each camera sample is compared with the tendon lengths of the
+moment its frames were taken (interpolated), not of the cycle that read it.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .kinematics import Kinematics
+
+__all__ = ["KinematicsValidation", "read_columns", "validate_kinematics", "plot_validation"]
+
+
+def read_columns(path: str | Path) -> dict:
+    """A CSV with a header as columns: floats where every value parses, else strings."""
+    path = Path(path)
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if len(rows) < 2:
+        raise ValueError(f"{path}: no data rows")
+    header, body = rows[0], rows[1:]
+    cols = {}
+    for j, name in enumerate(header):
+        values = [r[j] if j < len(r) else "" for r in body]
+        try:
+            cols[name] = np.array([float(v) if v != "" else np.nan for v in values])
+        except ValueError:
+            cols[name] = values
+    return cols
+
+
+@dataclass
+class KinematicsValidation:
+    """Per camera sample: time (n,), camera tip (n, 3), FK tip (n, 3), camera velocity and
+    J dL/dt (n, 3); the metrics [m, m/s]."""
+
+    t_s: np.ndarray
+    camera_m: np.ndarray
+    fk_m: np.ndarray
+    camera_velocity_m_s: np.ndarray
+    jacobian_velocity_m_s: np.ndarray
+    metrics: dict = field(default_factory=dict)
+
+
+def _rmse(e):
+    return {a: float(np.sqrt(np.mean(e[:, i] ** 2))) for i, a in enumerate("xyz")} | {
+        "norm": float(np.sqrt(np.mean(np.sum(e**2, axis=1))))}
+
+
+def validate_kinematics(robot, t_s, lengths_m, tip_m, *, window: int = 9) -> KinematicsValidation:
+    """t_s (n,) [s], lengths_m (n, n_tendons) [m], tip_m (n, 3) [m] at the camera samples
+    (in time order, roughly evenly spaced); window: Savitzky-Golay window in samples (odd)."""
+    from scipy.signal import savgol_filter
+
+    t = np.asarray(t_s, float)
+    L = np.asarray(lengths_m, float)
+    p = np.asarray(tip_m, float)
+    n = len(t)
+    if L.shape != (n, robot.n_tendons) or p.shape != (n, 3):
+        raise ValueError(f"need t (n,), lengths (n, {robot.n_tendons}) and tip (n, 3); got {t.shape}, "
+                         f"{L.shape}, {p.shape}")
+    if not (np.all(np.isfinite(L)) and np.all(np.isfinite(p)) and np.all(np.isfinite(t))):
+        raise ValueError("lengths, tips and times must be finite (drop invalid camera samples first)")
+    if window % 2 == 0 or window < 5 or n < window:
+        raise ValueError(f"window must be odd, >= 5 and at most the {n} samples, got {window}")
+    dts = np.diff(t)
+    if np.any(dts <= 0):
+        raise ValueError("times must increase")
+    dt = float(np.median(dts))
+    kin = Kinematics(robot)
+    fk = np.empty((n, 3))
+    jv = np.empty((n, 3))
+    Ldot = savgol_filter(L, window, 2, deriv=1, delta=dt, axis=0)
+    for k in range(n):
+        tip, J = kin.tip_and_jacobian(L[k])
+        fk[k] = tip
+        jv[k] = J @ Ldot[k]
+    pdot = savgol_filter(p, window, 2, deriv=1, delta=dt, axis=0)
+    e = fk - p
+    offset = e.mean(axis=0)
+    metrics = {
+        "samples": n, "sample_period_s": dt,
+        "fk_rmse_m": _rmse(e), "fk_rmse_offset_removed_m": _rmse(e - offset), "fk_mean_offset_m": offset.tolist(),
+        "velocity_rmse_m_s": _rmse(jv - pdot),
+        "camera_speed_rms_m_s": float(np.sqrt(np.mean(np.sum(pdot**2, axis=1)))),
+    }
+    return KinematicsValidation(t - t[0], p, fk, pdot, jv, metrics)
+
+
+def from_log(robot, path: str | Path, *, phase: str | None = "harmonic", window: int = 9) -> KinematicsValidation:
+    """Validation over a hardware log: the rows of ``phase`` (None: all) where the camera gave
+    a new valid tip."""
+    cols = read_columns(path)
+    need = ["t_s", "tip_x_m", "tip_y_m", "tip_z_m"] + [f"L{i + 1}_m" for i in range(robot.n_tendons)]
+    missing = [c for c in need if c not in cols]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}")
+    keep = np.ones(len(cols["t_s"]), bool)
+    if phase is not None and "phase" in cols:
+        keep &= np.array(cols["phase"]) == phase
+    if "tip_valid" in cols:
+        keep &= cols["tip_valid"] == 1
+    tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])
+    keep &= np.all(np.isfinite(tip), axis=1)
+    idx = np.flatnonzero(keep)
+    if idx.size == 0:
+        raise ValueError(f"{path}: no rows with a valid camera tip" + (f" in phase {phase!r}" if phase else ""))
+    new = np.concatenate([[True], np.any(np.diff(tip[idx], axis=0) != 0, axis=1)])  # a new camera sample
+    idx = idx[new]
+    L = np.column_stack([cols[f"L{i + 1}_m"] for i in range(robot.n_tendons)])
+    t = cols["t_s"]
+    t_cam = t[idx]
+    if "tip_age_s" in cols and np.all(np.isfinite(cols["tip_age_s"][idx])):
+        # the camera saw the tip when its frames were taken: compare with the lengths then
+        t_cam = t_cam - cols["tip_age_s"][idx]
+        order = np.concatenate([[True], np.diff(t_cam) > 0])
+        idx, t_cam = idx[order], t_cam[order]
+    L_cam = np.column_stack([np.interp(t_cam, t, L[:, i]) for i in range(robot.n_tendons)])
+    return validate_kinematics(robot, t_cam, L_cam, tip[idx], window=window)
+
+
+def plot_validation(res: KinematicsValidation, path: str | Path, *, title: str = "") -> Path:
+    """Figure 12: FK against camera (top), J dL/dt against camera velocity (bottom), per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m = res.metrics
+    fig, ax = plt.subplots(2, 3, figsize=(15, 7), constrained_layout=True)
+    for i, a in enumerate("xyz"):
+        ax[0, i].plot(res.t_s, res.camera_m[:, i] * 1e3, "k", lw=1, label="camera")
+        ax[0, i].plot(res.t_s, res.fk_m[:, i] * 1e3, "--", lw=1.2, label="forward kinematics")
+        ax[0, i].set_title(f"{a}: RMSE {m['fk_rmse_m'][a] * 1e3:.2f} mm "
+                           f"({m['fk_rmse_offset_removed_m'][a] * 1e3:.2f} without the mean offset)")
+        ax[0, i].set_ylabel(f"{a} [mm]")
+        ax[1, i].plot(res.t_s, res.camera_velocity_m_s[:, i] * 1e3, "k", lw=1, label="camera (differentiated)")
+        ax[1, i].plot(res.t_s, res.jacobian_velocity_m_s[:, i] * 1e3, "--", lw=1.2, label="J dL/dt")
+        ax[1, i].set_title(f"d{a}/dt: RMSE {m['velocity_rmse_m_s'][a] * 1e3:.2f} mm/s")
+        ax[1, i].set_ylabel(f"d{a}/dt [mm/s]")
+        for r in (0, 1):
+            ax[r, i].set_xlabel("t [s]")
+            ax[r, i].grid(alpha=0.3)
+    ax[0, 0].legend()
+    ax[1, 0].legend()
+    fig.suptitle(title or "kinematics (A) and Jacobian (B) against the camera")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
