@@ -180,6 +180,34 @@ def cmd_validate_kinematics(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    """Fit the twin's uncertain parameters to a hardware log (tdcr_twin.identify)."""
+    import sys
+    import time
+
+    from .identify import PARAMETERS, LogReplay, ServoDrive, identify, write_outputs
+
+    robot = robot_mod.load(args.robot)
+    fit = [f.strip() for f in args.fit.split(",") if f.strip()]
+    bad = [f for f in fit if f not in PARAMETERS]
+    if bad:
+        raise ValueError(f"--fit: unknown parameter(s) {bad}; choose from {', '.join(PARAMETERS)}")
+    replay = LogReplay(robot, ServoDrive.from_rig_toml(args.rig), args.log)
+    t0 = time.time()
+    print(f"{len(replay.t_cam)} camera samples over {replay.t_cam[-1] - replay.t_cam[0]:.1f} s; fitting "
+          f"{', '.join(fit)} on the first {args.train_fraction:.0%}", file=sys.stderr)
+    ident = identify(replay, fit=fit, train_fraction=args.train_fraction, max_nfev=args.max_nfev)
+    summary = write_outputs(ident, replay, args.out, command="tdcr-twin " + " ".join(sys.argv[1:]))
+    v, r = summary["values"], summary["rmse_m"]
+    for name in fit:
+        print(f"  {name:<20} {v[name]:.4g}")
+    print(f"tip RMSE, held-out part: nominal {r['nominal']['held_out'] * 1e3:.2f} mm -> identified "
+          f"{r['fitted']['held_out'] * 1e3:.2f} mm (training part {r['nominal']['train'] * 1e3:.2f} -> "
+          f"{r['fitted']['train'] * 1e3:.2f} mm); {ident.evaluations} replays, {time.time() - t0:.0f} s")
+    print(f"wrote {args.out}/identified.json, robot.toml, emulator.toml, identify.png")
+    return 0
+
+
 def cmd_robot_show(args) -> int:
     robot = robot_mod.load(args.name)
     print(robot_mod.dumps_toml(robot), end="")
@@ -275,6 +303,18 @@ def build_parser() -> argparse.ArgumentParser:
     kv.add_argument("--all-phases", action="store_true", help="use every logged row, not only the harmonic phase")
     kv.add_argument("--out", required=True, help="output folder")
     kv.set_defaults(func=cmd_validate_kinematics)
+
+    idf = sub.add_parser("identify", help="fit the twin's uncertain parameters to a hardware log")
+    idf.add_argument("--log", required=True, help="hardware log (log.csv of python -m hardware.run)")
+    idf.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
+    idf.add_argument("--rig", default=str(Path(__file__).resolve().parents[1] / "configs" / "rig.toml"),
+                     help="rig file the log was recorded with (pulley, zero ticks, series stiffness)")
+    idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n",
+                     help="comma-separated parameters to fit (others nominal)")
+    idf.add_argument("--train-fraction", type=float, default=0.7, help="first part of the log that fits")
+    idf.add_argument("--max-nfev", type=int, default=60, help="most residual evaluations (replays)")
+    idf.add_argument("--out", required=True, help="output folder")
+    idf.set_defaults(func=cmd_identify)
 
     rb = sub.add_parser("robot", help="robot descriptions")
     rsub = rb.add_subparsers(dest="robot_command", required=True)

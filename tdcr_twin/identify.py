@@ -1,0 +1,229 @@
+"""System identification of the twin from a hardware log (issue 7, deliverable 2).
+
+A log of ``python -m hardware.run`` holds, every cycle, the servo positions (ticks) and the
+camera tip. Replaying the servo positions into the twin in position mode (series springs:
+rest length = L_straight - rho * winding - offset, ``Twin.use_series_actuators``) predicts
+the tip; SciPy's ``least_squares`` adjusts the twin's uncertain parameters until the
+prediction meets the camera:
+
+    bending-stiffness scale, joint-damping scale (both on a log scale), tendon friction [N],
+    per-tendon length offsets [m] (pretension / zero-position errors), camera-frame offset [m],
+    camera delay [s] (exposure to arrival: the log knows only when a frame arrived)
+
+The log is split in time: the first ``train_fraction`` fits, the rest is held out; the tip
+RMSE on the held-out part is reported for the nominal and the fitted twin.
+
+    tdcr-twin identify --log runs/hw/log.csv --robot long --out runs/id
+
+writes ``identified.json`` (values, RMSE, command), ``robot.toml`` (the description with the
+fitted Young's modulus: the twin and the environment load it), ``emulator.toml`` (the
+fitted damping and friction in the emulator's format) and ``identify.png``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .kinematics_validation import read_columns
+
+__all__ = ["PARAMETERS", "ServoDrive", "Identification", "LogReplay", "identify"]
+
+TICKS_PER_RAD = 1023 / np.deg2rad(300.0)  # AX-12A
+PARAMETERS = ["stiffness_scale", "damping_scale", "tendon_friction_n"] + [f"offset_L{i}_m" for i in range(1, 7)] + [
+    "camera_dx_m", "camera_dy_m", "camera_dz_m", "camera_delay_s"]
+
+
+@dataclass(frozen=True)
+class ServoDrive:
+    """How servo ticks become rest lengths (the rig file's [servos] and [inner] values)."""
+
+    pulley_radius_m: float
+    zero_ticks: tuple[int, ...]
+    direction: int
+    series_stiffness_n_m: float
+
+    @classmethod
+    def from_rig_toml(cls, path: str | Path) -> "ServoDrive":
+        d = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        s, i = d.get("servos", {}), d.get("inner", {})
+        try:
+            return cls(float(s["pulley_radius_m"]), tuple(int(z) for z in s["zero_ticks"]), int(s.get("direction", 1)),
+                       float(i["series_stiffness_n_m"]))
+        except KeyError as exc:
+            raise ValueError(f"{path}: the rig file has no {exc.args[0]!r} ([servos] pulley_radius_m, zero_ticks; "
+                             "[inner] series_stiffness_n_m)") from None
+
+    def winding_rad(self, ticks) -> np.ndarray:
+        return self.direction * (np.asarray(ticks, float) - np.asarray(self.zero_ticks, float)) / TICKS_PER_RAD
+
+
+class LogReplay:
+    """The servo positions of a log replayed into a twin; ``tips(theta)`` -> the predicted
+    camera tips (n, 3) at the log's camera samples for the parameter vector (PARAMETERS
+    order, with the first two as natural logarithms)."""
+
+    def __init__(self, robot, drive: ServoDrive, log_path: str | Path, *, timestep_s: float = 0.005,
+                 phases=("harmonic", "track", "preroll", "pretension")):
+        from .model import ModelOptions
+        from .twin import Twin
+
+        cols = read_columns(log_path)
+        need = ["t_s", "tip_x_m", "tip_y_m", "tip_z_m", "tip_valid"] + [f"pos{i}" for i in range(1, 7)]
+        missing = [c for c in need if c not in cols]
+        if missing:
+            raise ValueError(f"{log_path}: not a hardware log (missing {missing})")
+        t = cols["t_s"]
+        keep = np.isin(np.array(cols.get("phase", ["harmonic"] * len(t))), phases)
+        self.t_log = t[keep]
+        if all(f"goal{i}" in cols for i in range(1, 7)):
+            # the goals go out every cycle and a servo holds its goal within its compliance
+            # margin (one tick): a finer input than the positions, read on outer cycles only
+            pos = np.column_stack([cols[f"goal{i}"] for i in range(1, 7)])[keep]
+            self.t_pos, self.pos = self.t_log, pos
+        else:
+            pos = np.column_stack([cols[f"pos{i}"] for i in range(1, 7)])[keep]
+            new = np.concatenate([[True], np.any(np.diff(pos, axis=0) != 0, axis=1)])  # the reads
+            self.t_pos, self.pos = self.t_log[new], pos[new]
+        tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])[keep]
+        valid = (cols["tip_valid"][keep] == 1) & np.all(np.isfinite(tip), axis=1)
+        fresh = np.concatenate([[True], np.any(np.diff(tip, axis=0) != 0, axis=1)])
+        idx = np.flatnonzero(valid & fresh)
+        age = cols["tip_age_s"][keep][idx] if "tip_age_s" in cols else np.zeros(idx.size)
+        self.t_cam = self.t_log[idx] - np.nan_to_num(age)
+        self.tip = tip[idx]
+        order = np.argsort(self.t_cam, kind="stable")
+        self.t_cam, self.tip = self.t_cam[order], self.tip[order]
+        if self.tip.shape[0] < 10:
+            raise ValueError(f"{log_path}: only {self.tip.shape[0]} valid camera samples")
+        self.robot, self.drive = robot, drive
+        self.twin = Twin(robot, ModelOptions(timestep_s=timestep_s))
+        self.twin.use_series_actuators(drive.series_stiffness_n_m, 0.02 * drive.series_stiffness_n_m * timestep_s)
+        self.straight = self.twin.tendon_lengths()
+        self.evaluations = 0
+
+    def tips(self, theta) -> np.ndarray:
+        theta = np.asarray(theta, float)
+        tw, d = self.twin, self.drive
+        tw.reset()
+        tw.set_parameters(stiffness_scale=float(np.exp(theta[0])), damping_scale=float(np.exp(theta[1])),
+                          tendon_friction_n=float(abs(theta[2])))
+        offsets, cam, delay = theta[3:9], theta[9:12], float(theta[12])
+        dt = tw.timestep_s
+        t_cam = self.t_cam - delay
+        n = int(np.ceil((t_cam[-1] - self.t_log[0]) / dt)) + 2
+        times = self.t_log[0] + dt * np.arange(1, n + 1)
+        ticks = np.column_stack([np.interp(times - dt, self.t_pos, self.pos[:, i]) for i in range(6)])
+        rest = np.maximum(self.straight - d.pulley_radius_m * d.winding_rad(ticks) - offsets, 1e-3)
+        path = np.empty((n, 3))
+        for j in range(n):
+            tw.set_rest_lengths(rest[j])
+            tw.step(1)
+            path[j] = tw.tip_position()
+        # tips at the camera times, interpolated between physics steps (smooth in the delay)
+        out = np.column_stack([np.interp(t_cam, times, path[:, i]) for i in range(3)]) + cam
+        self.evaluations += 1
+        return out
+
+
+@dataclass
+class Identification:
+    nominal: np.ndarray
+    fitted: np.ndarray
+    rmse_m: dict  # {"nominal"|"fitted": {"train": ..., "held_out": ...}}
+    evaluations: int
+    names: list
+
+    def values(self, theta=None) -> dict:
+        theta = self.fitted if theta is None else theta
+        v = dict(zip(self.names, np.asarray(theta, float).tolist(), strict=True))
+        v["stiffness_scale"], v["damping_scale"] = float(np.exp(theta[0])), float(np.exp(theta[1]))
+        v["tendon_friction_n"] = float(abs(theta[2]))
+        return v
+
+
+def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "tendon_friction_n", "camera_delay_s"),
+             train_fraction: float = 0.7, max_nfev: int = 60) -> Identification:
+    """Fit the parameters named in ``fit`` (others stay nominal) on the first
+    ``train_fraction`` of the camera samples; RMSE of the tip-error norm on both parts."""
+    from scipy.optimize import least_squares
+
+    unknown = [f for f in fit if f not in PARAMETERS]
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown}; choose from {PARAMETERS}")
+    if not 0.1 <= train_fraction <= 0.95:
+        raise ValueError(f"train_fraction must be in [0.1, 0.95], got {train_fraction}")
+    nominal = np.zeros(len(PARAMETERS))
+    nominal[2] = 0.0
+    free = [PARAMETERS.index(f) for f in fit]
+    n = len(replay.t_cam)
+    split = int(round(train_fraction * n))
+
+    def full(x):
+        theta = nominal.copy()
+        theta[free] = x
+        return theta
+
+    def residuals(x):
+        return (replay.tips(full(x))[:split] - replay.tip[:split]).ravel()
+
+    scale = np.array([{0: 0.1, 1: 0.1, 2: 0.2, 12: 0.02}.get(i, 1e-3) for i in free])
+    res = least_squares(residuals, nominal[free], x_scale=scale, diff_step=1e-2, max_nfev=max_nfev, method="trf")
+    fitted = full(res.x)
+
+    def rmse(theta):
+        e = np.linalg.norm(replay.tips(theta) - replay.tip, axis=1)
+        return {"train": float(np.sqrt(np.mean(e[:split] ** 2))), "held_out": float(np.sqrt(np.mean(e[split:] ** 2)))}
+
+    return Identification(nominal, fitted, {"nominal": rmse(nominal), "fitted": rmse(fitted)}, replay.evaluations,
+                          list(PARAMETERS))
+
+
+def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, command: str = "") -> dict:
+    """identified.json, robot.toml (Young's modulus scaled), emulator.toml, identify.png."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .robot import save_toml
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    v = ident.values()
+    robot = replay.robot
+    fitted_robot = replace(robot, name=f"{robot.name}_identified",
+                           backbone=replace(robot.backbone,
+                                            youngs_modulus_pa=robot.backbone.youngs_modulus_pa * v["stiffness_scale"]))
+    save_toml(fitted_robot, out / "robot.toml")
+    (out / "emulator.toml").write_text(
+        "# identified by tdcr-twin identify: the emulator's robot made like the logged one\n"
+        f"damping_scale = {v['damping_scale']:.6g}\nstiffness_scale = {v['stiffness_scale']:.6g}\n"
+        f"tendon_friction_n = {v['tendon_friction_n']:.6g}\n", encoding="utf-8")
+    summary = {"values": v, "rmse_m": ident.rmse_m, "evaluations": ident.evaluations, "command": command,
+               "samples": int(len(replay.t_cam))}
+    (out / "identified.json").write_text(json.dumps(summary, indent=2))
+    nominal, fitted = replay.tips(ident.nominal), replay.tips(ident.fitted)
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    for i, a in enumerate("xyz"):
+        ax[i].plot(replay.t_cam, replay.tip[:, i] * 1e3, "k", lw=1, label="camera")
+        ax[i].plot(replay.t_cam, nominal[:, i] * 1e3, ":", lw=1.2, label="nominal twin")
+        ax[i].plot(replay.t_cam, fitted[:, i] * 1e3, "--", lw=1.2, label="identified twin")
+        ax[i].set_xlabel("t [s]")
+        ax[i].set_ylabel(f"{a} [mm]")
+        ax[i].grid(alpha=0.3)
+    split = replay.t_cam[int(round(0.7 * len(replay.t_cam)))]
+    for a in ax:
+        a.axvline(split, color="grey", lw=0.8)
+    ax[0].legend()
+    r = ident.rmse_m
+    fig.suptitle(f"held-out tip RMSE {r['nominal']['held_out'] * 1e3:.2f} mm nominal -> "
+                 f"{r['fitted']['held_out'] * 1e3:.2f} mm identified")
+    fig.savefig(out / "identify.png", dpi=100)
+    plt.close(fig)
+    return summary
