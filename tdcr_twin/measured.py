@@ -91,6 +91,17 @@ def _servo_columns(header: list[str], path: Path) -> tuple[str, dict[int, int]]:
                             f"(servo ids per robot: {known})")
 
 
+def _number(path: Path, header: list[str], row: list[str], row_no: int, j: int) -> float:
+    """Column j of a row as a finite float, or MeasuredDataError naming file, row and column."""
+    try:
+        v = float(row[j])
+    except ValueError:
+        raise MeasuredDataError(f"{path}: row {row_no}, column '{header[j]}': {row[j]!r} is not a number") from None
+    if not math.isfinite(v):
+        raise MeasuredDataError(f"{path}: row {row_no}, column '{header[j]}': {row[j]!r} is not finite")
+    return v
+
+
 def load_recording(path: str | Path) -> Recording:
     """Read one sysid CSV file; mm -> m, servos -> tendon order.
 
@@ -122,21 +133,10 @@ def load_recording(path: str | Path) -> Recording:
             if len(row) != len(header):
                 raise MeasuredDataError(f"{path}: row {row_no} has {len(row)} columns, the header has {len(header)}")
 
-            def number(j: int) -> float:
-                try:
-                    v = float(row[j])
-                except ValueError:
-                    raise MeasuredDataError(f"{path}: row {row_no}, column '{header[j]}': {row[j]!r} is not a "
-                                            "number") from None
-                if not math.isfinite(v):
-                    raise MeasuredDataError(f"{path}: row {row_no}, column '{header[j]}': {row[j]!r} is not "
-                                            "finite")
-                return v
-
-            times.append(number(i_time))
+            times.append(_number(path, header, row, row_no, i_time))
             labels.append(row[i_label].strip())
-            disp.append([number(j) for j in i_disp])
-            tip.append([number(j) for j in i_tip])
+            disp.append([_number(path, header, row, row_no, j) for j in i_disp])
+            tip.append([_number(path, header, row, row_no, j) for j in i_tip])
     if not labels:
         raise MeasuredDataError(f"{path}: no data rows after the header")
     return Recording(path=path, robot=robot, timestamps_s=np.array(times),

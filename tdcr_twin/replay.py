@@ -33,6 +33,7 @@ offset-removed tip error of a recording.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import asdict, dataclass, field, replace
 
@@ -101,7 +102,7 @@ def robot_with_angles(robot: Robot, angle_offsets_deg) -> Robot:
     """A copy of ``robot`` with every segment's tendon angles rotated by its offset [deg]."""
     off = np.broadcast_to(np.asarray(angle_offsets_deg, dtype=float), (robot.n_segments,))
     d = to_dict(robot)
-    for seg, o in zip(d["segments"], off):
+    for seg, o in zip(d["segments"], off, strict=True):
         seg["tendon_angles_deg"] = [a + float(o) for a in seg["tendon_angles_deg"]]
     return from_dict(d)
 
@@ -229,37 +230,55 @@ def _pcc_spring(robot: Robot, d: np.ndarray, params: ReplayParameters) -> np.nda
 
 # --- twin -----------------------------------------------------------------------------------
 def _twin(robot: Robot, d: np.ndarray, params: ReplayParameters, *, tol_m_s: float, max_time_s: float,
-          twin_options) -> np.ndarray:
+          twin_options, stats) -> np.ndarray:
     from .model import ModelOptions
     from .twin import Twin
 
     twin = Twin(robot_with_angles(robot, params.angle_offsets_deg), twin_options or ModelOptions())
     k = params.series_stiffness_n_m
     twin.use_series_actuators(k, k * params.series_damping_time_s)
-    twin.set_parameters(stiffness_scale=params.stiffness_scale)
+    # Damping scaled with the stiffness keeps the creep time constant d / k of every joint
+    # (equilibria do not depend on it): a stiffer backbone with nominal damping oscillates at
+    # the model's timestep and never settles.
+    twin.set_parameters(stiffness_scale=params.stiffness_scale, damping_scale=params.stiffness_scale)
+    seg_scales = np.asarray(params.segment_stiffness_scales)
+    if np.any(seg_scales != 1.0):  # per segment, on the joints of links link_s{k}_..
+        names = twin.physics.named.model.jnt_stiffness.axes.row.names
+        for j, name in enumerate(names):
+            m = re.match(r"link_s(\d+)_", name or "")
+            if m:
+                twin.physics.model.jnt_stiffness[j] *= seg_scales[int(m.group(1)) - 1]
+                twin.physics.model.dof_damping[twin.physics.model.jnt_dofadr[j]] *= seg_scales[int(m.group(1)) - 1]
     twin.set_gravity(params.gravity_m_s2)
     straight = twin.tendon_lengths()
     offsets = np.asarray(params.length_offsets_m)
     out = np.empty((len(d), 3))
+    unsettled = 0
     for n, row in enumerate(d):
         twin.set_rest_lengths(straight - row + offsets)
-        twin.settle(tol_m_s=tol_m_s, max_time_s=max_time_s)
+        unsettled += not twin.settle(tol_m_s=tol_m_s, max_time_s=max_time_s).converged
         out[n] = _marker(twin.tip_position(), twin.disk_rotations()[-1], params)
+    if stats is not None:
+        stats["unsettled_rows"] = stats.get("unsettled_rows", 0) + unsettled
+        stats["rows"] = stats.get("rows", 0) + len(d)
     return out
 
 
 def replay_tips(robot: Robot, displacements_m, params: ReplayParameters = ReplayParameters(), model: str = "twin",
-                *, tol_m_s: float = 2e-4, max_time_s: float = 3.0, twin_options=None) -> np.ndarray:
+                *, tol_m_s: float = 2e-4, max_time_s: float = 3.0, twin_options=None,
+                stats: dict | None = None) -> np.ndarray:
     """Replay the rows of ``displacements_m`` (n, n_tendons) [m] in order, no reset between
     rows; returns the model's marker positions (n, 3) [m]. ``model``: one of ``MODELS``.
-    ``tol_m_s``/``max_time_s``: the twin's settle criterion per row."""
+    ``tol_m_s``/``max_time_s``: the twin's settle criterion per row; ``stats`` (a dict), if
+    given, accumulates ``rows`` and ``unsettled_rows`` (rows the twin did not settle in time)."""
     d = _check(robot, params, displacements_m)
     if model == "pcc_kinematic":
         return _pcc_kinematic(robot, d, params)
     if model == "pcc_spring":
         return _pcc_spring(robot, d, params)
     if model == "twin":
-        return _twin(robot, d, params, tol_m_s=tol_m_s, max_time_s=max_time_s, twin_options=twin_options)
+        return _twin(robot, d, params, tol_m_s=tol_m_s, max_time_s=max_time_s, twin_options=twin_options,
+                     stats=stats)
     raise ValueError(f"unknown model {model!r}; choose from {MODELS}")
 
 
@@ -325,8 +344,8 @@ class IdentificationResult:
 
 
 def identify(robot: Robot, rec: Recording, names, start: ReplayParameters = ReplayParameters(),
-             model: str = "pcc_spring", *, max_nfev: int = 200, bounds: dict | None = None, diff_step: float | None = None,
-             **replay_kw) -> IdentificationResult:
+             model: str = "pcc_spring", *, max_nfev: int = 200, bounds: dict | None = None,
+             diff_step: float | None = None, **replay_kw) -> IdentificationResult:
     """Least-squares fit of the parameters ``names`` on ``rec``::
 
         min_p  sum_rows |x_model(p) - x_measured - mean offset(p)|^2
