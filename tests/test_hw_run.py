@@ -80,7 +80,12 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
     track = phase == "track"
     t_track = log["t_s"][track]
     assert t_track[-1] - t_track[0] >= 2.9 and track.sum() >= 150  # 3 s of board time, cycles of 10 ms
-    assert np.mean(log["tip_valid"][track]) > 0.9  # camera feedback throughout
+    # camera feedback throughout: a new valid tip on most outer cycles (the cameras run at
+    # 20 fps against a 20 Hz outer loop) and never a gap near the 0.5 s trip
+    valid = log["tip_valid"][track] == 1
+    assert np.mean(valid) > 0.6
+    t_valid = t_track[valid]
+    assert np.max(np.diff(t_valid)) < 0.3
     # the controller moved the arm onto the circle: camera error well below the circle's size
     rmse_mm = summary["metrics"]["rmse_m"]["norm"] * 1e3
     assert rmse_mm < 15.0, rmse_mm
