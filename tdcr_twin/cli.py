@@ -208,6 +208,14 @@ def cmd_identify(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    """The transfer report (tdcr_twin.report)."""
+    from .report import main as report
+
+    only = [s.strip() for s in args.only.split(",")] if args.only else None
+    return report(args.out, only)
+
+
 def cmd_robot_show(args) -> int:
     robot = robot_mod.load(args.name)
     print(robot_mod.dumps_toml(robot), end="")
@@ -315,6 +323,11 @@ def build_parser() -> argparse.ArgumentParser:
     idf.add_argument("--max-nfev", type=int, default=60, help="most residual evaluations (replays)")
     idf.add_argument("--out", required=True, help="output folder")
     idf.set_defaults(func=cmd_identify)
+
+    rp = sub.add_parser("report", help="the transfer report: kinematics, identification, measured data, transfer")
+    rp.add_argument("--out", required=True, help="output folder (report.md, plots, parts/)")
+    rp.add_argument("--only", help="re-run only these steps (kinematics,identify,measured,transfer)")
+    rp.set_defaults(func=cmd_report)
 
     rb = sub.add_parser("robot", help="robot descriptions")
     rsub = rb.add_subparsers(dest="robot_command", required=True)

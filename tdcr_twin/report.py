@@ -1,0 +1,171 @@
+"""The transfer report (issue 7, deliverable 4): one Markdown page with plots gathering the
+sim-to-real checks.
+
+    tdcr-twin report --out docs/report          # runs every step (about 20 minutes here)
+    tdcr-twin report --out docs/report --only kinematics,identify
+
+Steps, each a command of the project run in its own process, its standard output kept in
+``OUT/parts/STEP.txt`` and its plots copied next to the page:
+
+1. kinematics: the emulator (``python -m hardware.emulator``) with harmonic servo inputs,
+   ``tdcr-twin validate-kinematics`` on the recording (paper section 5.3, Figure 12);
+2. identify: ``tdcr-twin identify`` on that recording (stiffness, damping, friction);
+3. measured: ``bench/measured_data.py``, the twin against the real FTDCR v4 and v6 robots;
+4. transfer: ``bench/transfer.py`` (PCC plant, nominal twin, 20 held-out twins) and
+   ``bench/hardware.py`` (the emulated hardware along the full eq. 17 circle).
+
+A step that fails is reported on the page with its exit status and the end of its output;
+the others still run. ``--only`` re-runs some steps and keeps the others' saved outputs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS = ("kinematics", "identify", "measured", "transfer")
+TITLES = {"kinematics": "Kinematics and Jacobian against the camera (emulator, harmonic inputs)",
+          "identify": "Identification of the twin from the recording",
+          "measured": "The twin against real robots (FTDCR v4 and v6 motion capture)",
+          "transfer": "Transfer of fixed, fuzzy and DRL gains"}
+
+
+def _run(cmd, log: Path, *, timeout_s: float = 3600) -> int:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    t0 = time.time()
+    with open(log, "a", encoding="utf-8") as f:
+        f.write(f"$ {' '.join(str(c) for c in cmd)}\n")
+        f.flush()
+        try:
+            code = subprocess.call([str(c) for c in cmd], cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                   timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            code = -1
+        f.write(f"[exit {code}, {time.time() - t0:.0f} s]\n\n")
+    return code
+
+
+def _emulator(out: Path, log: Path, time_scale: float):
+    """Start the emulator; (process, its emulator.json) once it is live."""
+    info_path = out / "emulator.json"
+    info_path.unlink(missing_ok=True)
+    f = open(log, "a", encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--out", str(out), "--time-scale",
+                             str(time_scale)], cwd=ROOT, stdout=f, stderr=subprocess.STDOUT)
+    t_end = time.time() + 120
+    while time.time() < t_end and proc.poll() is None:
+        if info_path.exists():
+            try:
+                return proc, json.loads(info_path.read_text())
+            except json.JSONDecodeError:
+                pass
+        time.sleep(0.2)
+    proc.kill()
+    raise RuntimeError(f"the emulator did not start (see {log})")
+
+
+def step_kinematics(out: Path, parts: Path) -> int:
+    log = parts / "kinematics.txt"
+    proc, info = _emulator(out / "emulator", log, 1.5)
+    try:
+        return _run([sys.executable, "-m", "tdcr_twin.cli", "validate-kinematics", "--robot", info["robot"],
+                     "--port", info["port"], "--cameras", ",".join(info["cameras"]),
+                     "--camera-models", ",".join(info["camera_models"]), "--time-scale", "1.5",
+                     "--harmonic", "5,4,4", "--out", str(out / "kinematics")], log)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+
+
+def step_identify(out: Path, parts: Path) -> int:
+    return _run([sys.executable, "-m", "tdcr_twin.cli", "identify", "--log", str(out / "kinematics" / "log.csv"),
+                 "--robot", "long", "--out", str(out / "identify")], parts / "identify.txt")
+
+
+def step_measured(out: Path, parts: Path) -> int:
+    log = parts / "measured.txt"
+    code = 0
+    for robot in ("ftdcr_v4", "ftdcr_v6"):
+        code |= _run([sys.executable, "bench/measured_data.py", "--robots", robot, "--twin-nfev", "25"], log)
+    return code
+
+
+def step_transfer(out: Path, parts: Path) -> int:
+    log = parts / "transfer.txt"
+    code = _run([sys.executable, "bench/transfer.py"], log)
+    return code | _run([sys.executable, "bench/hardware.py", "--time-scale", "1.5", "--out",
+                        str(out / "hardware")], log)
+
+
+RUNNERS = {"kinematics": step_kinematics, "identify": step_identify, "measured": step_measured,
+           "transfer": step_transfer}
+
+
+def _section(step: str, out: Path, parts: Path, status: dict) -> str:
+    text = (parts / f"{step}.txt").read_text(encoding="utf-8") if (parts / f"{step}.txt").exists() else ""
+    lines = [f"## {TITLES[step]}", ""]
+    code = status.get(step)
+    if code not in (0, None):
+        lines += [f"**This step failed (exit {code}).** The end of its output:", "", "```",
+                  *text.splitlines()[-25:], "```", ""]
+        return "\n".join(lines)
+    if not text:
+        return "\n".join(lines + ["Not run.", ""])
+    keep = [ln for ln in text.splitlines()  # progress pieces ("eq17:  40.0 %") dropped
+            if not (ln.strip().startswith(("eq15:", "eq17:")) and ln.strip().endswith("%"))]
+    lines += ["```", *keep, "```", ""]
+    images = {"kinematics": ["kinematics/kinematics.png"], "identify": ["identify/identify.png"],
+              "transfer": [f"hardware/{c}/tracking.png" for c in ("fixed", "fuzzy", "drl")]}.get(step, [])
+    for rel in images:
+        src = out / rel
+        if src.exists():
+            name = rel.replace("/", "_")
+            shutil.copyfile(src, out / name)
+            lines += [f"![{rel}]({name})", ""]
+    return "\n".join(lines)
+
+
+def write_report(out: Path, status: dict) -> Path:
+    parts = out / "parts"
+    page = ["# tdcr-twin transfer report", "",
+            f"Generated by `tdcr-twin report --out {out}` on {time.strftime('%Y-%m-%d')}; each section is "
+            "the printed output of the command shown in it (`parts/`).", ""]
+    for step in STEPS:
+        page.append(_section(step, out, parts, status))
+    path = out / "report.md"
+    path.write_text("\n".join(page), encoding="utf-8")
+    return path
+
+
+def main(out: str | Path, only=None) -> int:
+    out = Path(out)
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    steps = list(STEPS) if not only else list(only)
+    bad = [s for s in steps if s not in STEPS]
+    if bad:
+        raise ValueError(f"unknown report step(s) {bad}; steps: {', '.join(STEPS)}")
+    status_path = parts / "status.json"
+    status = json.loads(status_path.read_text()) if status_path.exists() else {}
+    for step in steps:
+        (parts / f"{step}.txt").unlink(missing_ok=True)
+        print(f"report: {step} ...", file=sys.stderr, flush=True)
+        t0 = time.time()
+        try:
+            status[step] = RUNNERS[step](out, parts)
+        except Exception as exc:  # noqa: BLE001 - one failed step must not lose the others
+            with open(parts / f"{step}.txt", "a", encoding="utf-8") as f:
+                f.write(f"{exc!r}\n")
+            status[step] = 1
+        print(f"report: {step} exit {status[step]} in {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+        status_path.write_text(json.dumps(status, indent=2))
+    path = write_report(out, status)
+    print(f"wrote {path}")
+    return 0 if all(v == 0 for v in status.values()) else 1
