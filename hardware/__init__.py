@@ -3,13 +3,17 @@ the load-cell board, Protocol 1.0), two USB cameras tracking the tip, the cascad
 of the paper's Figure 11 with its safety layer, and an emulator that puts the MuJoCo twin
 behind the same serial port and cameras.
 
+    config          the rig file (configs/rig.toml): servos, inner loop, safety, cameras
     protocol        Protocol 1.0 packets (checksums, parsing) for the emulator side and tests
     servos          the servo bus through the official dynamixel-sdk, tick/angle/length maps
-    loadcells       the load-cell board (ID 100) and its per-cell calibration
-    cameras         OpenCV cameras, marker segmentation, calibration, triangulation
+    loadcells       the load-cell board (ID 100, PROTOCOL.md) and its per-cell calibration
+    cameras         OpenCV cameras, marker segmentation, camera models, triangulation
+    camera_calibration, calibrate   checkerboard and load-cell calibration commands
     safety          limits, watchdogs and trips
-    rig             one robot: bus + board + cameras behind the plant interface
-    run             python -m hardware.run: the cascade loop, logging, plots
+    cascade         the I/O-free cascade: MTJ + gain tuner -> tensions -> tension PI -> ticks
+    rig             one robot: bus + board + cameras, closed with the torque off
+    run             python -m hardware.run: the cycle, its phases, signals, outputs
+    log             the per-cycle log and its loader
     emulator        python -m hardware.emulator: the twin as the robot
 
 Imports ``tdcr_twin.control`` and the NumPy policy runner, never ``training``.
