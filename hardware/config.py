@@ -15,10 +15,24 @@ from pathlib import Path
 
 import numpy as np
 
+from .servos import RAD_PER_TICK
+
 __all__ = ["CameraSetup", "InnerLoop", "RigConfig", "SafetyLimits", "ServoSetup", "DEFAULT_RIG"]
 
 DEFAULT_RIG = Path(__file__).resolve().parents[1] / "configs" / "rig.toml"
-TICKS_PER_RAD = 1023 / np.deg2rad(300.0)  # AX-12A: 0-1023 over 0-300 degrees
+TICKS_PER_RAD = 1.0 / RAD_PER_TICK  # AX-12A: 0-1023 over 0-300 degrees
+
+
+def read_toml(path: str | Path, what: str, error=ValueError) -> dict:
+    """A TOML file as a dict; ``error`` (a ValueError) naming the file when it is missing or
+    not TOML."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{what} {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None
 
 
 class RigConfigError(ValueError):
@@ -158,14 +172,7 @@ class RigConfig:
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_RIG) -> "RigConfig":
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise RigConfigError(f"rig file {path} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise RigConfigError(f"{path}: not valid TOML: {exc}") from None
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(read_toml(path, "rig file", RigConfigError), source=str(path))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<dict>") -> "RigConfig":

@@ -54,27 +54,16 @@ class CycleLog:
 def load_log(path: str | Path) -> dict:
     """The log as columns: text columns as lists of str, the rest as float arrays (empty
     cells NaN). A file that is not such a log raises ValueError naming the file."""
+    from tdcr_twin.kinematics_validation import read_columns
+
     path = Path(path)
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.reader(f)
-        try:
-            header = next(reader)
-        except StopIteration:
-            raise ValueError(f"{path}: empty file, not a hardware log") from None
-        missing = [c for c in COLUMNS if c not in header]
-        if missing:
-            raise ValueError(f"{path}: not a hardware log (missing columns {missing[:5]}...)")
-        rows = list(reader)
-    cols: dict = {}
-    for j, name in enumerate(header):
-        values = [r[j] if j < len(r) else "" for r in rows]
-        if name in TEXT:
-            cols[name] = values
-        else:
-            try:
-                cols[name] = np.array([float(v) if v != "" else np.nan for v in values])
-            except ValueError as exc:
-                raise ValueError(f"{path}: column {name}: {exc}") from None
+    cols = read_columns(path, text=TEXT)
+    missing = [c for c in COLUMNS if c not in cols]
+    if missing:
+        raise ValueError(f"{path}: not a hardware log (missing columns {missing[:5]}...)")
+    bad = [c for c in COLUMNS if c not in TEXT and isinstance(cols[c], list)]
+    if bad:
+        raise ValueError(f"{path}: column {bad[0]} holds values that are not numbers")
     return cols
 
 

@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .kinematics_validation import read_columns
+from .kinematics_validation import camera_samples, read_columns
 
 __all__ = ["PARAMETERS", "ServoDrive", "Identification", "LogReplay", "identify"]
 
-TICKS_PER_RAD = 1023 / np.deg2rad(300.0)  # AX-12A
+TICKS_PER_RAD = 1023 / np.deg2rad(300.0)  # AX-12A (as hardware.servos; tdcr_twin does not import hardware)
 PARAMETERS = ["stiffness_scale", "damping_scale", "tendon_friction_n"] + [f"offset_L{i}_m" for i in range(1, 7)] + [
     "camera_dx_m", "camera_dy_m", "camera_dz_m", "camera_delay_s"]
 
@@ -71,7 +71,7 @@ class LogReplay:
         from .model import ModelOptions
         from .twin import Twin
 
-        cols = read_columns(log_path)
+        cols = read_columns(log_path, text=("phase", "flags"))
         need = ["t_s", "tip_x_m", "tip_y_m", "tip_z_m", "tip_valid"] + [f"pos{i}" for i in range(1, 7)]
         missing = [c for c in need if c not in cols]
         if missing:
@@ -88,15 +88,8 @@ class LogReplay:
             pos = np.column_stack([cols[f"pos{i}"] for i in range(1, 7)])[keep]
             new = np.concatenate([[True], np.any(np.diff(pos, axis=0) != 0, axis=1)])  # the reads
             self.t_pos, self.pos = self.t_log[new], pos[new]
-        tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])[keep]
-        valid = (cols["tip_valid"][keep] == 1) & np.all(np.isfinite(tip), axis=1)
-        fresh = np.concatenate([[True], np.any(np.diff(tip, axis=0) != 0, axis=1)])
-        idx = np.flatnonzero(valid & fresh)
-        age = cols["tip_age_s"][keep][idx] if "tip_age_s" in cols else np.zeros(idx.size)
-        self.t_cam = self.t_log[idx] - np.nan_to_num(age)
-        self.tip = tip[idx]
-        order = np.argsort(self.t_cam, kind="stable")
-        self.t_cam, self.tip = self.t_cam[order], self.tip[order]
+        idx, self.t_cam = camera_samples(cols, keep)
+        self.tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])[idx]
         if self.tip.shape[0] < 10:
             raise ValueError(f"{log_path}: only {self.tip.shape[0]} valid camera samples")
         self.robot, self.drive = robot, drive

@@ -27,25 +27,52 @@ import numpy as np
 
 from .kinematics import Kinematics
 
-__all__ = ["KinematicsValidation", "read_columns", "validate_kinematics", "plot_validation"]
+__all__ = ["KinematicsValidation", "camera_samples", "read_columns", "validate_kinematics", "plot_validation"]
 
 
-def read_columns(path: str | Path) -> dict:
-    """A CSV with a header as columns: floats where every value parses, else strings."""
+def read_columns(path: str | Path, *, text=()) -> dict:
+    """A CSV with a header as columns: the ``text`` columns as lists of strings, the others
+    as floats (empty cells NaN) where every value parses, else as strings."""
     path = Path(path)
     with open(path, newline="", encoding="utf-8") as f:
         rows = list(csv.reader(f))
-    if len(rows) < 2:
-        raise ValueError(f"{path}: no data rows")
+    if not rows:
+        raise ValueError(f"{path}: empty file")
     header, body = rows[0], rows[1:]
     cols = {}
     for j, name in enumerate(header):
         values = [r[j] if j < len(r) else "" for r in body]
+        if name in text:
+            cols[name] = values
+            continue
         try:
             cols[name] = np.array([float(v) if v != "" else np.nan for v in values])
         except ValueError:
             cols[name] = values
     return cols
+
+
+def camera_samples(cols: dict, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows among ``keep`` where the camera gave a new valid tip, and the time [s] each
+    sample's frames were taken (``t_s`` minus ``tip_age_s`` when logged), strictly
+    increasing: (row indices, times)."""
+    tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])
+    ok = keep & np.all(np.isfinite(tip), axis=1)
+    if "tip_valid" in cols:
+        ok &= cols["tip_valid"] == 1
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return idx, np.zeros(0)
+    new = np.concatenate([[True], np.any(np.diff(tip[idx], axis=0) != 0, axis=1)])  # a new camera sample
+    idx = idx[new]
+    t = cols["t_s"][idx]
+    if "tip_age_s" in cols and np.all(np.isfinite(cols["tip_age_s"][idx])):
+        # the camera saw the tip when its frames were taken, not when the cycle read them
+        t = t - cols["tip_age_s"][idx]
+    order = np.argsort(t, kind="stable")
+    idx, t = idx[order], t[order]
+    rising = np.concatenate([[True], np.diff(t) > 0])
+    return idx[rising], t[rising]
 
 
 @dataclass
@@ -109,7 +136,7 @@ def validate_kinematics(robot, t_s, lengths_m, tip_m, *, window: int = 9) -> Kin
 def from_log(robot, path: str | Path, *, phase: str | None = "harmonic", window: int = 9) -> KinematicsValidation:
     """Validation over a hardware log: the rows of ``phase`` (None: all) where the camera gave
     a new valid tip."""
-    cols = read_columns(path)
+    cols = read_columns(path, text=("phase", "flags"))
     need = ["t_s", "tip_x_m", "tip_y_m", "tip_z_m"] + [f"L{i + 1}_m" for i in range(robot.n_tendons)]
     missing = [c for c in need if c not in cols]
     if missing:
@@ -117,24 +144,12 @@ def from_log(robot, path: str | Path, *, phase: str | None = "harmonic", window:
     keep = np.ones(len(cols["t_s"]), bool)
     if phase is not None and "phase" in cols:
         keep &= np.array(cols["phase"]) == phase
-    if "tip_valid" in cols:
-        keep &= cols["tip_valid"] == 1
-    tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])
-    keep &= np.all(np.isfinite(tip), axis=1)
-    idx = np.flatnonzero(keep)
+    idx, t_cam = camera_samples(cols, keep)
     if idx.size == 0:
         raise ValueError(f"{path}: no rows with a valid camera tip" + (f" in phase {phase!r}" if phase else ""))
-    new = np.concatenate([[True], np.any(np.diff(tip[idx], axis=0) != 0, axis=1)])  # a new camera sample
-    idx = idx[new]
+    tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])
     L = np.column_stack([cols[f"L{i + 1}_m"] for i in range(robot.n_tendons)])
-    t = cols["t_s"]
-    t_cam = t[idx]
-    if "tip_age_s" in cols and np.all(np.isfinite(cols["tip_age_s"][idx])):
-        # the camera saw the tip when its frames were taken: compare with the lengths then
-        t_cam = t_cam - cols["tip_age_s"][idx]
-        order = np.concatenate([[True], np.diff(t_cam) > 0])
-        idx, t_cam = idx[order], t_cam[order]
-    L_cam = np.column_stack([np.interp(t_cam, t, L[:, i]) for i in range(robot.n_tendons)])
+    L_cam = np.column_stack([np.interp(t_cam, cols["t_s"], L[:, i]) for i in range(robot.n_tendons)])
     return validate_kinematics(robot, t_cam, L_cam, tip[idx], window=window)
 
 

@@ -145,19 +145,11 @@ class Emulator:
 
     def camera_models(self) -> list[Path]:
         """Write the virtual cameras' exact calibration files (what a checkerboard calibration
-        of a perfect camera gives) and return their paths."""
-        from tdcr_twin.twin import Twin
-
-        from ..cameras import CameraModel
-
+        of a perfect camera gives) and return their paths; the cameras must be running."""
         self.out.mkdir(parents=True, exist_ok=True)
-        rig_scene = Twin(self.body.robot, scene=True)  # the cameras are fixed in the world
-        m, d = rig_scene.physics.model.ptr, rig_scene._fresh()
-        paths = []
-        for name in CAMERAS:
-            model = CameraModel.from_mujoco(m, d, name, self.cfg.camera_width, self.cfg.camera_height)
-            paths.append(model.save(self.out / f"{name}.json", info={"source": "hardware.emulator"}))
-        return paths
+        models = self.body._frames.models
+        return [models[name].save(self.out / f"{name}.json", info={"source": "hardware.emulator"})
+                for name in CAMERAS]
 
     def start(self, duration_s: float | None = None) -> dict:
         self.body.settle_slack(0.5)

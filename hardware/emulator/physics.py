@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import threading
 import time
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
-from ..config import TICKS_PER_RAD, RigConfig
+from ..config import TICKS_PER_RAD, RigConfig, read_toml
 
 __all__ = ["EmulatorConfig", "Faults", "RobotBody"]
 
@@ -88,12 +87,7 @@ class EmulatorConfig:
     @classmethod
     def load(cls, path: str | Path = DEFAULT_EMULATOR, **overrides) -> "EmulatorConfig":
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ValueError(f"emulator file {path} does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, "emulator file")
         names = {f.name: f.type for f in fields(cls)}
         for key in data:
             if key not in names:
@@ -172,7 +166,7 @@ class RobotBody:
             torque = np.array([sv.torque_enabled() for sv in self.servos])
             goal = np.array([sv.goal_position() for sv in self.servos], float) / TICKS_PER_RAD
             speed_reg = np.array([sv.moving_speed() for sv in self.servos], float)
-            margin = np.array([max(sv.compliance()[0], sv.compliance()[1]) for sv in self.servos], float)
+            margin = np.array([max(sv.compliance()[:2]) for sv in self.servos], float)
             torque_frac = np.array([sv.torque_limit() for sv in self.servos], float) / 1023.0
         speed = np.where(speed_reg == 0, AX12A_NO_LOAD_SPEED_RAD_S,
                          np.minimum(speed_reg * RPM_PER_SPEED_UNIT * 2 * np.pi / 60, AX12A_NO_LOAD_SPEED_RAD_S))
@@ -286,6 +280,7 @@ class _RenderThread:
         self.frames = 0
         self.error: BaseException | None = None
         self.ready = threading.Event()
+        self.models: dict = {}  # {camera name: CameraModel}, set once the cameras exist
 
     def start(self, timeout_s: float = 60.0) -> None:
         """Start the thread and wait until its cameras exist: building them (a scene model, a
@@ -309,6 +304,7 @@ class _RenderThread:
         try:
             view = Twin(self.body.robot, ModelOptions(timestep_s=self.body.cfg.timestep_s), scene=True)
             cams = self.factory(view)
+            self.models = cams.models()  # the exact pinhole model of each rendered camera
             cams.render()  # the first frame compiles the renderer's shaders
             self.ready.set()
             while True:
