@@ -26,3 +26,39 @@ def test_the_page_shows_each_steps_output_and_its_failures(tmp_path):
 def test_unknown_steps_are_refused(tmp_path):
     with pytest.raises(ValueError, match="unknown report step"):
         main(tmp_path, ["kinematic"])
+
+
+def test_the_summary_judges_each_figure_against_its_target(tmp_path):
+    import json
+
+    from tdcr_twin.report import _hidden, summary
+
+    hidden = _hidden()  # the emulator's configured values the recording ran with
+    (tmp_path / "kinematics").mkdir()
+    (tmp_path / "kinematics" / "kinematics.json").write_text(json.dumps(
+        {"fk_rmse_m": {"norm": 0.0021}, "fk_rmse_offset_removed_m": {"norm": 0.0012},
+         "velocity_rmse_m_s": {"norm": 0.004}, "camera_speed_rms_m_s": 0.09}))
+    (tmp_path / "identify").mkdir()
+    (tmp_path / "identify" / "identified.json").write_text(json.dumps(
+        {"values": {"stiffness_scale": hidden["stiffness_scale"] * 1.08,
+                    "damping_scale": hidden["damping_scale"] * 1.5},
+         "rmse_m": {"nominal": {"held_out": 0.006}, "fitted": {"held_out": 0.0031}}}))
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "measured.txt").write_text(
+        "| ftdcr_v4 | pcc_kinematic | nominal: nominal | 21.3 | 11.4 | 19.0 | 10.2 | 0.0 | 80 |\n"
+        "| ftdcr_v4 | twin | identified: EI x1.16 | 9.2 | 4.9 | 5.1 | 2.7 | 135.9 | 190 |\n")
+    (tmp_path / "parts" / "transfer.txt").write_text(
+        "eq17  long     drl           0.9mm    1.1mm         99.7mm         138.0mm      0 of 20\n"
+        "drl        2.3mm    6.2mm    7094         9     45ms    109s  done\n")
+    table = {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[2:5]]
+             for ln in summary(tmp_path) if ln.startswith("| ") and not ln.startswith("| check")}
+    assert table["FK tip vs camera, emulator (RMSE)"][0] == "2.10 mm (1.20 mm offset removed)"
+    assert table["identified stiffness scale (emulator)"][2] == "yes"  # 8 % off
+    assert table["identified damping scale (emulator)"][2] == "no"  # 50 % off
+    assert table["held-out tip RMSE, nominal -> identified twin"] == ["6.00 mm -> 3.10 mm", "halved", "no"]
+    assert table["ftdcr_v4 validation, identified twin (offset removed)"] == ["5.1 mm (2.7 %)", "<= 3 % of length",
+                                                                             "yes"]
+    assert table["ftdcr_v4: identified twin vs nominal PCC"][2] == "yes"
+    assert table["eq17 (long arm), drl gains: PCC / twin / held-out mean"][0] == "0.9mm / 1.1mm / 99.7mm"
+    assert table["eq17 on the emulated hardware, drl gains"][0] == "2.3mm RMSE, 6.2mm max"
+    assert summary(tmp_path / "nothing") == []
