@@ -11,7 +11,8 @@ after it, the mean offset fitted on the training split (so raw stays a held-out 
 Identification (SciPy least squares on the offset-removed training error):
 - pcc_kinematic: tendon length offsets (9), tendon-angle offsets per segment (3), marker
   extension along the tip axis;
-- pcc_spring: the same plus the bending-stiffness scale;
+- pcc_spring: the same plus the bending-stiffness scale, an angle offset per tendon (the
+  routing holes) and a gain per tendon on its commanded displacement (pulley, transmission);
 - twin: starts from the pcc_spring fit (the two models share every parameter) and refines
   stiffness scale, angle offsets and marker extension on every ``--twin-stride``-th training
   row (each twin evaluation replays them all; ``--twin-nfev`` least-squares steps, each with a
@@ -40,6 +41,7 @@ from tdcr_twin.replay import ReplayParameters, identify, score_replay  # noqa: E
 from tdcr_twin.robot import load  # noqa: E402
 
 BOUNDS = {"stiffness_scale": (0.05, 30.0), "tip_extension_m": (-0.02, 0.03), "angle_offsets_deg": (-20.0, 20.0),
+          "tendon_angle_offsets_deg": (-20.0, 20.0), "displacement_gains": (0.5, 2.0),
           "length_offsets_m": (-0.005, 0.005)}
 
 
@@ -53,6 +55,12 @@ def describe(p: ReplayParameters, nominal: ReplayParameters) -> str:
         parts.append(f"EI x{p.stiffness_scale:.2f}")
     if p.angle_offsets_deg != nominal.angle_offsets_deg:
         parts.append("dangle " + "/".join(f"{a:+.1f}" for a in p.angle_offsets_deg) + " deg")
+    if p.tendon_angle_offsets_deg != nominal.tendon_angle_offsets_deg:
+        a = np.array(p.tendon_angle_offsets_deg)
+        parts.append(f"tendon dangle [{a.min():+.1f}, {a.max():+.1f}] deg")
+    if p.displacement_gains != nominal.displacement_gains:
+        g = np.array(p.displacement_gains)
+        parts.append(f"gains [{g.min():.2f}, {g.max():.2f}]")
     if p.length_offsets_m != nominal.length_offsets_m:
         off = np.array(p.length_offsets_m) * 1e3
         parts.append(f"dL [{off.min():+.2f}, {off.max():+.2f}] mm")
@@ -92,6 +100,7 @@ def main(argv=None) -> int:
     ap.add_argument("--robots", nargs="+", default=["ftdcr_v4", "ftdcr_v6"])
     ap.add_argument("--twin-stride", type=int, default=10, help="twin identification on every n-th training row")
     ap.add_argument("--twin-nfev", type=int, default=8, help="least-squares steps of the twin fit")
+    ap.add_argument("--spring-nfev", type=int, default=60, help="least-squares steps of the spring-PCC fit")
     args = ap.parse_args(argv)
 
     lines = ["| robot | model | parameters | val raw mm | raw % | val centered mm | centered % | wall s | "
@@ -117,8 +126,8 @@ def main(argv=None) -> int:
         res = identify(robot, train, names_k, nominal, "pcc_kinematic", bounds=BOUNDS)
         held_out(robot, name, val, "pcc_kinematic", res, len(train), res.wall_s, *out)
 
-        names_s = ("stiffness_scale",) + names_k
-        res_s = identify(robot, train, names_s, nominal, "pcc_spring", bounds=BOUNDS)
+        names_s = ("stiffness_scale", "tendon_angle_offsets_deg", "displacement_gains") + names_k
+        res_s = identify(robot, train, names_s, nominal, "pcc_spring", bounds=BOUNDS, max_nfev=args.spring_nfev)
         held_out(robot, name, val, "pcc_spring", res_s, len(train), res_s.wall_s, *out)
 
         sub = train.subset(slice(0, None, args.twin_stride))

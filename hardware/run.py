@@ -37,7 +37,25 @@ from .config import DEFAULT_RIG, TICKS_PER_RAD, RigConfig
 from .log import CycleLog, load_log, tracking_result
 from .safety import Trip
 
-__all__ = ["CascadeRun", "main"]
+__all__ = ["CascadeRun", "main", "step_windings"]
+
+GOLDEN_ANGLE_RAD = np.pi * (3 - np.sqrt(5))  # 137.5 degrees: successive step directions never repeat
+
+
+def step_windings(tau_s, amplitude_rad: float, hold_s: float, phase_rad) -> np.ndarray:
+    """The windings of the step input above the pretension [rad] at ``tau_s`` seconds into
+    it, one per tendon (``phase_rad`` (n,): 0, 120, 240 degrees within each segment)::
+
+        j = floor(tau / hold),  a_j = A (j even) or A / 2 (j odd),  psi_j = j * 137.5 deg
+        w_i(tau) = a_j (1 + sin(psi_j - phase_i))
+
+    every ``hold_s`` the bend jumps to a new direction (golden-angle steps cover every
+    direction without repeating) and alternates between two sizes, with every tendon taut
+    (w_i >= 0): step responses whose overshoot and ringing show the damping, at two
+    amplitudes for the friction."""
+    j = int(np.floor(max(float(tau_s), 0.0) / hold_s))
+    a = amplitude_rad * (1.0 if j % 2 == 0 else 0.5)
+    return a * (1 + np.sin(j * GOLDEN_ANGLE_RAD - np.asarray(phase_rad, float)))
 
 
 class Interrupted(Exception):
@@ -97,7 +115,8 @@ class CascadeRun:
         step = (us - self._last_us) % (1 << 32)
         if step > self.MAX_CLOCK_STEP_S * 1e6:
             signed = (us - self._last_us + (1 << 31)) % (1 << 32) - (1 << 31)
-            raise self.cascade.safety.trip(self._elapsed_us * 1e-6, f"the board's clock jumped by {signed * 1e-6:+.3f} s")
+            raise self.cascade.safety.trip(self._elapsed_us * 1e-6,
+                                           f"the board's clock jumped by {signed * 1e-6:+.3f} s")
         self._last_us = us
         self._elapsed_us += step
         return self._elapsed_us * 1e-6
@@ -222,7 +241,31 @@ class CascadeRun:
         t0 = t = self._t_last
         while t - t0 < (cycles + 1) * period_s:
             t, _ = self.cycle_once(record, goals)
+        self._t_last = t
         return {"cycles": self.cycle, "overruns": self.overruns, "harmonic": [amplitude_m, period_s, cycles]}
+
+    def run_steps(self, amplitude_m: float, hold_s: float, count: int) -> dict:
+        """Identification input: ``count`` steps of the bend, each held ``hold_s``
+        (``step_windings``, amplitude ``amplitude_m`` of tendon), the tension loop off, logged
+        as phase 'steps' for ``tdcr-twin identify``. After a harmonic run (``run_harmonic``)
+        it starts from there without a second pretension."""
+        if self.pretension_ticks is None:
+            self.pretension()
+        s = self.rig.cfg.servos
+        k = np.concatenate([np.arange(len(seg.tendon_angles_deg)) for seg in self.cascade.robot.segments])
+        phase = 2 * np.pi * k / 3
+        base = s.winding_rad(self.pretension_ticks)
+        amp = amplitude_m / s.pulley_radius_m
+        self.phase = "steps"
+        t0 = t = self._t_last
+
+        def goals(t):
+            return s.ticks(base + step_windings(t - t0, amp, hold_s, phase))
+
+        while t - t0 < count * hold_s:
+            t, _ = self.cycle_once(lambda t, T: None, goals)
+        self._t_last = t
+        return {"cycles": self.cycle, "overruns": self.overruns, "steps": [amplitude_m, hold_s, count]}
 
     def pretension(self) -> None:
         """Torque on at the present positions, then every tendon to the minimum pretension."""
@@ -314,6 +357,16 @@ def _harmonic(text: str) -> tuple[float, float, float]:
     return amp_mm * 1e-3, period, cycles
 
 
+def _steps(text: str) -> tuple[float, float, int]:
+    try:
+        amp_mm, hold, count = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected AMP_MM,HOLD_S,COUNT, got {text!r}") from None
+    if not (0 < amp_mm <= 20 and hold > 0 and count >= 1 and count == int(count)):
+        raise argparse.ArgumentTypeError(f"need 0 < AMP_MM <= 20, HOLD_S > 0, COUNT a whole number >= 1, got {text!r}")
+    return amp_mm * 1e-3, hold, int(count)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.splitlines()[0])
     p.add_argument("--port", required=True, help="serial device of the main board (/dev/ttyUSB0, or the emulator's)")
@@ -331,6 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/hardware", help="output folder (log.csv, plots, results)")
     p.add_argument("--harmonic", type=_harmonic, metavar="AMP_MM,PERIOD_S,CYCLES",
                    help="instead of tracking: harmonic servo inputs for tdcr-twin validate-kinematics (e.g. 5,6,2)")
+    p.add_argument("--steps", type=_steps, metavar="AMP_MM,HOLD_S,COUNT",
+                   help="instead of tracking (after --harmonic if given): steps of the bend for tdcr-twin identify "
+                        "(e.g. 4,0.8,20)")
     p.add_argument("--estop", action="store_true", help="only turn the torque off on every servo and exit")
     p.add_argument("--no-progress", action="store_true")
     return p
@@ -393,13 +449,19 @@ def main(argv=None) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     status, code, info = "done", 0, {}
+    excite = args.harmonic is not None or args.steps is not None
     try:
         rig.open()
         first = rig.wait_for_tip(5.0 * args.time_scale)
         if first is None or not first.valid:
             raise cascade.safety.trip(0.0, "no valid camera tip at the start "
                                            f"({first.reason if first is not None else 'no frames'})")
-        info = runner.run() if args.harmonic is None else runner.run_harmonic(*args.harmonic)
+        if not excite:
+            info = runner.run()
+        if args.harmonic is not None:
+            info = runner.run_harmonic(*args.harmonic)
+        if args.steps is not None:
+            info = {**info, **runner.run_steps(*args.steps)}
     except Trip as exc:
         status, code = f"tripped: {exc.reason}", 3
     except (BusError, RigError) as exc:  # the serial watchdog and a rig not as described: trips too
@@ -425,9 +487,12 @@ def main(argv=None) -> int:
     if args.harmonic is not None:
         print(f"harmonic inputs logged to {out / 'log.csv'}: tdcr-twin validate-kinematics --log "
               f"{out / 'log.csv'} --robot {robot.name} --out {out}", file=sys.stderr)
+    if args.steps is not None:
+        print(f"step inputs logged to {out / 'log.csv'}: tdcr-twin identify --log {out / 'log.csv'} "
+              f"--robot {robot.name} --out {out / 'identify'}", file=sys.stderr)
     try:
-        if args.harmonic is not None:
-            raise ValueError("a harmonic run tracks no path")
+        if excite:
+            raise ValueError("a harmonic or step run tracks no path")
         res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
                               limit_n=cfg.safety.soft_limit_n, preroll_converged=bool(info.get("preroll_converged")))
         from tdcr_twin.evaluation import write_outputs

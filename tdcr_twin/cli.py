@@ -127,7 +127,8 @@ def cmd_track(args) -> int:
     tuner = make_tuner(args.controller, robot.name, gains=gains, policy=args.policy)
     params = baseline_params(dt_s=args.dt, use_h=args.mtj)
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=f"{args.controller} MTJ", params=params,
-                       duration_s=args.duration, from_rest=args.from_rest, video=args.plant == "twin" and not args.no_video,
+                       duration_s=args.duration, from_rest=args.from_rest,
+                       video=args.plant == "twin" and not args.no_video,
                        camera=args.camera)
     r = run["metrics"]["rmse_m"]
     print(f"RMSE x {r['x'] * 1e3:.2f} mm, y {r['y'] * 1e3:.2f} mm, z {r['z'] * 1e3:.2f} mm, "
@@ -156,6 +157,8 @@ def cmd_validate_kinematics(args) -> int:
         cmd = [sys.executable, "-m", "hardware.run", "--port", args.port, "--cameras", args.cameras,
                "--camera-models", args.camera_models, "--time-scale", str(args.time_scale),
                "--harmonic", args.harmonic, "--out", str(out), "--no-progress"]
+        if args.steps:
+            cmd += ["--steps", args.steps]
         if args.rig:
             cmd += ["--rig", args.rig]
         code = subprocess.call(cmd)
@@ -196,6 +199,9 @@ def cmd_identify(args) -> int:
     t0 = time.time()
     print(f"{len(replay.t_cam)} camera samples over {replay.t_cam[-1] - replay.t_cam[0]:.1f} s; fitting "
           f"{', '.join(fit)} on the first {args.train_fraction:.0%}", file=sys.stderr)
+    if "camera_delay_s" in fit and "damping_scale" in fit and "steps" not in replay.phases:
+        print("note: the log has no step inputs; on harmonic inputs alone the camera delay and the damping "
+              "trade off (record with python -m hardware.run --steps)", file=sys.stderr)
     ident = identify(replay, fit=fit, train_fraction=args.train_fraction, max_nfev=args.max_nfev)
     summary = write_outputs(ident, replay, args.out, command="tdcr-twin " + " ".join(sys.argv[1:]))
     v, r = summary["values"], summary["rmse_m"]
@@ -307,6 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
     kv.add_argument("--rig", help="with --port: rig file (default configs/rig.toml)")
     kv.add_argument("--time-scale", type=float, default=1.0, help="with --port: as for hardware.run")
     kv.add_argument("--harmonic", default="5,6,2", help="with --port: AMP_MM,PERIOD_S,CYCLES of the inputs")
+    kv.add_argument("--steps", help="with --port: then AMP_MM,HOLD_S,COUNT steps of the bend in the same log, "
+                    "for tdcr-twin identify (e.g. 4,0.8,20)")
     kv.add_argument("--window", type=int, default=9, help="Savitzky-Golay window [camera samples]")
     kv.add_argument("--all-phases", action="store_true", help="use every logged row, not only the harmonic phase")
     kv.add_argument("--out", required=True, help="output folder")
@@ -317,8 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
     idf.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
     idf.add_argument("--rig", default=str(Path(__file__).resolve().parents[1] / "configs" / "rig.toml"),
                      help="rig file the log was recorded with (pulley, zero ticks, series stiffness)")
-    idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n",
-                     help="comma-separated parameters to fit (others nominal)")
+    idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n,camera_delay_s",
+                     help="comma-separated parameters to fit (others nominal); damping and camera_delay_s "
+                          "separate only on a log with steps (python -m hardware.run --steps)")
     idf.add_argument("--train-fraction", type=float, default=0.7, help="first part of the log that fits")
     idf.add_argument("--max-nfev", type=int, default=60, help="most residual evaluations (replays)")
     idf.add_argument("--out", required=True, help="output folder")

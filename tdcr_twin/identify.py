@@ -1,14 +1,29 @@
 """System identification of the twin from a hardware log (issue 7, deliverable 2).
 
-A log of ``python -m hardware.run`` holds, every cycle, the servo positions (ticks) and the
-camera tip. Replaying the servo positions into the twin in position mode (series springs:
-rest length = L_straight - rho * winding - offset, ``Twin.use_series_actuators``) predicts
-the tip; SciPy's ``least_squares`` adjusts the twin's uncertain parameters until the
-prediction meets the camera:
+A log of ``python -m hardware.run`` holds, every cycle, the servo goals and positions (ticks)
+and the camera tip. The logged goals, held for one cycle each, go through a model of the
+AX-12A position loop (``ServoDrive.shaft_ticks``: the shaft moves towards its goal at the
+servo's speed and only once the goal is more than the compliance margin away; then, when
+fitted, a pulley dead band), and the shaft angles drive the twin in position mode (series
+springs: rest length = L_straight - rho * winding - offset, ``Twin.use_series_actuators``).
+SciPy's ``least_squares`` adjusts the twin's uncertain parameters until the predicted tip
+meets the camera:
 
     bending-stiffness scale, joint-damping scale (both on a log scale), tendon friction [N],
     per-tendon length offsets [m] (pretension / zero-position errors), camera-frame offset [m],
-    camera delay [s] (exposure to arrival: the log knows only when a frame arrived)
+    camera delay [s] (the latency from a goal to the frame that shows its effect, beyond the
+    logged frame age: command transport plus exposure to arrival), pulley backlash [rad]
+
+A pure delay and the twin's damping both make the tip lag; on one slow harmonic they are
+the same to first order (phase omega tau) and trade off. Steps of the bend
+(``python -m hardware.run --steps``) separate them: damping sets the overshoot and the
+ringing of each step response, a delay only shifts it. A recording for the fit:
+
+    python -m hardware.run ... --harmonic 5,4,2 --steps 4,0.8,20
+
+On the emulator run both at ``--time-scale 4``: the virtual cameras' latency is wall-clock
+time (rendering, streaming), so its jitter in robot seconds shrinks with the time scale; at
+2 on a loaded machine it varied by tens of milliseconds and biased the damping.
 
 The log is split in time: the first ``train_fraction`` fits, the rest is held out; the tip
 RMSE on the held-out part is reported for the nominal and the fitted twin.
@@ -29,30 +44,47 @@ from pathlib import Path
 import numpy as np
 
 from .kinematics_validation import camera_samples, read_columns
+from .replay import play as _play
 
-__all__ = ["PARAMETERS", "ServoDrive", "Identification", "LogReplay", "identify"]
+__all__ = ["PARAMETERS", "ServoDrive", "Identification", "LogReplay", "identify", "play"]
 
 TICKS_PER_RAD = 1023 / np.deg2rad(300.0)  # AX-12A (as hardware.servos; tdcr_twin does not import hardware)
+AX12A_NO_LOAD_SPEED_RAD_S = 114 * 2 * np.pi / 60  # AX-12A datasheet: 114 rpm at 12 V (moving speed 0)
+RPM_PER_SPEED_UNIT = 0.111  # AX-12A moving-speed register unit
 PARAMETERS = ["stiffness_scale", "damping_scale", "tendon_friction_n"] + [f"offset_L{i}_m" for i in range(1, 7)] + [
-    "camera_dx_m", "camera_dy_m", "camera_dz_m", "camera_delay_s"]
+    "camera_dx_m", "camera_dy_m", "camera_dz_m", "camera_delay_s", "backlash_rad"]
 
 
 @dataclass(frozen=True)
 class ServoDrive:
-    """How servo ticks become rest lengths (the rig file's [servos] and [inner] values)."""
+    """How servo goals become shaft angles and rest lengths (the rig file's [servos] and
+    [inner] values).
+
+    compliance_margin_ticks: the servo holds still while its goal is within this many ticks
+    (0: an ideal servo); speed_rad_s: its largest shaft speed (inf: an ideal servo)."""
 
     pulley_radius_m: float
     zero_ticks: tuple[int, ...]
     direction: int
     series_stiffness_n_m: float
+    compliance_margin_ticks: int = 0
+    speed_rad_s: float = float("inf")
+
+    def __post_init__(self):
+        if not (self.compliance_margin_ticks >= 0 and self.speed_rad_s > 0):
+            raise ValueError(f"compliance_margin_ticks must be >= 0 and speed_rad_s > 0, got "
+                             f"{self.compliance_margin_ticks!r}, {self.speed_rad_s!r}")
 
     @classmethod
     def from_rig_toml(cls, path: str | Path) -> "ServoDrive":
         d = tomllib.loads(Path(path).read_text(encoding="utf-8"))
         s, i = d.get("servos", {}), d.get("inner", {})
+        speed_reg = int(s.get("moving_speed", 0))
+        speed = (AX12A_NO_LOAD_SPEED_RAD_S if speed_reg == 0
+                 else min(speed_reg * RPM_PER_SPEED_UNIT * 2 * np.pi / 60, AX12A_NO_LOAD_SPEED_RAD_S))
         try:
             return cls(float(s["pulley_radius_m"]), tuple(int(z) for z in s["zero_ticks"]), int(s.get("direction", 1)),
-                       float(i["series_stiffness_n_m"]))
+                       float(i["series_stiffness_n_m"]), int(s.get("compliance_margin", 1)), float(speed))
         except KeyError as exc:
             raise ValueError(f"{path}: the rig file has no {exc.args[0]!r} ([servos] pulley_radius_m, zero_ticks; "
                              "[inner] series_stiffness_n_m)") from None
@@ -60,14 +92,48 @@ class ServoDrive:
     def winding_rad(self, ticks) -> np.ndarray:
         return self.direction * (np.asarray(ticks, float) - np.asarray(self.zero_ticks, float)) / TICKS_PER_RAD
 
+    def shaft_ticks(self, t_goal_s, goals, times_s) -> np.ndarray:
+        """The shaft angles [ticks] (n, 6) at the starts ``times_s`` (n,) of the physics steps,
+        for goals (m, 6) [ticks] sent at ``t_goal_s`` (m,) and held until the next one. Per
+        step of length dt, from the first goal (the AX-12A position loop)::
+
+            e = goal - shaft;  shaft += clip(e, -v dt, v dt)  if |e| > margin  else 0
+        """
+        t_goal_s, goals, times_s = np.asarray(t_goal_s, float), np.asarray(goals, float), np.asarray(times_s, float)
+        k = np.clip(np.searchsorted(t_goal_s, times_s, side="right") - 1, 0, len(t_goal_s) - 1)
+        held = goals[k]
+        if self.compliance_margin_ticks == 0 and not np.isfinite(self.speed_rad_s):
+            return held
+        dt = np.diff(times_s, prepend=times_s[0])
+        out = np.empty_like(held)
+        shaft = held[0].copy()
+        margin = float(self.compliance_margin_ticks)
+        for j in range(len(times_s)):
+            e = held[j] - shaft
+            step = self.speed_rad_s * TICKS_PER_RAD * dt[j]
+            shaft = shaft + np.where(np.abs(e) > margin, np.clip(e, -step, step), 0.0)
+            out[j] = shaft
+        return out
+
+
+def play(x, width) -> np.ndarray:
+    """Play (backlash) operator along the rows of ``x`` (n, m), starting at the first row
+    (``replay.play``): y_0 = x_0, y_j = clip(y_{j-1}, x_j - width / 2, x_j + width / 2)."""
+    x = np.asarray(x, float)
+    return _play(x, float(width), initial=x[0])
+
 
 class LogReplay:
-    """The servo positions of a log replayed into a twin; ``tips(theta)`` -> the predicted
+    """The servo goals of a log replayed into a twin; ``tips(theta)`` -> the predicted
     camera tips (n, 3) at the log's camera samples for the parameter vector (PARAMETERS
-    order, with the first two as natural logarithms)."""
+    order, with the first two as natural logarithms).
+
+    The shaft angles are computed once (``ServoDrive.shaft_ticks``) on the physics grid,
+    which runs ``max_lead_s`` past the last camera sample so that a camera delay down to
+    ``-max_lead_s`` stays inside it."""
 
     def __init__(self, robot, drive: ServoDrive, log_path: str | Path, *, timestep_s: float = 0.005,
-                 phases=("harmonic", "track", "preroll", "pretension")):
+                 phases=("harmonic", "steps", "track", "preroll", "pretension"), max_lead_s: float = 0.1):
         from .model import ModelOptions
         from .twin import Twin
 
@@ -77,17 +143,10 @@ class LogReplay:
         if missing:
             raise ValueError(f"{log_path}: not a hardware log (missing {missing})")
         t = cols["t_s"]
-        keep = np.isin(np.array(cols.get("phase", ["harmonic"] * len(t))), phases)
+        logged = np.array(cols.get("phase", ["harmonic"] * len(t)))
+        keep = np.isin(logged, phases)
         self.t_log = t[keep]
-        if all(f"goal{i}" in cols for i in range(1, 7)):
-            # the goals go out every cycle and a servo holds its goal within its compliance
-            # margin (one tick): a finer input than the positions, read on outer cycles only
-            pos = np.column_stack([cols[f"goal{i}"] for i in range(1, 7)])[keep]
-            self.t_pos, self.pos = self.t_log, pos
-        else:
-            pos = np.column_stack([cols[f"pos{i}"] for i in range(1, 7)])[keep]
-            new = np.concatenate([[True], np.any(np.diff(pos, axis=0) != 0, axis=1)])  # the reads
-            self.t_pos, self.pos = self.t_log[new], pos[new]
+        self.phases = sorted(set(logged[keep].tolist()))  # the phases replayed
         idx, self.t_cam = camera_samples(cols, keep)
         self.tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])[idx]
         if self.tip.shape[0] < 10:
@@ -96,6 +155,18 @@ class LogReplay:
         self.twin = Twin(robot, ModelOptions(timestep_s=timestep_s))
         self.twin.use_series_actuators(drive.series_stiffness_n_m, 0.02 * drive.series_stiffness_n_m * timestep_s)
         self.straight = self.twin.tendon_lengths()
+        dt = self.twin.timestep_s
+        n = int(np.ceil((self.t_cam[-1] + max_lead_s - self.t_log[0]) / dt)) + 2
+        self.times = self.t_log[0] + dt * np.arange(1, n + 1)  # the ends of the physics steps
+        if all(f"goal{i}" in cols for i in range(1, 7)):
+            # the goals go out every cycle: a finer input than the positions, which are read
+            # on outer cycles only; the servo model turns them into shaft angles
+            goals = np.column_stack([cols[f"goal{i}"] for i in range(1, 7)])[keep]
+            self.shaft = drive.shaft_ticks(self.t_log, goals, self.times - dt)
+        else:
+            pos = np.column_stack([cols[f"pos{i}"] for i in range(1, 7)])[keep]
+            new = np.concatenate([[True], np.any(np.diff(pos, axis=0) != 0, axis=1)])  # the reads
+            self.shaft = np.column_stack([np.interp(self.times - dt, self.t_log[new], pos[new, i]) for i in range(6)])
         self.evaluations = 0
 
     def tips(self, theta) -> np.ndarray:
@@ -105,19 +176,16 @@ class LogReplay:
         tw.set_parameters(stiffness_scale=float(np.exp(theta[0])), damping_scale=float(np.exp(theta[1])),
                           tendon_friction_n=float(abs(theta[2])))
         offsets, cam, delay = theta[3:9], theta[9:12], float(theta[12])
-        dt = tw.timestep_s
-        t_cam = self.t_cam - delay
-        n = int(np.ceil((t_cam[-1] - self.t_log[0]) / dt)) + 2
-        times = self.t_log[0] + dt * np.arange(1, n + 1)
-        ticks = np.column_stack([np.interp(times - dt, self.t_pos, self.pos[:, i]) for i in range(6)])
+        ticks = play(self.shaft, abs(float(theta[13])) * TICKS_PER_RAD)
         rest = np.maximum(self.straight - d.pulley_radius_m * d.winding_rad(ticks) - offsets, 1e-3)
-        path = np.empty((n, 3))
-        for j in range(n):
+        path = np.empty((len(self.times), 3))
+        for j in range(len(self.times)):
             tw.set_rest_lengths(rest[j])
             tw.step(1)
             path[j] = tw.tip_position()
         # tips at the camera times, interpolated between physics steps (smooth in the delay)
-        out = np.column_stack([np.interp(t_cam, times, path[:, i]) for i in range(3)]) + cam
+        t_cam = self.t_cam - delay
+        out = np.column_stack([np.interp(t_cam, self.times, path[:, i]) for i in range(3)]) + cam
         self.evaluations += 1
         return out
 
@@ -129,12 +197,14 @@ class Identification:
     rmse_m: dict  # {"nominal"|"fitted": {"train": ..., "held_out": ...}}
     evaluations: int
     names: list
+    train_fraction: float = 0.7
 
     def values(self, theta=None) -> dict:
         theta = self.fitted if theta is None else theta
         v = dict(zip(self.names, np.asarray(theta, float).tolist(), strict=True))
         v["stiffness_scale"], v["damping_scale"] = float(np.exp(theta[0])), float(np.exp(theta[1]))
         v["tendon_friction_n"] = float(abs(theta[2]))
+        v["backlash_rad"] = float(abs(theta[13]))
         return v
 
 
@@ -163,7 +233,7 @@ def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "ten
     def residuals(x):
         return (replay.tips(full(x))[:split] - replay.tip[:split]).ravel()
 
-    scale = np.array([{0: 0.1, 1: 0.1, 2: 0.2, 12: 0.02}.get(i, 1e-3) for i in free])
+    scale = np.array([{0: 0.1, 1: 0.1, 2: 0.2, 12: 0.02, 13: 0.002}.get(i, 1e-3) for i in free])
     res = least_squares(residuals, nominal[free], x_scale=scale, diff_step=1e-2, max_nfev=max_nfev, method="trf")
     fitted = full(res.x)
 
@@ -172,7 +242,7 @@ def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "ten
         return {"train": float(np.sqrt(np.mean(e[:split] ** 2))), "held_out": float(np.sqrt(np.mean(e[split:] ** 2)))}
 
     return Identification(nominal, fitted, {"nominal": rmse(nominal), "fitted": rmse(fitted)}, replay.evaluations,
-                          list(PARAMETERS))
+                          list(PARAMETERS), train_fraction)
 
 
 def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, command: str = "") -> dict:
@@ -199,7 +269,7 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
         f"damping_scale = {v['damping_scale']:.6g}\nstiffness_scale = {v['stiffness_scale']:.6g}\n"
         f"tendon_friction_n = {v['tendon_friction_n']:.6g}\n", encoding="utf-8")
     summary = {"values": v, "rmse_m": ident.rmse_m, "evaluations": ident.evaluations, "command": command,
-               "samples": int(len(replay.t_cam))}
+               "samples": int(len(replay.t_cam)), "train_fraction": ident.train_fraction}
     (out / "identified.json").write_text(json.dumps(summary, indent=2))
     nominal, fitted = replay.tips(ident.nominal), replay.tips(ident.fitted)
     fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
@@ -210,7 +280,7 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
         ax[i].set_xlabel("t [s]")
         ax[i].set_ylabel(f"{a} [mm]")
         ax[i].grid(alpha=0.3)
-    split = replay.t_cam[int(round(0.7 * len(replay.t_cam)))]
+    split = replay.t_cam[min(int(round(ident.train_fraction * len(replay.t_cam))), len(replay.t_cam) - 1)]
     for a in ax:
         a.axvline(split, color="grey", lw=0.8)
     ax[0].legend()

@@ -56,6 +56,8 @@ class ReplayParameters:
 
     length_offsets_m: (n_tendons,) delta_i in (P) [m]; negative = pretension.
     angle_offsets_deg: (n_segments,) rotation of each segment's tendon pattern about z [deg].
+    tendon_angle_offsets_deg: (n_tendons,) further offset of each tendon's angle [deg] (the
+        routing holes of a real robot are not where the drawing puts them).
     stiffness_scale: factor on the backbone's bending stiffness E I [-].
     series_stiffness_n_m: tendon (series spring) stiffness k [N/m] (README: about 7000).
     tip_extension_m: marker distance beyond the tip disk along the tip axis [m].
@@ -71,6 +73,7 @@ class ReplayParameters:
 
     length_offsets_m: tuple[float, ...] = (0.0,) * 9
     angle_offsets_deg: tuple[float, ...] = (0.0,) * 3
+    tendon_angle_offsets_deg: tuple[float, ...] = (0.0,) * 9
     stiffness_scale: float = 1.0
     series_stiffness_n_m: float = 7000.0
     tip_extension_m: float = 0.0
@@ -82,7 +85,8 @@ class ReplayParameters:
     segment_stiffness_scales: tuple[float, ...] = (1.0,) * 3
 
     def __post_init__(self):
-        for name in ("length_offsets_m", "angle_offsets_deg", "marker_offset_m", "gravity_m_s2", "backlash_m",
+        for name in ("length_offsets_m", "angle_offsets_deg", "tendon_angle_offsets_deg", "marker_offset_m",
+                     "gravity_m_s2", "backlash_m",
                      "displacement_gains", "segment_stiffness_scales"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for name in ("stiffness_scale", "series_stiffness_n_m", "series_damping_time_s"):
@@ -98,13 +102,23 @@ class ReplayParameters:
         return asdict(self)
 
 
-def robot_with_angles(robot: Robot, angle_offsets_deg) -> Robot:
-    """A copy of ``robot`` with every segment's tendon angles rotated by its offset [deg]."""
+def robot_with_angles(robot: Robot, angle_offsets_deg, tendon_angle_offsets_deg=None) -> Robot:
+    """A copy of ``robot`` with every segment's tendon angles rotated by its offset [deg] and,
+    if given, each tendon's angle moved by its own offset (n_tendons,) [deg]."""
     off = np.broadcast_to(np.asarray(angle_offsets_deg, dtype=float), (robot.n_segments,))
+    per = np.zeros(robot.n_tendons) if tendon_angle_offsets_deg is None else np.asarray(tendon_angle_offsets_deg, float)
     d = to_dict(robot)
+    i = 0
     for seg, o in zip(d["segments"], off, strict=True):
-        seg["tendon_angles_deg"] = [a + float(o) for a in seg["tendon_angles_deg"]]
+        n = len(seg["tendon_angles_deg"])
+        seg["tendon_angles_deg"] = [a + float(o) + float(t) for a, t in zip(seg["tendon_angles_deg"], per[i: i + n],
+                                                                            strict=True)]
+        i += n
     return from_dict(d)
+
+
+def _robot_of(robot: Robot, params: "ReplayParameters") -> Robot:
+    return robot_with_angles(robot, params.angle_offsets_deg, params.tendon_angle_offsets_deg)
 
 
 def _check(robot: Robot, params: ReplayParameters, displacements_m) -> np.ndarray:
@@ -115,6 +129,9 @@ def _check(robot: Robot, params: ReplayParameters, displacements_m) -> np.ndarra
         raise ValueError(f"parameters have {len(params.length_offsets_m)} length offsets and "
                          f"{len(params.angle_offsets_deg)} angle offsets; the robot has {robot.n_tendons} "
                          f"tendons and {robot.n_segments} segments")
+    if len(params.tendon_angle_offsets_deg) != robot.n_tendons:
+        raise ValueError(f"tendon_angle_offsets_deg needs {robot.n_tendons} offsets (one per tendon), got "
+                         f"{len(params.tendon_angle_offsets_deg)}")
     if len(params.backlash_m) != robot.n_segments:
         raise ValueError(f"backlash_m needs {robot.n_segments} widths (one per segment), got {params.backlash_m}")
     if len(params.displacement_gains) != robot.n_tendons or len(params.segment_stiffness_scales) != robot.n_segments:
@@ -125,19 +142,19 @@ def _check(robot: Robot, params: ReplayParameters, displacements_m) -> np.ndarra
     return play(d, np.asarray(params.backlash_m)[robot.tendon_segment])
 
 
-def play(displacements_m, widths_m) -> np.ndarray:
-    """Play (backlash) operator, row by row from rest: the effective displacement follows the
-    command only once the command has moved more than w/2 from it::
+def play(displacements_m, widths_m, initial=None) -> np.ndarray:
+    """Play (backlash) operator, row by row from ``initial`` (default: rest, 0): the output
+    follows the input only once the input has moved more than w/2 from it::
 
-        y_n = clip(y_{n-1}, d_n - w/2, d_n + w/2),   y_{-1} = 0
+        y_n = clip(y_{n-1}, d_n - w/2, d_n + w/2),   y_{-1} = initial
 
-    displacements_m (n, n_tendons) [m], widths_m (n_tendons,) [m] -> (n, n_tendons) [m]."""
+    displacements_m (n, m), widths_m (m,) or a scalar, in the same unit -> (n, m)."""
     d = np.asarray(displacements_m, dtype=float)
     h = 0.5 * np.broadcast_to(np.asarray(widths_m, dtype=float), d.shape[1:])
     if not np.any(h):
         return d
     out = np.empty_like(d)
-    y = np.zeros(d.shape[1])
+    y = np.zeros(d.shape[1]) if initial is None else np.array(initial, dtype=float)
     for n, row in enumerate(d):
         y = np.clip(y, row - h, row + h)
         out[n] = y
@@ -159,7 +176,7 @@ def _tip_pose(q) -> tuple[np.ndarray, np.ndarray]:
 
 # --- pcc_kinematic --------------------------------------------------------------------------
 def _pcc_kinematic(robot: Robot, d: np.ndarray, params: ReplayParameters) -> np.ndarray:
-    kin = Kinematics(robot_with_angles(robot, params.angle_offsets_deg))
+    kin = Kinematics(_robot_of(robot, params))
     rest = kin.straight_lengths_m[None, :] - d + np.asarray(params.length_offsets_m)[None, :]
     out = np.empty((len(d), 3))
     for n, L in enumerate(rest):
@@ -173,7 +190,7 @@ class _SpringPCC:
     """Minimizer of E(theta) in the module docstring for one robot and parameter set."""
 
     def __init__(self, robot: Robot, params: ReplayParameters):
-        r = robot_with_angles(robot, params.angle_offsets_deg)
+        r = _robot_of(robot, params)
         K, n = r.n_segments, r.n_tendons
         seg, rad, ang = r.tendon_segment, r.tendon_radii_m, r.tendon_angles_rad
         A = np.zeros((n, 2 * K))  # l_i = l0_i - (A x)_i, x = (tx_1, ty_1, ..., tx_K, ty_K)
@@ -234,7 +251,7 @@ def _twin(robot: Robot, d: np.ndarray, params: ReplayParameters, *, tol_m_s: flo
     from .model import ModelOptions
     from .twin import Twin
 
-    twin = Twin(robot_with_angles(robot, params.angle_offsets_deg), twin_options or ModelOptions())
+    twin = Twin(_robot_of(robot, params), twin_options or ModelOptions())
     k = params.series_stiffness_n_m
     twin.use_series_actuators(k, k * params.series_damping_time_s)
     # Damping scaled with the stiffness keeps the creep time constant d / k of every joint
@@ -291,7 +308,8 @@ def score_replay(robot: Robot, rec: Recording, params: ReplayParameters, model: 
 # Free parameters, by name -> (getter, setter) on the vector of a ReplayParameters.
 _SCALAR = ("stiffness_scale", "series_stiffness_n_m", "tip_extension_m")
 _LOG = ("stiffness_scale", "series_stiffness_n_m")  # fitted as log: stay positive
-_VECTOR = ("length_offsets_m", "angle_offsets_deg", "gravity_m_s2", "backlash_m", "displacement_gains",
+_VECTOR = ("length_offsets_m", "angle_offsets_deg", "tendon_angle_offsets_deg", "gravity_m_s2", "backlash_m",
+           "displacement_gains",
            "segment_stiffness_scales")
 
 
@@ -323,7 +341,8 @@ def _pack(names, p: ReplayParameters) -> np.ndarray:
 
 # Scales of one unit of each fitted coordinate (least_squares x_scale).
 _X_SCALE = {"stiffness_scale": 0.3, "series_stiffness_n_m": 0.3, "tip_extension_m": 0.005,
-            "length_offsets_m": 5e-4, "angle_offsets_deg": 5.0, "gravity_m_s2": 3.0, "backlash_m": 5e-4,
+            "length_offsets_m": 5e-4, "angle_offsets_deg": 5.0, "tendon_angle_offsets_deg": 5.0, "gravity_m_s2": 3.0,
+            "backlash_m": 5e-4,
             "displacement_gains": 0.1, "segment_stiffness_scales": 0.3}
 
 

@@ -7,9 +7,11 @@ sim-to-real checks.
 Steps, each a command of the project run in its own process, its standard output kept in
 ``OUT/parts/STEP.txt`` and its plots copied next to the page:
 
-1. kinematics: the emulator (``python -m hardware.emulator``) with harmonic servo inputs,
-   ``tdcr-twin validate-kinematics`` on the recording (paper section 5.3, Figure 12);
-2. identify: ``tdcr-twin identify`` on that recording (stiffness, damping, friction);
+1. kinematics: the emulator (``python -m hardware.emulator``) with harmonic servo inputs and
+   then steps of the bend, ``tdcr-twin validate-kinematics`` on the harmonic part of the
+   recording (paper section 5.3, Figure 12);
+2. identify: ``tdcr-twin identify`` on that recording (stiffness, damping, friction, camera
+   delay; the steps separate damping from delay);
 3. measured: ``bench/measured_data.py``, the twin against the real FTDCR v4 and v6 robots;
 4. transfer: ``bench/transfer.py`` (PCC plant, nominal twin, 20 held-out twins) and
    ``bench/hardware.py`` (the emulated hardware along the full eq. 17 circle).
@@ -32,6 +34,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = ("kinematics", "identify", "measured", "transfer")
+TIME_SCALE = 4.0  # of the emulator for the kinematics/identification recording
 TITLES = {"kinematics": "Kinematics and Jacobian against the camera (emulator, harmonic inputs)",
           "identify": "Identification of the twin from the recording",
           "measured": "The twin against real robots (FTDCR v4 and v6 motion capture)",
@@ -74,12 +77,14 @@ def _emulator(out: Path, log: Path, time_scale: float):
 
 def step_kinematics(out: Path, parts: Path) -> int:
     log = parts / "kinematics.txt"
-    proc, info = _emulator(out / "emulator", log, 1.5)
+    # Time scale 4: the virtual cameras' latency is wall-clock time, and its jitter in robot
+    # seconds (which biases the damping fitted from the steps) shrinks with the time scale.
+    proc, info = _emulator(out / "emulator", log, TIME_SCALE)
     try:
         return _run([sys.executable, "-m", "tdcr_twin.cli", "validate-kinematics", "--robot", info["robot"],
                      "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-                     "--camera-models", ",".join(info["camera_models"]), "--time-scale", "1.5",
-                     "--harmonic", "5,4,4", "--out", str(out / "kinematics")], log)
+                     "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
+                     "--harmonic", "5,4,2", "--steps", "4,0.8,20", "--out", str(out / "kinematics")], log)
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=30)

@@ -188,3 +188,42 @@ def test_bad_faults_and_a_missing_rig_are_refused():
     proc = subprocess.run([sys.executable, "-m", "hardware.run", "--port", "/dev/null", "--rig", "/nonexistent.toml"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "does not exist" in proc.stderr
+
+
+def test_step_windings_in_closed_form():
+    from hardware.run import GOLDEN_ANGLE_RAD, step_windings
+
+    phase = 2 * np.pi * np.array([0, 1, 2, 0, 1, 2]) / 3
+    for tau, j in [(0.0, 0), (0.79, 0), (0.8, 1), (2.5, 3), (3.2, 4)]:
+        a = 0.3 if j % 2 == 0 else 0.15
+        w = step_windings(tau, 0.3, 0.8, phase)
+        np.testing.assert_allclose(w, a * (1 + np.sin(j * GOLDEN_ANGLE_RAD - phase)), atol=1e-12)
+        assert np.all(w >= 0) and np.isclose(w[:3].sum(), 3 * a)  # taut; a bend, no net shortening
+    # the bend direction moves by the golden angle from hold to hold
+    d = [np.angle(np.sum(step_windings(0.8 * j, 0.3, 0.8, phase)[:3] * np.exp(1j * phase[:3]))) for j in (0, 2)]
+    assert np.isclose(np.angle(np.exp(1j * (d[1] - d[0]))), np.angle(np.exp(2j * GOLDEN_ANGLE_RAD)), atol=1e-9)
+
+
+def test_step_inputs_follow_the_pretension_and_are_logged(emulator, tmp_path):
+    from hardware.run import step_windings
+
+    emu = emulator()
+    code, summary, stderr = run_controller(emu, tmp_path, "--steps", "3,0.3,4")
+    assert code == 0 and summary["status"] == "done" and summary["steps"] == [0.003, 0.3, 4], stderr
+    assert not any(torque_enabled(emu))
+    log = load_log(tmp_path / "log.csv")
+    phase = np.array(log["phase"])
+    steps = np.flatnonzero(phase == "steps")
+    assert len(steps) >= 4 * 0.3 / 0.01 - 2 and np.all(phase[:steps[0]] == "pretension")
+    servos = RigConfig.load().servos
+    last = steps[0] - 1  # the last pretension cycle: its time starts the steps, its positions are the base
+    t0 = float(log["t_s"][last])
+    base = servos.winding_rad([log[f"pos{i}"][last] for i in range(1, 7)])
+    ph = 2 * np.pi * np.array([0, 1, 2, 0, 1, 2]) / 3
+    for k in steps:
+        tau = float(log["t_s"][k]) - t0
+        if abs(tau / 0.3 - round(tau / 0.3)) < 1e-4:
+            continue  # on a hold's boundary the logged time's rounding may pick either hold
+        w = step_windings(tau, 0.003 / servos.pulley_radius_m, 0.3, ph)
+        assert [int(log[f"goal{i}"][k]) for i in range(1, 7)] == servos.ticks(base + w).tolist(), k
+    assert "tdcr-twin identify" in stderr

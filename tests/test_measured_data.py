@@ -179,9 +179,9 @@ def test_pcc_spring_single_tendon_closed_form():
     r = load(ROOT / "robots" / "ftdcr_v4.toml")
     d = {"segments": [to_dict(r)["segments"][0]]}
     one = from_dict({**to_dict(r), **d})
-    p = ReplayParameters(length_offsets_m=(0.0,) * 3, angle_offsets_deg=(0.0,), backlash_m=(0.0,),
-                         displacement_gains=(1.0,) * 3, segment_stiffness_scales=(1.0,), tip_extension_m=0.0,
-                         marker_offset_m=(0, 0, 0))
+    p = ReplayParameters(length_offsets_m=(0.0,) * 3, angle_offsets_deg=(0.0,), tendon_angle_offsets_deg=(0.0,) * 3,
+                         backlash_m=(0.0,), displacement_gains=(1.0,) * 3, segment_stiffness_scales=(1.0,),
+                         tip_extension_m=0.0, marker_offset_m=(0, 0, 0))
     pull = 2e-3
     tips = replay_tips(one, [[pull, -1e-3, -1e-3], [-1e-3, -1e-3, -1e-3]], p, "pcc_spring")
     seg = one.segments[0]
@@ -193,6 +193,14 @@ def test_pcc_spring_single_tendon_closed_form():
                                      math.sin(theta)])
     np.testing.assert_allclose(tips[0], expected, atol=1e-9)
     np.testing.assert_allclose(tips[1], [0, 0, s], atol=1e-12)
+    # the pulled tendon's own angle offset turns the bending plane by it, the bend unchanged (the
+    # others released far enough to stay slack)
+    moved = replay_tips(one, [[pull, -5e-3, -5e-3]], replace(p, tendon_angle_offsets_deg=(25.0, -40.0, 0.0)),
+                        "pcc_spring")[0]
+    b = a + math.radians(25.0)
+    np.testing.assert_allclose(moved, s / theta * np.array([(1 - math.cos(theta)) * math.cos(b),
+                                                            (1 - math.cos(theta)) * math.sin(b), math.sin(theta)]),
+                               atol=1e-9)
 
 
 def test_play_operator():
