@@ -25,17 +25,11 @@ import numpy as np  # noqa: E402
 
 from tdcr_twin.control import MTJController  # noqa: E402
 from tdcr_twin.control.baselines import DEFAULT_POLICY, POLICIES, baseline_params, make_tuner  # noqa: E402
-from tdcr_twin.evaluation import track  # noqa: E402
+from tdcr_twin.evaluation import held_out_draws, track  # noqa: E402
 from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import preset  # noqa: E402
 from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
 from tdcr_twin.twin import Twin  # noqa: E402
-
-
-def held_out_draw(rng: np.random.Generator, n_tendons: int) -> dict:
-    low_side = rng.random() < 0.5
-    damping = rng.uniform(0.25, 0.5) if low_side else rng.uniform(2.0, 4.0)
-    return {"damping_scale": damping, "tendon_friction_n": rng.uniform(2.0, 4.0, n_tendons)}
 
 
 def rmse(robot, tuner, plant, traj) -> float:
@@ -60,8 +54,7 @@ def main():
         robot = preset(rname)
         names = ["fixed", "fuzzy"] + (["drl"] if Path(policy).exists() else [])
         twin = Twin(robot)
-        rng = np.random.default_rng(2024)
-        draws = [held_out_draw(rng, robot.n_tendons) for _ in range(args.twins)]
+        draws = held_out_draws(robot.n_tendons, args.twins)
         results = {}
         for name in names:
             def tuner():

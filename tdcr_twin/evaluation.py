@@ -18,7 +18,23 @@ from .control.mtj import MTJController
 from .control.tuners import agent_state
 from .trajectories import Trajectory
 
-__all__ = ["TrackingResult", "track"]
+__all__ = ["HELD_OUT_SEED", "TrackingResult", "held_out_draws", "track"]
+
+HELD_OUT_SEED = 2024  # of the transfer table's held-out twins
+
+
+def held_out_draws(n_tendons: int, n: int, seed: int = HELD_OUT_SEED) -> list[dict]:
+    """The transfer table's held-out twins (``Twin.set_parameters`` keywords), outside the
+    training ranges (damping scale 0.5-2, tendon friction 0-2 N): damping scale in 0.25-0.5
+    or 2-4 (either side equally likely), friction 2-4 N per tendon; the same ``n`` draws for
+    a seed wherever they are used (bench/transfer.py, training/sweep.py)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        low_side = rng.random() < 0.5
+        damping = rng.uniform(0.25, 0.5) if low_side else rng.uniform(2.0, 4.0)
+        out.append({"damping_scale": damping, "tendon_friction_n": rng.uniform(2.0, 4.0, n_tendons)})
+    return out
 
 
 @dataclass

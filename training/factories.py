@@ -9,6 +9,7 @@ from __future__ import annotations
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
+from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv
 from torchrl.modules import MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, TanhModule, ValueOperator
@@ -20,11 +21,39 @@ HIDDEN = 36  # the paper's layer width
 
 def make_env(env_kwargs: dict, seed: int | None = None) -> TransformedEnv:
     """The gain-tuning environment as a TorchRL env, with step counter, episode-start flags
-    and the episode return (``episode_reward``)."""
+    and the episode return (``episode_reward``). ``env_kwargs["ranges"]`` may be a dict of
+    [low, high] pairs (as in a JSON config): it becomes a ``RandomizationRanges``."""
+    if isinstance(env_kwargs.get("ranges"), dict):
+        from tdcr_twin.twin import RandomizationRanges
+
+        env_kwargs = {**env_kwargs, "ranges": RandomizationRanges.from_dict(env_kwargs["ranges"])}
     env = TransformedEnv(GymEnv(ENV_NAME, **env_kwargs), Compose(StepCounter(), InitTracker(), RewardSum()))
     if seed is not None:
         env.set_seed(seed)
     return env
+
+
+class WorkerCollector(Collector):
+    """The one-environment collector inside a worker (a TorchRL process worker or a Ray actor):
+    one torch thread (two cores here: more threads per worker oversubscribe them and make torch
+    about 15x slower), torch's generator seeded by ``set_seed`` with the environment's seed (as
+    TorchRL's process workers do; Ray actors otherwise all start from torch's default seed and
+    draw the same exploration noise), and a one-line repr (Ray prefixes every log line of an
+    actor with it)."""
+
+    threads = 1
+
+    def __init__(self, *args, **kwargs):
+        torch.set_num_threads(self.threads)
+        super().__init__(*args, **kwargs)
+
+    def set_seed(self, seed: int, static_seed: bool = False) -> int:
+        out = super().set_seed(seed, static_seed=static_seed)
+        torch.manual_seed(seed)
+        return out
+
+    def __repr__(self) -> str:
+        return f"WorkerCollector(worker={getattr(self, 'worker_idx', None)})"
 
 
 def make_actor(env) -> TensorDictSequential:

@@ -4,6 +4,20 @@ randomization of tendon friction and joint damping.
     .venv/bin/python training/train_ddpg.py [--out runs/ddpg] [--seed 0] [--set group.key=value ...]
     .venv/bin/python training/train_ddpg.py --out runs/ddpg --resume      # continue a killed run
     .venv/bin/python training/train_ddpg.py --out runs/ddpg --resume --set collector.total_frames=200000
+    .venv/bin/python training/train_ddpg.py --collector multiprocess --workers 4       # worker processes
+    .venv/bin/python training/train_ddpg.py --collector ray --workers 8 [--ray-address ADDR]  # Ray actors
+
+Collectors (``--collector``, config ``collector.backend``): ``local`` (the environment in this
+process), ``multiprocess`` (``--workers`` TorchRL ``MultiSyncCollector`` processes on this
+machine), ``ray`` (``--workers`` Ray actors through TorchRL's ``RayCollector``, i.e.
+``Collector(..., backend="ray")``; a local Ray instance, or the cluster at ``--ray-address``;
+needs the optional extra: ``pip install -e '.[ray]'``); ``auto`` (default): local for one
+worker, multiprocess for more. Every backend is synchronous: each batch holds
+``frames_per_batch / workers`` frames of every worker, the replay buffer and the updates stay
+in this process, and the policy weights (with the exploration noise's annealed sigma) are
+pushed to the workers after every round of updates. Worker ``i`` gets the environment and
+torch seeds of TorchRL's ``set_seed`` chain from the run's seed, so a multiprocess and a Ray
+run with the same seed and worker count collect the same data.
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
@@ -26,7 +40,8 @@ Hyperparameters (the paper's table is not available; each value's source):
 | ddpg.update | direct | `training.factories.DirectDDPG`: TorchRL's DDPGLoss maths written on the modules (tested equal), 3x faster; `torchrl` runs DDPGLoss itself |
 | exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
 | collector.init_random_frames | 2000 | fill the buffer before the first update (about 25 episodes) |
-| collector.workers | 1 | environment worker processes (TorchRL MultiSyncCollector); on this 2-core machine one worker and the learner already fill both cores |
+| collector.workers | 1 | environment workers (processes or Ray actors); one worker and the learner fill 2 cores |
+| collector.backend | auto | local for one worker, multiprocess (TorchRL MultiSyncCollector) for more; ray on request |
 | env | randomize friction/damping (configs/randomization.toml ranges), plant twin | issue 5 |
 """
 
@@ -44,7 +59,8 @@ from pathlib import Path
 
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 DEFAULT_CONFIG = {
     "seed": 0,
@@ -52,7 +68,8 @@ DEFAULT_CONFIG = {
     "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
              "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct"},
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
-    "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1},
+    "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1,
+                  "backend": "auto", "ray_address": None, "ray_cpus_per_worker": 1},
     "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15"},
     "checkpoint": {"every_episodes": 50},
     "threads": 1,
@@ -141,6 +158,116 @@ def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory
     return res.metrics
 
 
+BACKENDS = ("auto", "local", "multiprocess", "ray")
+RAY_MISSING = ("Ray is not installed; it is an optional extra of tdcr-twin: pip install -e '.[ray]' "
+               "(make install includes it)")
+
+
+def require_ray():
+    """The ``ray`` module, or an ImportError that names the optional extra to install."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(RAY_MISSING) from exc
+    return ray
+
+
+def ray_worker_env() -> dict:
+    """Ray ``runtime_env`` of the workers: the project root on the import path (``training`` is
+    not an installed package), one BLAS/OpenMP thread, and the driver's MuJoCo GL back end.
+    Local workers inherit the driver's environment, workers on other nodes of a cluster do not."""
+    pythonpath = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    env = {"PYTHONPATH": pythonpath, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env["PYOPENGL_PLATFORM"] = os.environ.get("PYOPENGL_PLATFORM", env["MUJOCO_GL"])
+    return {"env_vars": env}
+
+
+def connect_ray(address: str | None, min_cpus: int = 1) -> bool:
+    """Join the Ray cluster at ``address`` (``"auto"``, ``"HOST:6379"``, ``"ray://HOST:10001"``) or,
+    without one, start a local instance with at least ``min_cpus`` logical CPUs (more workers
+    than cores are scheduled, they share the cores). Nothing happens if Ray is already
+    initialized in this process. Returns whether this call started the connection (then the
+    caller shuts it down)."""
+    ray = require_ray()
+    if ray.is_initialized():
+        return False
+    kwargs = {"runtime_env": ray_worker_env(), "include_dashboard": False}
+    if address:
+        ray.init(address=address, **kwargs)
+    else:
+        ray.init(num_cpus=max(os.cpu_count() or 1, int(min_cpus)), **kwargs)
+    return True
+
+
+def resolve_backend(cc: dict) -> tuple[str, int]:
+    """(backend, workers) from the collector config, checked."""
+    backend, workers = cc.get("backend", "auto"), int(cc.get("workers", 1))
+    if backend not in BACKENDS:
+        raise SystemExit(f"collector.backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if workers < 1:
+        raise SystemExit(f"collector.workers must be >= 1, got {workers}")
+    if backend == "auto":
+        backend = "local" if workers == 1 else "multiprocess"
+    if backend == "local" and workers != 1:
+        raise SystemExit(f"--collector local runs one environment in this process; for {workers} workers "
+                         "use --collector multiprocess or ray")
+    if backend != "local" and int(cc["frames_per_batch"]) % workers:
+        raise SystemExit(f"collector.frames_per_batch ({cc['frames_per_batch']}) must be a multiple of the "
+                         f"number of workers ({workers}): every worker collects an equal share of each batch")
+    return backend, workers
+
+
+def check_backend(cc: dict) -> tuple[str, int]:
+    """``resolve_backend``, and for Ray the import check: a SystemExit that names the extra."""
+    backend, workers = resolve_backend(cc)
+    if backend == "ray":
+        try:
+            require_ray()
+        except ImportError as exc:
+            raise SystemExit(f"--collector ray: {exc}") from exc
+    return backend, workers
+
+
+def make_collector(cfg: dict, policy, *, total_frames: int, random_frames: int, seed: int, env=None):
+    """The collector of ``cfg["collector"]`` (see the module docstring) over ``total_frames``,
+    the first ``random_frames`` of them (over all workers) with random actions. ``local`` steps
+    ``env`` (made here if None) in this process; the others build their environments in the
+    workers from ``cfg["env"]`` and seed them, and their torch generators, from ``seed``.
+    A Ray collector needs Ray initialized (``connect_ray``)."""
+    import functools
+
+    from torchrl.collectors import Collector, MultiSyncCollector
+    from torchrl.envs.utils import ExplorationType
+
+    from training.factories import WorkerCollector, make_env
+
+    cc = cfg["collector"]
+    backend, workers = resolve_backend(cc)
+    common = {"frames_per_batch": int(cc["frames_per_batch"]), "total_frames": total_frames,
+              "exploration_type": ExplorationType.RANDOM}
+    if backend == "local":
+        env = make_env(cfg["env"], seed=seed) if env is None else env
+        return Collector(env, policy, init_random_frames=random_frames, **common)
+    env_fns = [functools.partial(make_env, cfg["env"]) for _ in range(workers)]
+    if backend == "multiprocess":
+        # Each process worker counts init_random_frames over its own frames: give it its share.
+        collector = MultiSyncCollector(env_fns, policy, init_random_frames=random_frames // workers,
+                                       collector_class=WorkerCollector, **common)
+    else:
+        require_ray()
+        # RayCollector divides init_random_frames between its workers itself.
+        collector = Collector(env_fns, policy, backend="ray", sync=True, init_random_frames=random_frames,
+                              backend_options={"collector_class": WorkerCollector, "remote_configs": {
+                                  "num_cpus": float(cc.get("ray_cpus_per_worker", 1)),
+                                  "runtime_env": ray_worker_env()}}, **common)
+    collector.set_seed(seed)
+    if backend == "ray":  # as MultiSyncCollector.set_seed does: the first episodes from the seeded environments
+        collector.map_fn("reset")
+    collector.update_policy_weights_()  # the learner's weights, before the first batch
+    return collector
+
+
 def plot_training(out: Path) -> Path | None:
     import matplotlib
     import numpy as np
@@ -196,7 +323,12 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="group.key=value", help="override a config value")
     ap.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.pt")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--collector", choices=BACKENDS, help="where experience is gathered (collector.backend)")
+    ap.add_argument("--workers", type=int, help="environment workers (collector.workers)")
+    ap.add_argument("--ray-address", help="Ray cluster to join (collector.ray_address; default: a local instance)")
     args = ap.parse_args(argv)
+    cli = {k: v for k, v in (("backend", args.collector), ("workers", args.workers),
+                             ("ray_address", args.ray_address)) if v is not None}
 
     out = Path(args.out)
     ckpt_path = out / "checkpoint.pt"
@@ -204,6 +336,8 @@ def main(argv=None) -> int:
         if not ckpt_path.exists():
             raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
         cfg = apply_overrides(json.loads((out / "config.json").read_text()), args.set)  # e.g. more frames
+        cfg["collector"] = {**DEFAULT_CONFIG["collector"], **cfg["collector"], **cli}  # e.g. resume on Ray
+        check_backend(cfg["collector"])
         (out / "config.json").write_text(json.dumps(cfg, indent=2))
     else:
         cfg = copy.deepcopy(DEFAULT_CONFIG)
@@ -213,18 +347,20 @@ def main(argv=None) -> int:
         cfg = apply_overrides(cfg, args.set)
         if args.seed is not None:
             cfg["seed"] = args.seed
+        cfg["collector"].update(cli)
+        check_backend(cfg["collector"])
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg, indent=2))
         (out / "command.txt").write_text("python training/train_ddpg.py " + " ".join(
             argv if argv is not None else sys.argv[1:]) + "\n")
 
+    backend, workers = resolve_backend(cfg["collector"])
+
     import numpy as np
     import torch
     from tqdm import tqdm
 
-    torch.set_num_threads(int(cfg["threads"]))
-    from torchrl.collectors import Collector
-    from torchrl.envs.utils import ExplorationType
+    torch.set_num_threads(int(cfg["threads"]))  # the learner's; every worker sets its own (WorkerCollector)
     from torchrl.record.loggers import TensorboardLogger
 
     from training.factories import make_env, make_exploration, make_networks, make_replay_buffer, make_updater
@@ -260,19 +396,11 @@ def main(argv=None) -> int:
         print("nothing left to do: total_frames reached", file=sys.stderr)
         return 0
     random_frames = max(0, int(cc["init_random_frames"]) - state["frames"])
-    workers = int(cc.get("workers", 1))
-    if workers > 1:  # environment worker processes; the learner and the replay buffer stay here
-        import functools
-
-        from torchrl.collectors import MultiSyncCollector
-
-        base = seed + 1000 * (state["episodes"] + 1)
-        collector = MultiSyncCollector([functools.partial(make_env, cfg["env"], base + i) for i in range(workers)],
-                                       explore, frames_per_batch=int(cc["frames_per_batch"]), total_frames=remaining,
-                                       init_random_frames=random_frames, exploration_type=ExplorationType.RANDOM)
-    else:
-        collector = Collector(env, explore, frames_per_batch=int(cc["frames_per_batch"]), total_frames=remaining,
-                              init_random_frames=random_frames, exploration_type=ExplorationType.RANDOM)
+    # The learner and the replay buffer stay here; worker environments (if any) are seeded from
+    # the episode count, so that a resumed run draws fresh episodes.
+    started_ray = connect_ray(cc.get("ray_address"), min_cpus=workers) if backend == "ray" else False
+    collector = make_collector(cfg, explore, total_frames=remaining, random_frames=random_frames,
+                               seed=seed + 1000 * (state["episodes"] + 1), env=env)
     tb = TensorboardLogger(exp_name="ddpg", log_dir=str(out / "tensorboard"))
     log_new = not (out / "log.csv").exists()
     log_f = open(out / "log.csv", "a", newline="")
@@ -349,7 +477,7 @@ def main(argv=None) -> int:
                 for _ in range(int(dc["updates_per_frame"] * n)):
                     updater.update(rb.sample())
                     state["updates"] += 1
-                if workers > 1:
+                if backend != "local":
                     collector.update_policy_weights_()  # the workers act with the new weights
             if state["episodes"] >= next_eval:
                 last_eval = evaluate()
@@ -362,6 +490,8 @@ def main(argv=None) -> int:
     finally:
         bar.close()
         collector.shutdown()
+        if started_ray:
+            require_ray().shutdown()
         state["wall_s"] = time.perf_counter() - t0
         if all(bool(torch.isfinite(q).all()) for q in list(actor.parameters()) + list(critic.parameters())):
             save_checkpoint()  # on Ctrl-C or an error too, but never over a good one with broken weights
