@@ -95,7 +95,7 @@ def measure(backend: str, workers: int, frames: int, env_cfg: dict) -> dict:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=1600, help="frames per phase (a multiple of 200)")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--plant", default="twin", choices=("twin", "pcc", "mixed"))

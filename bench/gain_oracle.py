@@ -50,7 +50,7 @@ def rmse(robot, gains: Gains, plant_name: str, traj) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--evals", type=int, default=300, help="Nelder-Mead evaluations per plant")
     args = ap.parse_args(argv)
     t0 = time.time()

@@ -121,7 +121,7 @@ def tracking(controller: str, time_scale: float, duration: float | None, out: Pa
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--time-scale", type=float, default=1.5)
     ap.add_argument("--duration", type=float, help="track only the first SECONDS of eq. 17")
     ap.add_argument("--skip-tracking", action="store_true")

@@ -95,7 +95,7 @@ def held_out(robot, name, val, model, res, rows_fit: int, t_fit: float, nominal,
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "opencr-ftdcr"))
     ap.add_argument("--robots", nargs="+", default=["ftdcr_v4", "ftdcr_v6"])
     ap.add_argument("--twin-stride", type=int, default=10, help="twin identification on every n-th training row")

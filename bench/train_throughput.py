@@ -97,7 +97,7 @@ def sb3_frames_per_second(frames: int, random_frames: int = 1000) -> float | Non
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--updates", type=int, default=2000)
     ap.add_argument("--frames", type=int, default=3000)
     args = ap.parse_args()

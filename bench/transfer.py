@@ -42,7 +42,7 @@ def rmse(robot, tuner, plant, traj) -> float:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--twins", type=int, default=20)
     ap.add_argument("--policy-default", default=str(DEFAULT_POLICY))
     ap.add_argument("--policy-long", default=str(POLICIES / "drl_mtj_long.npz"))

@@ -368,7 +368,7 @@ def _steps(text: str) -> tuple[float, float, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.split("\n\n")[0])
     p.add_argument("--port", required=True, help="serial device of the main board (/dev/ttyUSB0, or the emulator's)")
     p.add_argument("--cameras", help="two camera sources A,B (index, /dev/videoN or URL): xz view first")
     p.add_argument("--camera-models", help="their calibration files A.json,B.json (python -m hardware.calibrate)")
@@ -484,24 +484,34 @@ def main(argv=None) -> int:
     summary = {"status": status, "torque_off_confirmed": rig.torque_off_ok, "controller": args.controller,
                "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}
     print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
+    tool = Path(sys.executable).with_name("tdcr-twin")  # the project environment's command
     if args.harmonic is not None:
-        print(f"harmonic inputs logged to {out / 'log.csv'}: tdcr-twin validate-kinematics --log "
+        print(f"harmonic inputs logged to {out / 'log.csv'}: {tool} validate-kinematics --log "
               f"{out / 'log.csv'} --robot {robot.name} --out {out}", file=sys.stderr)
     if args.steps is not None:
-        print(f"step inputs logged to {out / 'log.csv'}: tdcr-twin identify --log {out / 'log.csv'} "
+        print(f"step inputs logged to {out / 'log.csv'}: {tool} identify --log {out / 'log.csv'} "
               f"--robot {robot.name} --out {out / 'identify'}", file=sys.stderr)
-    try:
-        if excite:
-            raise ValueError("a harmonic or step run tracks no path")
-        res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
-                              limit_n=cfg.safety.soft_limit_n, preroll_converged=bool(info.get("preroll_converged")))
-        from tdcr_twin.evaluation import write_outputs
+    if runner.overruns:
+        print(f"warning: {runner.overruns} of {runner.cycle} cycles overran their period (a busy computer; "
+              "see the log's flags)", file=sys.stderr)
+    if not excite:
+        try:
+            res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
+                                  limit_n=cfg.safety.soft_limit_n,
+                                  preroll_converged=bool(info.get("preroll_converged")))
+            from tdcr_twin.evaluation import write_outputs
 
-        write_outputs(res, out, title=f"{args.controller} on the rig ({traj.name})")
-        summary["metrics"] = res.metrics
-        print((out / "results.md").read_text())
-    except ValueError as exc:
-        print(f"no tracking results: {exc}", file=sys.stderr)
+            write_outputs(res, out, title=f"{args.controller} on the rig ({traj.name})")
+            summary["metrics"] = m = res.metrics
+            print((out / "results.md").read_text())
+            if not m["preroll_converged"]:
+                print(f"warning: the pre-roll timed out after {m['preroll_s']:.1f} s: tracking started with the "
+                      "tip away from the path's start", file=sys.stderr)
+            if not m["tensions_within_limits"]:
+                print(f"warning: tensions left {cfg.safety.min_pretension_n:g}-{cfg.safety.soft_limit_n:g} N "
+                      f"(measured {m['tension_min_n']:.2f}-{m['tension_max_n']:.2f} N)", file=sys.stderr)
+        except ValueError as exc:
+            print(f"no tracking results: {exc}", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return code
 

@@ -1,4 +1,4 @@
-"""Command line of tdcr-twin: ``tdcr-twin statics``, ``tdcr-twin robot show``, ``tdcr-twin demo``."""
+"""The tdcr-twin command line: one subcommand per job (``tdcr-twin COMMAND --help`` for each)."""
 
 from __future__ import annotations
 
@@ -256,6 +256,8 @@ def _robot_and_tensions(parser, *, tensions_required: bool, tensions_help: str, 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .identify import PARAMETERS as ID_PARAMETERS
+
     p = argparse.ArgumentParser(prog="tdcr-twin", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -320,16 +322,22 @@ def build_parser() -> argparse.ArgumentParser:
     kv.add_argument("--out", required=True, help="output folder")
     kv.set_defaults(func=cmd_validate_kinematics)
 
-    idf = sub.add_parser("identify", help="fit the twin's uncertain parameters to a hardware log")
+    idf = sub.add_parser("identify", help="fit the twin's uncertain parameters to a hardware log",
+                         description="Fit the twin's uncertain parameters to a hardware log; writes identified.json, "
+                                     "robot.toml (fitted Young's modulus), emulator.toml (fitted damping and "
+                                     "friction) and identify.png into --out.",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     idf.add_argument("--log", required=True, help="hardware log (log.csv of python -m hardware.run)")
     idf.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
     idf.add_argument("--rig", default=str(Path(__file__).resolve().parents[1] / "configs" / "rig.toml"),
                      help="rig file the log was recorded with (pulley, zero ticks, series stiffness)")
     idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n,camera_delay_s",
-                     help="comma-separated parameters to fit (others nominal); damping and camera_delay_s "
-                          "separate only on a log with steps (python -m hardware.run --steps)")
+                     help="comma-separated parameters to fit (others nominal), from: "
+                          f"{', '.join(ID_PARAMETERS)}; damping and camera_delay_s separate only on a "
+                          "log with steps (python -m hardware.run --steps)")
     idf.add_argument("--train-fraction", type=float, default=0.7, help="first part of the log that fits")
-    idf.add_argument("--max-nfev", type=int, default=60, help="most residual evaluations (replays)")
+    idf.add_argument("--max-nfev", type=int, default=60,
+                     help="most least-squares evaluations; the finite-difference Jacobian's replays come on top")
     idf.add_argument("--out", required=True, help="output folder")
     idf.set_defaults(func=cmd_identify)
 
@@ -358,6 +366,9 @@ def main(argv=None) -> int:
     except (RobotDescriptionError, ValueError, StaticsConvergenceError, FileNotFoundError) as exc:
         print(f"tdcr-twin: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the output went to a pipe that closed (| head): not an error of ours
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -235,7 +235,7 @@ def rows_from_results(results) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/sweep", help="sweep folder")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])

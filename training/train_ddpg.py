@@ -16,8 +16,9 @@ worker, multiprocess for more. Every backend is synchronous: each batch holds
 ``frames_per_batch / workers`` frames of every worker, the replay buffer and the updates stay
 in this process, and the policy weights (with the exploration noise's annealed sigma) are
 pushed to the workers after every round of updates. Worker ``i`` gets the environment and
-torch seeds of TorchRL's ``set_seed`` chain from the run's seed, so a multiprocess and a Ray
-run with the same seed and worker count collect the same data.
+torch seeds of TorchRL's ``set_seed`` chain from the run's seed: with the same seed and worker
+count, process and Ray workers collect the same frames (without a random-action phase; whole
+runs with ``init_random_frames`` > 0 part after the random frames).
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
@@ -316,7 +317,7 @@ def plot_training(out: Path) -> Path | None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/ddpg", help="run folder")
     ap.add_argument("--seed", type=int, help="seed (default: the config's)")
     ap.add_argument("--config", help="JSON file with config groups to merge")

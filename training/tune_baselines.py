@@ -94,7 +94,7 @@ def fuzzy_from(theta, fixed: np.ndarray, scale: float = 1.0) -> FuzzyGainTuner:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
     ap.add_argument("--seed", type=int, default=0, help="seed of the training path")
     ap.add_argument("--out", default="training/results", help="output folder")

@@ -163,8 +163,10 @@ class Emulator:
         self.body.start(duration_s)
         cams = (f" --cameras {','.join(info['cameras'])} --camera-models {','.join(info['camera_models'])}"
                 if "cameras" in info else "")
-        info["run_command"] = (f"python -m hardware.run --port {port}{cams} --time-scale {self.cfg.time_scale:g} "
-                               "--trajectory eq17 --controller drl")
+        # the interpreter of this process: the project's environment (a bare ``python`` may not be)
+        info["run_command"] = (f"{sys.executable} -m hardware.run --port {port}{cams} "
+                               f"--time-scale {self.cfg.time_scale:g} --trajectory eq17 --controller drl "
+                               f"--out {self.out.parent / 'hardware'}")
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "emulator.json").write_text(json.dumps(info, indent=2))
         self.info = info
@@ -195,7 +197,7 @@ class Emulator:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hardware.emulator", description=__doc__.splitlines()[0],
+    p = argparse.ArgumentParser(prog="python -m hardware.emulator", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=__doc__[__doc__.index("Faults"):])
     p.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (the same as hardware.run's)")
