@@ -18,7 +18,8 @@ in this process, and the policy weights (with the exploration noise's annealed s
 pushed to the workers after every round of updates. Worker ``i`` gets the environment and
 torch seeds of TorchRL's ``set_seed`` chain from the run's seed: with the same seed and worker
 count, process and Ray workers collect the same frames (without a random-action phase; whole
-runs with ``init_random_frames`` > 0 part after the random frames).
+runs with ``init_random_frames`` > 0 part after the random frames, where the backends leave the
+workers' noise generators in different states).
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
