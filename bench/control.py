@@ -11,6 +11,7 @@ plant along eq. 15 at or below the paper's 14.9 mm; every run stable, tensions w
 [floor, working limit].
 """
 
+import argparse
 import os
 import resource
 import sys
@@ -35,6 +36,8 @@ FIXED = Gains([2, 2, 2], [20, 20, 20], [0, 0, 0])  # any gains: the step time do
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                            epilog="no options: it runs the whole benchmark and prints its tables").parse_args()
     t_start = time.perf_counter()
     robot = preset("default")
     kin = Kinematics(robot)

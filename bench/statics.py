@@ -6,6 +6,7 @@ accuracy of the PCC model against the closed-form arc. Prints tables; run on one
 Targets (issue 2): warm solve <= 2 ms, cold <= 20 ms, kinematics + Jacobian <= 20 us.
 """
 
+import argparse
 import os
 
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -98,6 +99,8 @@ def closed_form_deviation(name):
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                            epilog="no options: it runs the whole benchmark and prints its tables").parse_args()
     t_start = time.perf_counter()
     rng = np.random.default_rng(0)
     print("PCC statics solve times (one core)")

@@ -7,6 +7,7 @@ Targets: >= 100x real time at the default timestep while meeting the accuracy ta
 (twin vs PCC tip RMS <= 1.5 %, max <= 4 %); >= 30 frames/s rendering at 640x480.
 """
 
+import argparse
 import os
 import resource
 import sys
@@ -56,6 +57,8 @@ def ramp_trajectory(robot, options, seconds=3.0, control_dt=0.025):
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                            epilog="no options: it runs the whole benchmark and prints its tables").parse_args()
     t_start = time.perf_counter()
     rng = np.random.default_rng(0)
     robot = preset("default")

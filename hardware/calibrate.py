@@ -18,6 +18,9 @@ USAGE = "usage: python -m hardware.calibrate {cameras,loadcells} ... (--help aft
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0
     if not argv or argv[0] not in ("cameras", "loadcells"):
         print(USAGE, file=sys.stderr)
         return 2

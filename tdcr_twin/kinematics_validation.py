@@ -146,7 +146,8 @@ def from_log(robot, path: str | Path, *, phase: str | None = "harmonic", window:
         keep &= np.array(cols["phase"]) == phase
     idx, t_cam = camera_samples(cols, keep)
     if idx.size == 0:
-        raise ValueError(f"{path}: no rows with a valid camera tip" + (f" in phase {phase!r}" if phase else ""))
+        raise ValueError(f"{path}: no rows with a valid camera tip" + (
+            f" in phase {phase!r} (record with --harmonic, or pass --all-phases to use every row)" if phase else ""))
     tip = np.column_stack([cols[f"tip_{a}_m"] for a in "xyz"])
     L = np.column_stack([cols[f"L{i + 1}_m"] for i in range(robot.n_tendons)])
     L_cam = np.column_stack([np.interp(t_cam, cols["t_s"], L[:, i]) for i in range(robot.n_tendons)])

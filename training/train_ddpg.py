@@ -53,6 +53,7 @@ import argparse
 import copy
 import csv
 import json
+import logging
 import os
 import random
 import sys
@@ -211,6 +212,8 @@ def resolve_backend(cc: dict) -> tuple[str, int]:
         raise SystemExit(f"collector.workers must be >= 1, got {workers}")
     if backend == "auto":
         backend = "local" if workers == 1 else "multiprocess"
+    if cc.get("ray_address") and backend != "ray":
+        raise SystemExit(f"--ray-address is for --collector ray (the collector is {backend})")
     if backend == "local" and workers != 1:
         raise SystemExit(f"--collector local runs one environment in this process; for {workers} workers "
                          "use --collector multiprocess or ray")
@@ -363,6 +366,7 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     torch.set_num_threads(int(cfg["threads"]))  # the learner's; every worker sets its own (WorkerCollector)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage set-up) are not ours
     from torchrl.record.loggers import TensorboardLogger
 
     from training.factories import make_env, make_exploration, make_networks, make_replay_buffer, make_updater
