@@ -99,7 +99,8 @@ def test_ray_workers_act_with_the_pushed_weights_and_collect_what_process_worker
 def test_ray_training_runs_and_writes_the_checkpoint_of_a_local_run(ray_local, tmp_path):
     """train_ddpg.py --collector ray --workers 2: four collection rounds with updates in between,
     every episode logged, and a checkpoint with the keys, tensor shapes and types of a local
-    run's (so --resume and ship_policy.py read either)."""
+    run's (so --resume and ship_policy.py read either); and the same run on worker processes
+    gives the same episodes and weights."""
     local, remote = tmp_path / "local", tmp_path / "ray"
     assert main(["--out", str(local), "--no-progress", *TINY]) == 0
     assert main(["--out", str(remote), "--no-progress", "--collector", "ray", "--workers", "2", *TINY]) == 0
@@ -118,6 +119,16 @@ def test_ray_training_runs_and_writes_the_checkpoint_of_a_local_run(ray_local, t
     assert sum(int(r["steps"]) for r in rows) <= 400
     for name in ("actor_best.npz", "training.png", "eval.csv"):
         assert (remote / name).exists()
+    # The same run on two worker processes: the same episodes and the same learned weights, over
+    # the random-action phase and the annealed noise (pushed every round, also without updates).
+    procs = tmp_path / "mp"
+    assert main(["--out", str(procs), "--no-progress", "--collector", "multiprocess", "--workers", "2", *TINY]) == 0
+    cols = ("episode", "frames", "return", "steps")
+    assert [[r[c] for c in cols] for r in csv.DictReader(open(procs / "log.csv"))] == [[r[c] for c in cols]
+                                                                                     for r in rows]
+    ck_mp = torch.load(procs / "checkpoint.pt", weights_only=False)
+    for k, v in ck_ray["updater"]["actor"].items():
+        assert torch.equal(v, ck_mp["updater"]["actor"][k]), k
 
 
 def test_multiprocess_worker_collects_what_the_local_collector_collects_for_a_seed():

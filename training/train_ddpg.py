@@ -15,11 +15,9 @@ needs the optional extra: ``pip install -e '.[ray]'``); ``auto`` (default): loca
 worker, multiprocess for more. Every backend is synchronous: each batch holds
 ``frames_per_batch / workers`` frames of every worker, the replay buffer and the updates stay
 in this process, and the policy weights (with the exploration noise's annealed sigma) are
-pushed to the workers after every round of updates. Worker ``i`` gets the environment and
-torch seeds of TorchRL's ``set_seed`` chain from the run's seed: with the same seed and worker
-count, process and Ray workers collect the same frames (without a random-action phase; whole
-runs with ``init_random_frames`` > 0 part after the random frames, where the backends leave the
-workers' noise generators in different states).
+pushed to the workers after every batch. Worker ``i`` gets the environment and
+torch seeds of TorchRL's ``set_seed`` chain from the run's seed, so a multiprocess and a Ray
+run with the same seed and worker count log the same episodes and learn the same weights.
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
@@ -483,8 +481,11 @@ def main(argv=None) -> int:
                 for _ in range(int(dc["updates_per_frame"] * n)):
                     updater.update(rb.sample())
                     state["updates"] += 1
-                if backend != "local":
-                    collector.update_policy_weights_()  # the workers act with the new weights
+            if backend != "local":
+                # Every batch, updates or not: the annealed noise changes too. (Process workers on
+                # this machine read the weights from shared memory and see changes at once; Ray
+                # actors only what is pushed: pushing every round keeps the two the same.)
+                collector.update_policy_weights_()
             if state["episodes"] >= next_eval:
                 last_eval = evaluate()
                 next_eval += cfg["eval"]["every_episodes"]
