@@ -2,21 +2,19 @@
 and a TPU rod under gravity and two wrenches). The data live in ../shared/data, outside the
 package; CI has them."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from tdcr_twin.reference_data import FILE_TO_BASE, SOROSIM_RODS, load_sorosim_statics
 from tdcr_twin.validation import rod_tip_errors
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "opencr-ftdcr" / "sorosim_statics"
+from shared_data import DATA, missing
 
 
 def shapes(which, n):
-    path = DATA / SOROSIM_RODS[which]["file"]
+    path = DATA / "sorosim_statics" / SOROSIM_RODS[which]["file"]
     if not path.exists():
-        pytest.skip(f"reference data not found at {path} (it ships in ../shared/data beside the repository)")
+        missing(path, "Cosserat-rod reference data")
     return load_sorosim_statics(path)[:n]
 
 

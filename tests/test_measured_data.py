@@ -20,11 +20,19 @@ from tdcr_twin.measured import SERVO_ORDER, MeasuredDataError, load_recording, r
 from tdcr_twin.replay import ReplayParameters, identify, play, replay_tips
 from tdcr_twin.robot import RobotDescriptionError, load, loads_toml, save_toml, to_dict, from_dict
 
+from shared_data import DATA, missing
+
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "opencr-ftdcr"
 ROBOTS = ("ftdcr_v4", "ftdcr_v6")
-needs_data = pytest.mark.skipif(not (DATA / "sysid_ftdcr_v4").is_dir(),
-                                reason=f"measured FTDCR data not found at {DATA} (../shared/data relative to the repo)")
+
+
+@pytest.fixture
+def measured_data():
+    if not (DATA / "sysid_ftdcr_v4").is_dir():
+        missing(DATA, "measured FTDCR data")
+
+
+needs_data = pytest.mark.usefixtures("measured_data")
 
 # Row counts from the data README.
 COUNTS = {"ftdcr_v4": {"train": 1620, "val": 443, "tendon_pull": 134},
