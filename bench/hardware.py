@@ -74,9 +74,9 @@ def camera_accuracy(n: int = 20, seed: int = 0) -> list[tuple]:
     from tdcr_twin.twin import Twin
 
     rows = []
+    twin = Twin(preset("default"), scene=True)  # reset per shape below
     for w, h in ((640, 480), (1280, 960)):
         rng = np.random.default_rng(seed)
-        twin = Twin(preset("default"), scene=True)
         cams = VirtualCameras(twin, ("cam_xz", "cam_yz"), w, h)
         models = cams.models()
         errs, refused = [], 0

@@ -221,34 +221,27 @@ class CascadeRun:
         a segment (a bend that turns about the backbone), around a bias of the same amplitude
         so that every tendon stays taut; the tension loop is off, the cameras and the servo
         angles are logged (phase 'harmonic') for ``tdcr-twin validate-kinematics``."""
-        self.pretension()
-        s = self.rig.cfg.servos
-        k = np.concatenate([np.arange(len(seg.tendon_angles_deg)) for seg in self.cascade.robot.segments])
-        phase = 2 * np.pi * k / 3
-        base = self.rig.cfg.servos.winding_rad(self.pretension_ticks)
-        amp = amplitude_m / s.pulley_radius_m
-        self.phase = "harmonic"
-        t0 = self._t_last
 
-        def goals(t):
-            tau = t - t0
+        def windings(tau, amp, phase):
             ramp = min(1.0, tau / period_s)  # the bias comes in over the first period
-            return s.ticks(base + amp * (ramp + ramp * np.sin(2 * np.pi * tau / period_s - phase)))
+            return amp * (ramp + ramp * np.sin(2 * np.pi * tau / period_s - phase))
 
-        def record(t, T):
-            return None
-
-        t0 = t = self._t_last
-        while t - t0 < (cycles + 1) * period_s:
-            t, _ = self.cycle_once(record, goals)
-        self._t_last = t
-        return {"cycles": self.cycle, "overruns": self.overruns, "harmonic": [amplitude_m, period_s, cycles]}
+        self._drive("harmonic", amplitude_m, (cycles + 1) * period_s, windings)
+        return {"harmonic": [amplitude_m, period_s, cycles]}
 
     def run_steps(self, amplitude_m: float, hold_s: float, count: int) -> dict:
         """Identification input: ``count`` steps of the bend, each held ``hold_s``
         (``step_windings``, amplitude ``amplitude_m`` of tendon), the tension loop off, logged
         as phase 'steps' for ``tdcr-twin identify``. After a harmonic run (``run_harmonic``)
         it starts from there without a second pretension."""
+        self._drive("steps", amplitude_m, count * hold_s,
+                    lambda tau, amp, phase: step_windings(tau, amp, hold_s, phase))
+        return {"steps": [amplitude_m, hold_s, count]}
+
+    def _drive(self, phase_name: str, amplitude_m: float, duration_s: float, windings) -> None:
+        """Servo goals = pretension + ``windings(tau, amp [rad], phase (n,) [rad])`` for
+        ``duration_s`` (the tension loop off), pretensioning first if that has not been done;
+        ``phase``: 0, 120, 240 degrees for the tendons of each segment."""
         if self.pretension_ticks is None:
             self.pretension()
         s = self.rig.cfg.servos
@@ -256,16 +249,11 @@ class CascadeRun:
         phase = 2 * np.pi * k / 3
         base = s.winding_rad(self.pretension_ticks)
         amp = amplitude_m / s.pulley_radius_m
-        self.phase = "steps"
+        self.phase = phase_name
         t0 = t = self._t_last
-
-        def goals(t):
-            return s.ticks(base + step_windings(t - t0, amp, hold_s, phase))
-
-        while t - t0 < count * hold_s:
-            t, _ = self.cycle_once(lambda t, T: None, goals)
+        while t - t0 < duration_s:
+            t, _ = self.cycle_once(lambda t, T: None, lambda t: s.ticks(base + windings(t - t0, amp, phase)))
         self._t_last = t
-        return {"cycles": self.cycle, "overruns": self.overruns, "steps": [amplitude_m, hold_s, count]}
 
     def pretension(self) -> None:
         """Torque on at the present positions, then every tendon to the minimum pretension."""

@@ -38,7 +38,7 @@ fitted damping and friction in the emulator's format) and ``identify.png``.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -198,6 +198,7 @@ class Identification:
     evaluations: int
     names: list
     train_fraction: float = 0.7
+    tips: dict = field(default_factory=dict)  # {"nominal"|"fitted": (n, 3)} predicted camera tips [m]
 
     def values(self, theta=None) -> dict:
         theta = self.fitted if theta is None else theta
@@ -220,7 +221,6 @@ def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "ten
     if not 0.1 <= train_fraction <= 0.95:
         raise ValueError(f"train_fraction must be in [0.1, 0.95], got {train_fraction}")
     nominal = np.zeros(len(PARAMETERS))
-    nominal[2] = 0.0
     free = [PARAMETERS.index(f) for f in fit]
     n = len(replay.t_cam)
     split = int(round(train_fraction * n))
@@ -237,12 +237,14 @@ def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "ten
     res = least_squares(residuals, nominal[free], x_scale=scale, diff_step=1e-2, max_nfev=max_nfev, method="trf")
     fitted = full(res.x)
 
-    def rmse(theta):
-        e = np.linalg.norm(replay.tips(theta) - replay.tip, axis=1)
+    tips = {"nominal": replay.tips(nominal), "fitted": replay.tips(fitted)}
+
+    def rmse(pred):
+        e = np.linalg.norm(pred - replay.tip, axis=1)
         return {"train": float(np.sqrt(np.mean(e[:split] ** 2))), "held_out": float(np.sqrt(np.mean(e[split:] ** 2)))}
 
-    return Identification(nominal, fitted, {"nominal": rmse(nominal), "fitted": rmse(fitted)}, replay.evaluations,
-                          list(PARAMETERS), train_fraction)
+    return Identification(nominal, fitted, {k: rmse(v) for k, v in tips.items()}, replay.evaluations,
+                          list(PARAMETERS), train_fraction, tips)
 
 
 def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, command: str = "") -> dict:
@@ -271,7 +273,8 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
     summary = {"values": v, "rmse_m": ident.rmse_m, "evaluations": ident.evaluations, "command": command,
                "samples": int(len(replay.t_cam)), "train_fraction": ident.train_fraction}
     (out / "identified.json").write_text(json.dumps(summary, indent=2))
-    nominal, fitted = replay.tips(ident.nominal), replay.tips(ident.fitted)
+    nominal, fitted = (ident.tips[k] if k in ident.tips else replay.tips(getattr(ident, k))
+                       for k in ("nominal", "fitted"))
     fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     for i, a in enumerate("xyz"):
         ax[i].plot(replay.t_cam, replay.tip[:, i] * 1e3, "k", lw=1, label="camera")

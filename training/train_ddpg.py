@@ -340,7 +340,7 @@ def main(argv=None) -> int:
             raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
         cfg = apply_overrides(json.loads((out / "config.json").read_text()), args.set)  # e.g. more frames
         cfg["collector"] = {**DEFAULT_CONFIG["collector"], **cfg["collector"], **cli}  # e.g. resume on Ray
-        check_backend(cfg["collector"])
+        backend, workers = check_backend(cfg["collector"])
         (out / "config.json").write_text(json.dumps(cfg, indent=2))
     else:
         cfg = copy.deepcopy(DEFAULT_CONFIG)
@@ -351,13 +351,11 @@ def main(argv=None) -> int:
         if args.seed is not None:
             cfg["seed"] = args.seed
         cfg["collector"].update(cli)
-        check_backend(cfg["collector"])
+        backend, workers = check_backend(cfg["collector"])  # before anything is written
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg, indent=2))
         (out / "command.txt").write_text("python training/train_ddpg.py " + " ".join(
             argv if argv is not None else sys.argv[1:]) + "\n")
-
-    backend, workers = resolve_backend(cfg["collector"])
 
     import numpy as np
     import torch

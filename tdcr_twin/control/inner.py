@@ -84,7 +84,11 @@ class TensionPI:
         self.params = params
         self.integral = np.zeros(n_tendons)
         self.angle = np.zeros(n_tendons)
-        self.at_limit = np.zeros(n_tendons, bool)  # outputs at the angle range's ends
+
+    @property
+    def at_limit(self) -> np.ndarray:
+        """(n,) bool: outputs at the angle range's ends."""
+        return (self.angle <= self.params.angle_min_rad) | (self.angle >= self.params.angle_max_rad)
 
     def reset(self, angles_rad) -> None:
         a = self._vec("angles_rad", angles_rad)
@@ -117,5 +121,4 @@ class TensionPI:
         range_held = ((command >= p.angle_max_rad) & (e > 0)) | ((command <= p.angle_min_rad) & (e < 0))
         self.integral = np.where(rate_held | range_held, self.integral, trial)
         self.angle = out
-        self.at_limit = (out <= p.angle_min_rad) | (out >= p.angle_max_rad)
         return out.copy()
