@@ -13,6 +13,10 @@ from . import robot as robot_mod
 from .robot import RobotDescriptionError
 from .statics import PCCStatics, StaticsConvergenceError
 
+EXIT_BAD_INPUT = 2  # every command: bad arguments or input files
+EXIT_NOT_SETTLED = 3  # twin-statics: the twin did not settle
+EXIT_DID_NOT_TRACK = 4  # track: pre-roll timed out, diverged or saturated (evaluation module docstring)
+
 
 def _vector(n: int | None, what: str):
     def parse(text: str) -> np.ndarray:
@@ -38,6 +42,11 @@ def cmd_statics(args) -> int:
     if args.tensions.size != robot.n_tendons:
         raise ValueError(f"robot {robot.name!r} has {robot.n_tendons} tendons, got {args.tensions.size} tensions")
     res = PCCStatics(robot).solve(args.tensions, gravity_m_s2=args.gravity)
+    limit = robot.tendons.working_limit_n
+    if args.tensions.max() > limit:
+        print(f"tdcr-twin: note: tensions above the working limit of {limit:g} N (the model allows up to the "
+              f"tendon limit, {robot.tendons.tendon_limit_n:g} N); the twin and the controllers stop at "
+              f"{limit:g} N", file=sys.stderr)
     gravity = robot.gravity_m_s2 if args.gravity is None else tuple(args.gravity)
     if args.json:
         print(json.dumps({
@@ -85,7 +94,7 @@ def cmd_twin_statics(args) -> int:
             "settle_time_s": res.time_s,
             "max_speed_m_s": res.max_speed,
         }))
-        return 0 if res.converged else 3
+        return 0 if res.converged else EXIT_NOT_SETTLED
     print(f"twin of {robot.name}, tensions {np.array2string(args.tensions, precision=3)} N, "
           f"gravity {robot.gravity_m_s2} m/s^2")
     state = "settled" if res.converged else "NOT settled"
@@ -94,7 +103,7 @@ def cmd_twin_statics(args) -> int:
     print("disk positions [m] (base first):")
     for j, p in enumerate(disks):
         print(f"  {j:3d}  {p[0]: .6f} {p[1]: .6f} {p[2]: .6f}")
-    return 0 if res.converged else 3
+    return 0 if res.converged else EXIT_NOT_SETTLED
 
 
 def cmd_render(args) -> int:
@@ -116,10 +125,10 @@ def cmd_track(args) -> int:
     from .control.baselines import baseline_params, make_tuner
     from .evaluation import run_tracking
     from .statics import PCCStatics
-    from .trajectories import check_reachable, eq15, eq17, from_csv
+    from .trajectories import by_name, check_reachable
 
     robot = _robot_from_args(args)
-    traj = {"eq15": eq15, "eq17": eq17}.get(args.trajectory, lambda: from_csv(args.trajectory))()
+    traj = by_name(args.trajectory)
     if not args.no_check:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
@@ -133,10 +142,12 @@ def cmd_track(args) -> int:
     r = run["metrics"]["rmse_m"]
     print(f"RMSE x {r['x'] * 1e3:.2f} mm, y {r['y'] * 1e3:.2f} mm, z {r['z'] * 1e3:.2f} mm, "
           f"norm {r['norm'] * 1e3:.2f} mm; wrote {', '.join(str(f) for f in run['files'].values())}", file=sys.stderr)
+    for message in run["metrics"]["problems"].values():
+        print(f"tdcr-twin: warning: {message}", file=sys.stderr)
     if args.json:
         print(json.dumps({"controller": args.controller, "plant": args.plant, "trajectory": traj.name,
                           "robot": robot.name, **run["metrics"]}))
-    return 0
+    return 0 if run["metrics"]["tracked"] else EXIT_DID_NOT_TRACK
 
 
 def cmd_validate_kinematics(args) -> int:
@@ -256,19 +267,25 @@ def _robot_and_tensions(parser, *, tensions_required: bool, tensions_help: str, 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .evaluation import DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION, SATURATED_SHARE
     from .identify import PARAMETERS as ID_PARAMETERS
+    from .trajectories import BUILT_IN
 
     p = argparse.ArgumentParser(prog="tdcr-twin", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
     st = sub.add_parser("statics", help="equilibrium shape for given tendon tensions (PCC model)")
-    _robot_and_tensions(st, tensions_required=True, tensions_help="tendon tensions [N], comma-separated")
+    _robot_and_tensions(st, tensions_required=True,
+                        tensions_help="tendon tensions [N], comma-separated, within [0, tendon limit]: the model "
+                                      "goes up to the tendon's rated load (394 N by default), above the working "
+                                      "limit (147 N) that bounds twin-statics and the controllers, with a note")
     st.add_argument("--json", action="store_true", help="print one JSON object")
     st.set_defaults(func=cmd_statics)
 
     ts = sub.add_parser("twin-statics", help="equilibrium shape of the MuJoCo twin (settled) for given tensions")
     _robot_and_tensions(ts, tensions_required=True,
-                        tensions_help="tendon tensions [N], comma-separated, within [0, working limit]")
+                        tensions_help="tendon tensions [N], comma-separated, within [0, working limit]: "
+                                      "the twin's motors stop there (147 N by default)")
     ts.add_argument("--tol", type=float, default=1e-6, help="settled when every disk is slower than this [m/s]")
     ts.add_argument("--json", action="store_true", help="print one JSON object")
     ts.set_defaults(func=cmd_twin_statics)
@@ -283,7 +300,22 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--height", type=int, default=480)
     rd.set_defaults(func=cmd_render)
 
-    tr = sub.add_parser("track", help="closed-loop tracking of a reference path, with table, plots and video")
+    tr = sub.add_parser(
+        "track", help="closed-loop tracking of a reference path, with table, plots and video",
+        description="Closed-loop tracking of a reference path: pre-roll to the path's first point, then the "
+                    "path; writes results.md, metrics.json, timeseries.csv, tracking.png (and tracking.mp4).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=f"""exit status:
+  0  the run tracked
+  {EXIT_BAD_INPUT}  bad input: arguments, robot or path file, or a path outside the workspace
+  {EXIT_DID_NOT_TRACK}  the run did not track; a warning on standard error says why, and metrics.json,
+     results.md and the --json line hold "tracked": false and "problems":
+       preroll_timed_out  the tip was not within 1 mm of the path's first point after 20 s
+       diverged           a non-finite tip or tension, a failed plant (simulation or statics),
+                          or a tip error above max({DIVERGED_MIN_ERROR_M * 1e3:g} mm, {DIVERGED_PATH_FRACTION:g} x \
+the path's bounding-box diagonal)
+       saturated          a tension at the working limit in more than {SATURATED_SHARE:.0%} of the control \
+periods""")
     src = tr.add_mutually_exclusive_group()
     src.add_argument("--preset", default="default", choices=sorted(robot_mod.PRESETS), help="built-in robot")
     src.add_argument("--robot", metavar="FILE.toml", help="robot description file")
@@ -295,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "
                     "which the baseline search chose)")
     tr.add_argument("--plant", choices=["pcc", "twin"], default="pcc")
-    tr.add_argument("--trajectory", default="eq15", help="eq15, eq17 or FILE.csv (t,x,y,z)")
+    tr.add_argument("--trajectory", default="eq15", help=f"built-in path ({', '.join(BUILT_IN)}) or FILE.csv (t,x,y,z)")
     tr.add_argument("--duration", type=float, help="path duration [s] (default: one period)")
     tr.add_argument("--from-rest", action="store_true", help="count the approach from the straight arm too")
     tr.add_argument("--dt", type=float, default=0.05, help="control period [s]")
@@ -365,7 +397,7 @@ def main(argv=None) -> int:
         return args.func(args)
     except (RobotDescriptionError, ValueError, StaticsConvergenceError, FileNotFoundError) as exc:
         print(f"tdcr-twin: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except BrokenPipeError:  # the output went to a pipe that closed (| head): not an error of ours
         sys.stderr.close()
         return 0

@@ -5,6 +5,21 @@ controller and plant:
    ``settle_tol_m`` (1 mm) or ``preroll_timeout_s`` passes (reported);
 2. the path runs for its duration; only this part counts in the RMSE, unless
    ``from_rest`` is set, which counts the approach from the straight arm too.
+
+The verdict (``metrics["tracked"]``, ``metrics["problems"]``): a run did not track when any
+of these holds (thresholds: the constants below, keyword arguments of ``compute_metrics``):
+
+- ``preroll_timed_out``: the pre-roll ended at ``preroll_timeout_s`` with the tip still
+  ``settle_tol_m`` or more from the path's first point;
+- ``diverged``: a tip position or tension is not finite, or the plant failed (the twin's
+  simulation became non-finite, the PCC statics did not converge: the run stops there), or
+  the tip error exceeded ``max(DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION * path size)``
+  at some counted sample, the path size being the diagonal of the bounding box of the
+  counted reference (50 mm, or half the path's size: a tip that far off is not following);
+- ``saturated``: in more than ``SATURATED_SHARE`` (10 %) of the counted control periods some
+  tension was at the working limit (the controller asked for more than the arm can give).
+  The floor does not count: the slack handling puts the lowest tendon of every segment at
+  the floor in every period by design.
 """
 
 from __future__ import annotations
@@ -16,11 +31,16 @@ import numpy as np
 
 from .control.mtj import MTJController
 from .control.tuners import agent_state
+from .statics import StaticsConvergenceError
 from .trajectories import Trajectory
 
-__all__ = ["HELD_OUT_SEED", "TrackingResult", "held_out_draws", "track"]
+__all__ = ["DIVERGED_MIN_ERROR_M", "DIVERGED_PATH_FRACTION", "HELD_OUT_SEED", "SATURATED_SHARE", "TrackingResult",
+           "held_out_draws", "track"]
 
 HELD_OUT_SEED = 2024  # of the transfer table's held-out twins
+DIVERGED_MIN_ERROR_M = 0.05  # diverged: tip error above max(this, DIVERGED_PATH_FRACTION * path size) [m]
+DIVERGED_PATH_FRACTION = 0.5
+SATURATED_SHARE = 0.1  # saturated: some tension at the working limit in more than this share of the periods
 
 
 def held_out_draws(n_tendons: int, n: int, seed: int = HELD_OUT_SEED) -> list[dict]:
@@ -39,7 +59,11 @@ def held_out_draws(n_tendons: int, n: int, seed: int = HELD_OUT_SEED) -> list[di
 
 @dataclass
 class TrackingResult:
-    """Time series (n,) / (n, k) of the counted part of the run, and the metrics."""
+    """Time series (n,) / (n, k) of the counted part of the run, and the metrics.
+
+    preroll_error_m: tip distance from the path's first point when the pre-roll ended [m]
+    (None if unknown); failure: why the plant stopped the run early (None if it did not),
+    failed_in_preroll: whether that was before the path began."""
 
     time_s: np.ndarray
     reference_m: np.ndarray
@@ -49,21 +73,63 @@ class TrackingResult:
     preroll_s: float
     preroll_converged: bool
     metrics: dict = field(default_factory=dict)
+    preroll_error_m: float | None = None
+    failure: str | None = None
+    failed_in_preroll: bool = False
 
-    def compute_metrics(self, floor_n: float, limit_n: float) -> dict:
+    def compute_metrics(self, floor_n: float, limit_n: float, *, diverged_min_error_m: float = DIVERGED_MIN_ERROR_M,
+                        diverged_path_fraction: float = DIVERGED_PATH_FRACTION,
+                        saturated_share: float = SATURATED_SHARE) -> dict:
+        """RMSE (eq. 16), max error, tension range, and the verdict of the module docstring:
+        ``tracked`` and ``problems`` ({"preroll_timed_out" | "diverged" | "saturated": message})."""
+        n = len(self.time_s)
         e = self.reference_m - self.tip_m
-        rmse = np.sqrt(np.mean(e**2, axis=0))
         norm = np.linalg.norm(e, axis=1)
+        nan = float("nan")
+        with np.errstate(invalid="ignore"):
+            rmse = np.sqrt(np.mean(e**2, axis=0)) if n else np.full(3, nan)
+            at_limit = np.any(self.tensions_n >= limit_n - 1e-9, axis=1)
+        finite = bool(np.all(np.isfinite(self.tip_m)) and np.all(np.isfinite(self.tensions_n)))
+        size = float(np.linalg.norm(self.reference_m.max(axis=0) - self.reference_m.min(axis=0))) if n else 0.0
+        bound = max(diverged_min_error_m, diverged_path_fraction * size)
+        max_error = float(norm.max()) if n else nan
+        limit_share = float(at_limit.mean()) if n else 0.0
+        t_min = float(self.tensions_n.min()) if n else nan
+        t_max = float(self.tensions_n.max()) if n else nan
+        problems = {}
+        if not (self.preroll_converged or self.failed_in_preroll):
+            problems["preroll_timed_out"] = (
+                f"pre-roll timed out after {self.preroll_s:.1f} s: the tip did not reach the path's first point"
+                if self.preroll_error_m is None else f"pre-roll timed out: after {self.preroll_s:.1f} s the tip "
+                f"was still {self.preroll_error_m * 1e3:.1f} mm from the path's first point")
+        if self.failure is not None:
+            problems["diverged"] = f"diverged: {self.failure}"
+        elif not finite:
+            problems["diverged"] = "diverged: non-finite tip positions or tensions"
+        elif n and not max_error <= bound:
+            problems["diverged"] = (f"diverged: the tip error reached {max_error * 1e3:.0f} mm, beyond "
+                                    f"{bound * 1e3:.0f} mm (the larger of {diverged_min_error_m * 1e3:g} mm and "
+                                    f"{diverged_path_fraction:g} x the path's size, {size * 1e3:.0f} mm)")
+        if limit_share > saturated_share:
+            problems["saturated"] = (f"saturated: a tension was at the working limit ({limit_n:g} N) in "
+                                     f"{limit_share:.0%} of the control periods (more than {saturated_share:.0%})")
         self.metrics = {
             "rmse_m": {"x": float(rmse[0]), "y": float(rmse[1]), "z": float(rmse[2]),
-                       "norm": float(np.sqrt(np.mean(norm**2)))},  # eq. 16
-            "max_error_m": float(norm.max()),
-            "tension_min_n": float(self.tensions_n.min()),
-            "tension_max_n": float(self.tensions_n.max()),
-            "tensions_within_limits": bool(self.tensions_n.min() >= floor_n - 1e-9
-                                           and self.tensions_n.max() <= limit_n + 1e-9),
+                       "norm": float(np.sqrt(np.mean(norm**2))) if n else nan},  # eq. 16
+            "max_error_m": max_error,
+            "tension_min_n": t_min,
+            "tension_max_n": t_max,
+            "tensions_within_limits": bool(n and t_min >= floor_n - 1e-9 and t_max <= limit_n + 1e-9),
             "preroll_s": self.preroll_s,
             "preroll_converged": self.preroll_converged,
+            "preroll_error_m": self.preroll_error_m,
+            "path_size_m": size,
+            "divergence_bound_m": bound,
+            "diverged": "diverged" in problems,
+            "limit_share": limit_share,
+            "saturated": "saturated" in problems,
+            "tracked": not problems,
+            "problems": problems,
         }
         return self.metrics
 
@@ -74,6 +140,9 @@ def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, du
     """Run ``controller`` with gains from ``tuner`` on ``plant`` along ``trajectory``.
 
     ``on_step(k, reference, measurement)`` is called after every control period (for video).
+    A plant that fails (``FloatingPointError`` from the twin, ``StaticsConvergenceError``
+    from the PCC statics) ends the run there: the result holds the samples so far and its
+    metrics say ``diverged``.
     """
     dt = plant.dt_s
     if abs(controller.params.dt_s - dt) > 1e-12:
@@ -100,29 +169,39 @@ def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, du
     start, start_vel = start[0], np.zeros(3)
     t_pre = 0.0
     converged = False
-    while t_pre < preroll_timeout_s:
-        T, g = control(start, start_vel)
-        t_pre += dt
-        if from_rest:
-            rows.append((t_pre, start, plant.true_tip_m, T, g.as_vector()))  # end of the period, as below
-        if np.linalg.norm(plant.true_tip_m - start) < settle_tol_m:
-            converged = True
-            break
+    pre_error, failure, stage = None, None, "in the pre-roll"
     n = int(round(duration / dt))
-    t0 = t_pre if from_rest else 0.0
-    for k in range(n):
-        t = (k + 1) * dt
-        ref, ref_vel = trajectory.sample([t])
-        T, g = control(ref[0], ref_vel[0])
-        rows.append((t0 + t, ref[0], plant.true_tip_m, T, g.as_vector()))
-        if on_step is not None:
-            on_step(k, ref[0], m)
-        if progress and (k % max(1, n // 20) == 0 or k == n - 1):
-            print(f"\r  {trajectory.name}: {100 * (k + 1) / n:5.1f} %", end="", file=sys.stderr, flush=True)
+    try:
+        while t_pre < preroll_timeout_s:
+            stage = f"in the pre-roll at {t_pre + dt:.2f} s"
+            T, g = control(start, start_vel)
+            t_pre += dt
+            if from_rest:
+                rows.append((t_pre, start, plant.true_tip_m, T, g.as_vector()))  # end of the period, as below
+            pre_error = float(np.linalg.norm(plant.true_tip_m - start))
+            if pre_error < settle_tol_m:
+                converged = True
+                break
+        t0 = t_pre if from_rest else 0.0
+        for k in range(n):
+            t = (k + 1) * dt
+            stage = f"at t = {t:.2f} s of the path"
+            ref, ref_vel = trajectory.sample([t])
+            T, g = control(ref[0], ref_vel[0])
+            rows.append((t0 + t, ref[0], plant.true_tip_m, T, g.as_vector()))
+            if on_step is not None:
+                on_step(k, ref[0], m)
+            if progress and (k % max(1, n // 20) == 0 or k == n - 1):
+                print(f"\r  {trajectory.name}: {100 * (k + 1) / n:5.1f} %", end="", file=sys.stderr, flush=True)
+    except (FloatingPointError, StaticsConvergenceError) as exc:
+        failure = f"the {type(plant).__name__} failed {stage}: {exc}"
     if progress:
         print(file=sys.stderr)
-    t, ref, tip, T, G = (np.array([r[i] for r in rows]) for i in range(5))
-    res = TrackingResult(t, ref, tip, T, G, t_pre, converged)
+    nt = controller.robot.n_tendons
+    shapes = ((), (3,), (3,), (nt,), (9,))
+    t, ref, tip, T, G = (np.array([r[i] for r in rows]).reshape(-1, *s) for i, s in enumerate(shapes))
+    res = TrackingResult(t, ref, tip, T, G, t_pre, converged, preroll_error_m=pre_error, failure=failure,
+                         failed_in_preroll=failure is not None and stage.startswith("in the pre-roll"))
     res.compute_metrics(controller.slack.floor_n, controller.slack.limit_n)
     return res
 
@@ -152,7 +231,10 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
         f"# {title}\n\n| RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | max error [mm] | tensions [N] |\n"
         f"|---|---|---|---|---|---|\n| {r['x'] * 1e3:.2f} | {r['y'] * 1e3:.2f} | {r['z'] * 1e3:.2f} | "
         f"{r['norm'] * 1e3:.2f} | {m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |\n\n"
-        f"Pre-roll {m['preroll_s']:.2f} s ({'converged' if m['preroll_converged'] else 'timed out'}).\n")
+        f"Pre-roll {m['preroll_s']:.2f} s ({'converged' if m['preroll_converged'] else 'timed out'}).\n\n"
+        + ("Verdict: tracked.\n" if m["tracked"] else
+           "Verdict: **did not track** (`tdcr-twin track` exits with status 4):\n\n"
+           + "".join(f"- {msg}\n" for msg in m["problems"].values())))
     fig, ax = plt.subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
     t = res.time_s
     for i, a in enumerate("xyz"):
@@ -175,7 +257,8 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
     for a in ax[1]:
         a.set_xlabel("t [s]")
         a.grid(alpha=0.3)
-    fig.suptitle(f"{title}: RMSE {r['norm'] * 1e3:.1f} mm")
+    verdict = "" if m["tracked"] else f" - did not track: {', '.join(k.replace('_', ' ') for k in m['problems'])}"
+    fig.suptitle(f"{title}: RMSE {r['norm'] * 1e3:.1f} mm{verdict}")
     fig.savefig(out / "tracking.png", dpi=100)
     plt.close(fig)
     return {"csv": out / "timeseries.csv", "png": out / "tracking.png", "md": out / "results.md"}

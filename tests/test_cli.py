@@ -61,6 +61,9 @@ def test_robot_file_and_show(tmp_path):
         (["statics", "--tensions=0,0,0,0,0,0", "--gravity=1,2"], "needs 3 numbers"),
         (["statics", "--robot", "/nonexistent.toml", "--tensions=0,0,0,0,0,0"], "cannot read robot file"),
         (["robot", "show", "nonsense"], "neither a preset"),
+        (["statics", "--tensions", "400,0,0,0,0,0"], "exceed the tendon limit of 394.0 N"),
+        (["track", "--trajectory", "eq16", "--out", "/nonexistent/out"],
+         "trajectory 'eq16' is neither a built-in path (eq15, eq17) nor an existing file"),
     ],
 )
 def test_bad_input_gives_a_clear_error_and_exit_code_2(args, message):
@@ -85,7 +88,7 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
     metrics = json.loads((tmp_path / "results.json").read_text())
     assert set(metrics) == {"fixed", "fuzzy", "drl"}
     for name, m in metrics.items():
-        assert m["tensions_within_limits"] and m["preroll_converged"]
+        assert m["tensions_within_limits"] and m["preroll_converged"] and m["tracked"], m["problems"]
         assert m["rmse_m"]["norm"] < 0.05, name  # eq. 15 on the twin: centimetres, not decimetres
         assert (tmp_path / name / "tracking.mp4").stat().st_size > 50_000
         assert (tmp_path / name / "tracking.png").stat().st_size > 20_000
@@ -108,15 +111,21 @@ def test_twin_statics_has_the_same_keys_and_agrees_with_pcc():
     twin = json.loads(out.stdout)
     pcc = json.loads(run("statics", "--preset", "default", "--tensions=12,0,0,0,0,0", "--gravity=0,0,0",
                          "--json").stdout)
-    assert {"tip_m", "disk_positions_m", "tendon_lengths_m"} <= set(twin)
-    assert twin["settled"] is True
+    shared = {"robot", "tensions_n", "gravity_m_s2", "tip_m", "disk_positions_m", "tendon_lengths_m"}
+    assert set(pcc) == shared | {"residual_nm", "iterations"}  # as the README lists them
+    assert set(twin) == shared | {"settled", "settle_time_s", "max_speed_m_s"}
+    assert twin["settled"] is True and twin["max_speed_m_s"] < 1e-6 and twin["settle_time_s"] > 0
     assert len(twin["disk_positions_m"]) == len(pcc["disk_positions_m"]) == 21
     assert np.linalg.norm(np.subtract(twin["tip_m"], pcc["tip_m"])) < 0.01 * 0.4
 
 
-def test_twin_statics_refuses_tensions_above_the_working_limit():
+def test_twin_statics_refuses_tensions_above_the_working_limit_that_statics_notes():
     out = run("twin-statics", "--tensions", "12,0,0,0,0,200")
     assert out.returncode == 2 and "outside the working range [0, 147] N" in out.stderr
+    pcc = run("statics", "--tensions", "12,0,0,0,0,200", "--json")  # the model goes up to the tendon limit
+    assert pcc.returncode == 0 and json.loads(pcc.stdout)["tensions_n"][5] == 200
+    assert "note: tensions above the working limit of 147 N" in pcc.stderr
+    assert "note" not in run("statics", "--tensions", "12,0,0,0,0,147", "--json").stderr
 
 
 def test_render_writes_an_mp4(tmp_path):
@@ -135,6 +144,9 @@ def test_track_writes_results_and_a_json_last_line(tmp_path):
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout.strip().splitlines()[-1])
     assert set(data["rmse_m"]) == {"x", "y", "z", "norm"} and data["tensions_within_limits"] is True
+    assert data["tracked"] is True and data["problems"] == {} and "warning" not in out.stderr
+    assert json.loads((tmp_path / "metrics.json").read_text())["tracked"] is True
+    assert "Verdict: tracked." in (tmp_path / "results.md").read_text()
     assert (tmp_path / "tracking.png").stat().st_size > 20_000
     rows = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)
     assert rows.shape == (20, 1 + 3 + 3 + 6 + 9)
@@ -162,3 +174,41 @@ def test_track_with_the_shipped_drl_policy_and_a_bad_policy_file(tmp_path):
     fail = run("track", "--controller", "drl", "--policy", str(bad), "--duration", "1", "--out", str(tmp_path),
                "--no-check")
     assert fail.returncode == 2 and "cannot read actor file" in fail.stderr
+
+
+def test_track_exits_4_when_the_preroll_times_out_near_the_straight_arm(tmp_path):
+    # The transpose-Jacobian law cannot pull the tip down the axis of the straight arm.
+    path = tmp_path / "near.csv"
+    path.write_text("t,x,y,z\n0,0,0,0.39\n2,0.01,0,0.39\n")
+    out = run("track", "--trajectory", str(path), "--out", str(tmp_path / "run"), "--json", "--no-check")
+    assert out.returncode == 4, out.stderr
+    assert "tdcr-twin: warning: pre-roll timed out: after 20.0 s the tip was still 10.0 mm from" in out.stderr
+    assert out.stderr.count("warning") == 1
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    assert data["tracked"] is False and list(data["problems"]) == ["preroll_timed_out"]
+    assert data["preroll_converged"] is False and data["preroll_error_m"] == pytest.approx(0.01, abs=1e-4)
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["problems"] == data["problems"]
+    assert "Verdict: **did not track**" in (tmp_path / "run" / "results.md").read_text()
+
+
+def test_track_exits_4_when_the_loop_diverges_and_saturates(tmp_path):
+    out = run("track", "--trajectory", "eq15", "--duration", "1", "--gains", "60,60,100,119,119,11,0.08,0.08,0.12",
+              "--out", str(tmp_path), "--json", "--no-check")
+    assert out.returncode == 4, out.stderr
+    assert "tdcr-twin: warning: diverged: the tip error reached" in out.stderr
+    assert "tdcr-twin: warning: saturated: a tension was at the working limit (147 N) in" in out.stderr
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    assert set(data["problems"]) == {"diverged", "saturated"} and data["diverged"] and data["saturated"]
+    assert data["max_error_m"] > data["divergence_bound_m"] and data["limit_share"] > 0.1
+    assert "- diverged: " in (tmp_path / "results.md").read_text()
+
+
+def test_track_help_lists_the_exit_statuses():
+    from tdcr_twin.evaluation import DIVERGED_MIN_ERROR_M, SATURATED_SHARE
+
+    text = run("track", "--help").stdout
+    assert "exit status:" in text and "0  the run tracked" in text and "2  bad input" in text
+    assert "4  the run did not track" in text
+    for key in ("preroll_timed_out", "diverged", "saturated"):
+        assert key in text
+    assert f"max({DIVERGED_MIN_ERROR_M * 1e3:g} mm" in text and f"{SATURATED_SHARE:.0%}" in text
