@@ -267,6 +267,19 @@ class Kinematics:
         """(n_tendons,) tendon lengths [m] -> (3, n_tendons) Jacobian dX/dL (eq. 1)."""
         return self.tip_and_jacobian(lengths_m)[1]
 
+    def bending_config_jacobian(self, lengths_m) -> np.ndarray:
+        """(3, 2 K) d tip / d(theta_x_1, theta_y_1, ..., theta_x_K, theta_y_K), arc lengths held:
+        the tip's motion per bending angle of each segment [m/rad] (the bending columns of dX/dq)."""
+        q = self.config_from_lengths(lengths_m).tolist()
+        Rs, _, w = _chain(q)
+        columns = []
+        G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        for k in range(len(q)):
+            _, d_tx, d_ty = _segment_derivatives(*q[k], w[k])
+            columns.extend([_matvec(G, d_tx), _matvec(G, d_ty)])
+            G = _matmul(G, Rs[k])
+        return np.array(columns).T
+
     def bending_jacobian(self, lengths_m) -> np.ndarray:
         """(3, n_tendons) dX/dL through the bending of the segments only, arc lengths held.
 

@@ -17,6 +17,29 @@ through the tendon-slack handling (``slack.SlackHandler``). ``use_h=False`` give
 transpose-Jacobian law. edot is the reference velocity minus the tip velocity, the tip
 velocity from a first-order-filtered difference of measured positions. The integral is not
 advanced while any tension is at the working limit (anti-windup).
+
+``law="compliance"``: the same family (transpose Jacobian, P, I and D terms on the tip
+error, the same slack handling), with two changes that make one set of gains hold over the
+whole workspace (the evidence is in ``docs/workspace_control.md``):
+
+1. **gains normalized by the local compliance** Lambda (``compliance.TaskCompliance``: tip
+   displacement per task-space force, which varies by orders of magnitude over the
+   workspace, so fixed gains are too weak in one place and unstable in another)::
+
+       T_P = -J^T (K_P e + K_D edot + h) / lambda_max(Lambda)
+       T_I <- T_I - J^T N (K_I e) dt,   N = Lambda_reg^-1    (regularized, ``compliance_floor``)
+
+   K_P and K_D are then fractions of the error (dimensionless, [s]) rather than forces, and
+   K_I a rate [1/s]: on a quasi-static arm the integral closes ``K_I dt`` of the error per
+   period in every direction, the stiff ones included;
+2. **the integral kept in tendon space** (T_I above): the paper integrates the task-space
+   error and maps the sum through the *present* J^T, so force accumulated where J pointed
+   one way is applied where it points another (on the straight arm the z row of J is zero:
+   a z integral grows without effect, then acts all at once once the arm bends). T_I holds
+   the tensions themselves; each segment's common mode is taken out (the lowest tendon of
+   a segment at zero), which the slack handling adds back as needed.
+
+``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables.
 """
 
 from __future__ import annotations
@@ -27,9 +50,12 @@ import numpy as np
 
 from ..kinematics import Kinematics
 from ..robot import Robot
+from .compliance import TaskCompliance
 from .slack import SlackHandler
 
-__all__ = ["Gains", "MTJParams", "MTJController"]
+__all__ = ["LAWS", "Gains", "MTJParams", "MTJController"]
+
+LAWS = ("paper", "compliance")
 
 
 def _vec3(name, value, *, positive=False, nonneg=False) -> np.ndarray:
@@ -75,7 +101,11 @@ class MTJParams:
     floor_n: pretension floor [N]; slack: slack strategy (``slack.SLACK_STRATEGIES``);
     bumpless: integrate K_I e rather than multiply the integral of e by K_I (the same for
     fixed gains; with gains that change every step, as the fuzzy and learned tuners set them,
-    a change of K_I then does not make the task force jump)."""
+    a change of K_I then does not make the task force jump);
+    law: ``"paper"`` (eqs. 6-11) or ``"compliance"`` (gains normalized by the local
+    compliance, integral in tendon space: module docstring; gains then in the units given
+    there); compliance_floor: the smallest eigenvalue of Lambda used, as a fraction of its
+    largest (``compliance.TaskCompliance.normalizers``)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -87,8 +117,14 @@ class MTJParams:
     uniform_pretension_n: float = 0.0
     jacobian: str = "bending"
     bumpless: bool = True
+    law: str = "paper"
+    compliance_floor: float = 0.002
 
     def __post_init__(self):
+        if self.law not in LAWS:
+            raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
+        if not 0 < self.compliance_floor <= 1:
+            raise ValueError(f"compliance_floor must be in (0, 1], got {self.compliance_floor!r}")
         if not (self.dt_s > 0 and np.isfinite(self.dt_s)):
             raise ValueError(f"dt_s must be a finite number > 0, got {self.dt_s!r}")
         if not (self.velocity_filter_s >= 0 and np.isfinite(self.velocity_filter_s)):
@@ -111,10 +147,12 @@ class MTJController:
         self._inv_e, self._inv_edot = 1.0 / params.e_max_m, 1.0 / params.edot_max_m_s  # eq. 11
         self._inv_dt = 1.0 / params.dt_s
         self._filter_gain = params.dt_s / (params.velocity_filter_s + params.dt_s)
+        self.compliance = TaskCompliance(robot, self.kinematics) if params.law == "compliance" else None
         self.reset()
 
     def reset(self) -> None:
         self.integral = np.zeros(3)
+        self.tension_integral = np.zeros(self.robot.n_tendons)  # law "compliance": T_I [N]
         self.force_prev = np.zeros(3)
         self.velocity = np.zeros(3)
         self._tip_prev = None
@@ -149,6 +187,8 @@ class MTJController:
         self._tip_prev = tip
         e = ref - tip
         edot = ref_vel - self.velocity
+        if p.law == "compliance":
+            return self._compliance_step(J, tendon_lengths_m, e, edot, gains)
         if not self.saturated:  # anti-windup: hold the integral while a tension saturates
             self.integral = self.integral + (gains.ki * e if p.bumpless else e) * p.dt_s
         h = np.exp(-(np.abs(e) * self._inv_e + np.abs(edot) * self._inv_edot)) * self.force_prev if p.use_h else 0.0
@@ -159,4 +199,21 @@ class MTJController:
         T = self.slack.apply(raw_T, J)
         self.saturated = bool(T.max() >= self.slack.limit_n)
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T}
+        return T
+
+    def _compliance_step(self, J, lengths_m, e, edot, gains: Gains) -> np.ndarray:
+        """``law="compliance"`` (module docstring): T = T_P + T_I, then the slack handling."""
+        p = self.params
+        lam_max, N = self.compliance.normalizers(lengths_m, p.compliance_floor)
+        if not self.saturated:  # anti-windup as for the paper's law
+            T_I = self.tension_integral - J.T @ (N @ (gains.ki * e)) * p.dt_s
+            self.tension_integral = self.slack.without_common_mode(T_I)
+        h = np.exp(-(np.abs(e) * self._inv_e + np.abs(edot) * self._inv_edot)) * self.force_prev if p.use_h else 0.0
+        F = gains.kp * e + gains.kd * edot + h  # eq. 7 without its integral, which is T_I
+        self.force_prev = F
+        raw_T = -J.T @ F / lam_max + self.tension_integral
+        T = self.slack.apply(raw_T, J)
+        self.saturated = bool(T.max() >= self.slack.limit_n)
+        self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
+                     "compliance_max_m_n": lam_max}
         return T

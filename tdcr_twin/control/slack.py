@@ -76,6 +76,14 @@ class SlackHandler:
                 T = self._per_segment(T)
         return np.minimum(np.maximum(T + self.floor_n, self.floor_n), self.limit_n)
 
+    def without_common_mode(self, T_n) -> np.ndarray:
+        """(n,) tensions [N] less each segment's smallest: the lowest tendon of every segment
+        at 0 (equal tension in a segment's tendons makes no net moment on its disks)."""
+        T = np.array(T_n, dtype=float)
+        for idx in self._segments:
+            T[idx] -= T[idx].min()
+        return T
+
     def _per_segment(self, T):
         if self._grid is not None:
             Tm = T.reshape(self._grid)

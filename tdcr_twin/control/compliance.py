@@ -1,0 +1,59 @@
+"""The arm's task-space compliance in the constant-curvature model: how far the tip moves
+per unit of task-space force that the transpose-Jacobian law applies.
+
+With bending vectors theta = (theta_x_1, theta_y_1, ..., theta_x_K, theta_y_K) and an elastic
+backbone of bending stiffness E I, segment k stores E I |theta_k|^2 / (2 s_k). The tendons'
+generalized force on theta is -M_b^T T (virtual work T . dL, L = M q, M_b its bending
+columns), so a tension change dT bends the arm by ``dtheta = -C_b M_b^T dT`` with
+``C_b = diag(s_k / E I)`` (each segment's two bending angles). The transpose-Jacobian law
+applies ``dT = -J^T dF`` with ``J = (dX/dtheta) M_b^+``; since ``M_b^T M_b^{+T} = I`` on the
+bending space, the tip moves by::
+
+    dX = Lambda dF,   Lambda = J_theta C_b J_theta^T          (3 x 3, symmetric, [m/N])
+
+``J_theta = dX/dtheta`` (``Kinematics.bending_config_jacobian``). Lambda is the loop's plant
+gain. It changes by orders of magnitude over the workspace (measured on the PCC statics by
+finite differences, ``docs/workspace_control.md``): its largest eigenvalue drops about ten
+times from the straight arm to a deep curl, and its smallest is 100-1000 times below the
+largest (moving the tip along the arm needs an S-shape), exactly 0 on the straight arm (the
+tip cannot move along the axis to first order). Gravity and the tendons' own moments are
+left out: on the PCC statics they change the eigenvalues by about 20 %.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kinematics import Kinematics
+from ..robot import Robot
+
+__all__ = ["TaskCompliance"]
+
+
+class TaskCompliance:
+    """Lambda(L) of the module docstring for ``robot`` (its backbone and segment lengths)."""
+
+    def __init__(self, robot: Robot, kinematics: Kinematics | None = None):
+        self.kinematics = Kinematics(robot) if kinematics is None else kinematics
+        ei = robot.backbone.bending_stiffness_nm2
+        self.bending_compliance = np.repeat([seg.length_m / ei for seg in robot.segments], 2)  # C_b [rad/(N m)]
+
+    def matrix(self, lengths_m) -> np.ndarray:
+        """(n_tendons,) tendon lengths [m] -> (3, 3) Lambda [m/N]."""
+        Jt = self.kinematics.bending_config_jacobian(lengths_m)
+        return (Jt * self.bending_compliance) @ Jt.T
+
+    def normalizers(self, lengths_m, floor: float) -> tuple[float, np.ndarray]:
+        """The largest eigenvalue of Lambda [m/N] and the regularized inverse [N/m]::
+
+            Lambda = V diag(lambda) V^T,  N = V diag(1 / max(lambda_i, floor * lambda_max)) V^T
+
+        ``floor`` (0, 1] caps the gain given to the stiff directions at 1 / floor times that of
+        the most compliant one (on the straight arm the axial direction has lambda = 0)."""
+        if not 0 < floor <= 1:
+            raise ValueError(f"floor must be in (0, 1], got {floor!r}")
+        w, V = np.linalg.eigh(self.matrix(lengths_m))
+        lam_max = float(w[-1])
+        if not lam_max > 0:
+            raise ValueError(f"task compliance has no positive eigenvalue at lengths {lengths_m}")
+        return lam_max, (V / np.maximum(w, floor * lam_max)) @ V.T

@@ -1,0 +1,97 @@
+"""The compliance-normalized MTJ law (``MTJParams(law="compliance")``): its model compliance
+against the PCC statics, its Jacobian against finite differences, and holds at deep bends
+where the paper's law runs away."""
+
+import numpy as np
+import pytest
+
+from tdcr_twin.control import FixedGains, Gains, MTJController, MTJParams
+from tdcr_twin.control.baselines import baseline_params, make_tuner
+from tdcr_twin.control.compliance import TaskCompliance
+from tdcr_twin.control.slack import SlackHandler
+from tdcr_twin.evaluation import track
+from tdcr_twin.kinematics import Kinematics
+from tdcr_twin.plants import PCCPlant
+from tdcr_twin.robot import preset
+from tdcr_twin.statics import PCCStatics
+from tdcr_twin.trajectories import point_to_point
+
+
+def test_bending_config_jacobian_is_the_finite_difference_of_the_tip():
+    robot = preset("default")
+    kin = Kinematics(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = np.column_stack([[s.length_m for s in robot.segments], rng.uniform(-1.2, 1.2, (2, 2))])
+        Jt = kin.bending_config_jacobian(kin.lengths_from_config(q))
+        fd = np.zeros((3, 4))
+        for j, (k, c) in enumerate([(0, 1), (0, 2), (1, 1), (1, 2)]):
+            dq = np.zeros_like(q)
+            dq[k, c] = 1e-6
+            fd[:, j] = (kin.tip(kin.lengths_from_config(q + dq)) - kin.tip(kin.lengths_from_config(q - dq))) / 2e-6
+        np.testing.assert_allclose(Jt, fd, atol=1e-8)
+
+
+@pytest.mark.parametrize("tensions", [[17, 1, 1, 9, 9, 1], [94, 1, 1, 46, 46, 1], [1, 1, 1, 30, 1, 1],
+                                      [20, 1, 1, 1, 20, 1]])
+def test_model_compliance_matches_the_pcc_statics_within_thirty_percent(tensions):
+    """Lambda = J_theta C_b J_theta^T against the PCC statics' own response to a task force
+    through -J^T (finite differences): the eigenvalues agree within 30 % (the model leaves out
+    gravity and the tendons' moments; measured 5-25 %), from a mild bend to a curl whose
+    largest eigenvalue is ten times smaller than the straight arm's."""
+    robot = preset("default")
+    st, kin = PCCStatics(robot), Kinematics(robot)
+    T = np.asarray(tensions, float) + 3.0  # every tendon taut, so that T -/+ J^T dF stays >= 0
+    base = st.solve(T)
+    J = kin.bending_jacobian(base.tendon_lengths_m)
+    measured = np.zeros((3, 3))
+    for a in range(3):
+        dF = np.zeros(3)
+        dF[a] = 0.1  # [N]: small against the tensions, large against the solver's tolerance
+        measured[:, a] = (st.solve(T - J.T @ dF, warm_start=base).tip_m
+                          - st.solve(T + J.T @ dF, warm_start=base).tip_m) / 0.2
+    model = TaskCompliance(robot).matrix(base.tendon_lengths_m)
+    ev_meas = np.sort(np.linalg.eigvals(measured).real)
+    ev_model = np.linalg.eigvalsh(model)
+    np.testing.assert_allclose(ev_model, ev_meas, rtol=0.3)
+
+
+def test_normalizers_floor_the_stiff_directions():
+    robot = preset("default")
+    comp = TaskCompliance(robot)
+    straight = Kinematics(robot).straight_lengths_m
+    lam_max, N = comp.normalizers(straight, 0.01)
+    w = np.linalg.eigvalsh(comp.matrix(straight))
+    assert abs(w[0]) < 1e-12 * w[-1]  # the straight arm cannot move along its axis
+    np.testing.assert_allclose(np.linalg.eigvalsh(N).max(), 1 / (0.01 * lam_max))
+    with pytest.raises(ValueError, match="floor"):
+        comp.normalizers(straight, 0.0)
+    with pytest.raises(ValueError, match="law"):
+        MTJParams(law="newton")
+
+
+def test_without_common_mode_leaves_each_segment_lowest_at_zero():
+    s = SlackHandler(np.array([0, 0, 0, 1, 1, 1]), 1.0, 147.0)
+    out = s.without_common_mode([5.0, 2.0, 3.0, -1.0, 4.0, 0.0])
+    np.testing.assert_allclose(out, [3.0, 0.0, 1.0, 0.0, 5.0, 1.0])
+
+
+def test_compliance_law_holds_a_deep_single_tendon_bend_where_the_paper_law_runs_away():
+    """The tip of tendon 1 alone at 30.6 N (a 0.24 m sideways bend of the proximal segment on
+    the default arm), reached from the straight arm in 3 s and held 4 s on the PCC plant:
+    the paper's law with the tuned baseline runs into the working limit and ends hundreds of
+    millimetres off; the compliance law ends within 0.1 mm."""
+    robot = preset("default")
+    T = np.zeros(6)
+    T[0] = 30.6
+    target = PCCStatics(robot).solve(T).tip_m
+    path = point_to_point(np.array([[0, 0, robot.total_length_m], target]), move_s=3.0, dwell_s=4.0)
+    paper = track(MTJController(robot, baseline_params()), make_tuner("fixed", "default"), PCCPlant(robot), path,
+                  preroll_timeout_s=0.05)
+    assert np.linalg.norm(paper.reference_m[-1] - paper.tip_m[-1]) > 0.1
+    assert paper.tensions_n.max() >= robot.tendons.working_limit_n - 1e-9
+    law = MTJParams(use_h=False, law="compliance")
+    res = track(MTJController(robot, law), FixedGains(Gains(0.2, 8.0, 0.0)), PCCPlant(robot), path,
+                preroll_timeout_s=0.05)
+    assert np.linalg.norm(res.reference_m[-1] - res.tip_m[-1]) < 1e-4
+    assert res.metrics["tracked"] and res.tensions_n.max() < 60
