@@ -18,7 +18,8 @@ from .fuzzy import FuzzyGainTuner
 from .mtj import Gains, MTJParams
 from .tuners import FixedGains
 
-__all__ = ["BASELINES", "CONTROLLERS", "DEFAULT_POLICY", "baseline_params", "make_tuner", "shipped_policy"]
+__all__ = ["BASELINES", "COMPLIANCE_BASELINES", "CONTROLLERS", "DEFAULT_POLICY", "baseline_params", "compliance_gains",
+           "compliance_params", "make_tuner", "shipped_policy"]
 
 # Per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z; K_D x, y, z), and the
 # fuzzy tuner's per-axis (low, high) of each gain and its input scales.
@@ -37,6 +38,13 @@ BASELINES = {'default': {'fixed': [2.373, 2.373, 4.801, 119.1, 119.1, 10.99, 0.0
 
 CONTROLLERS = ("fixed", "fuzzy", "drl")
 
+# Fixed gains of the compliance-normalized law (MTJParams(law="compliance"), eq. 14 order, in
+# that law's units: K_P [-], K_I [1/s], K_D [s]), per robot and plant. Provisional: one set for
+# every arm and plant, from the hold runs of docs/workspace_control.md, until the per-plant
+# search on the training path generator replaces it.
+COMPLIANCE_BASELINES = {robot: {plant: [0.2, 0.2, 0.2, 8.0, 8.0, 8.0, 0.0, 0.0, 0.0] for plant in ("pcc", "twin")}
+                        for robot in ("default", "long")}
+
 # The shipped DRL-MTJ actors, one per built-in arm that has one (training/train_ddpg.py;
 # provenance in each file's config and in tdcr_twin/policies/drl_mtj_NAME.md).
 POLICIES = Path(__file__).resolve().parents[1] / "policies"
@@ -52,6 +60,18 @@ def shipped_policy(robot_name: str) -> Path:
 def baseline_params(**overrides) -> MTJParams:
     """The MTJ parameters the baselines were tuned with (h off, 50 ms period)."""
     return MTJParams(**{"use_h": False, **overrides})
+
+
+def compliance_params(**overrides) -> MTJParams:
+    """MTJ parameters of the compliance-normalized law (h off, 50 ms period)."""
+    return MTJParams(**{"use_h": False, "law": "compliance", **overrides})
+
+
+def compliance_gains(robot_name: str, plant: str) -> Gains:
+    """The compliance law's fixed gains for ``robot_name`` on ``plant`` ("pcc" or "twin")."""
+    if plant not in ("pcc", "twin"):
+        raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
+    return Gains.from_vector(COMPLIANCE_BASELINES.get(robot_name, COMPLIANCE_BASELINES["default"])[plant])
 
 
 def _tuned(robot_name: str) -> dict:
