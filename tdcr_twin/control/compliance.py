@@ -17,7 +17,11 @@ finite differences, ``docs/workspace_control.md``): its largest eigenvalue drops
 times from the straight arm to a deep curl, and its smallest is 100-1000 times below the
 largest (moving the tip along the arm needs an S-shape), exactly 0 on the straight arm (the
 tip cannot move along the axis to first order). Gravity and the tendons' own moments are
-left out: on the PCC statics they change the eigenvalues by about 20 %.
+left out: on the PCC statics the compliant eigenvalues come out 20-30 % larger on the
+``default`` arm and up to 60 % larger on the upright ``long`` arm near straight (its weight
+makes it softer), the stiff ones within a few per cent. The law that uses Lambda only needs
+its shape and scale across the workspace, not its exact value: the gains absorb a constant
+factor.
 """
 
 from __future__ import annotations
