@@ -37,7 +37,10 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
    one way is applied where it points another (on the straight arm the z row of J is zero:
    a z integral grows without effect, then acts all at once once the arm bends). T_I holds
    the tensions themselves; each segment's common mode is taken out (the lowest tendon of
-   a segment at zero), which the slack handling adds back as needed.
+   a segment at zero), which the slack handling adds back as needed. Anti-windup per tendon:
+   a tendon at the working limit may only unwind (holding the whole integral, as the paper's
+   law does, can lock the arm at the limit: the integral that caused the saturation is then
+   never undone).
 
 ``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables.
 """
@@ -153,6 +156,7 @@ class MTJController:
     def reset(self) -> None:
         self.integral = np.zeros(3)
         self.tension_integral = np.zeros(self.robot.n_tendons)  # law "compliance": T_I [N]
+        self._at_limit = np.zeros(self.robot.n_tendons, dtype=bool)
         self.force_prev = np.zeros(3)
         self.velocity = np.zeros(3)
         self._tip_prev = None
@@ -205,15 +209,16 @@ class MTJController:
         """``law="compliance"`` (module docstring): T = T_P + T_I, then the slack handling."""
         p = self.params
         lam_max, N = self.compliance.normalizers(lengths_m, p.compliance_floor)
-        if not self.saturated:  # anti-windup as for the paper's law
-            T_I = self.tension_integral - J.T @ (N @ (gains.ki * e)) * p.dt_s
-            self.tension_integral = self.slack.without_common_mode(T_I)
+        dT = -J.T @ (N @ (gains.ki * e)) * p.dt_s
+        dT[self._at_limit & (dT > 0)] = 0.0  # anti-windup per tendon: a tendon at the limit may only unwind
+        self.tension_integral = self.slack.without_common_mode(self.tension_integral + dT)
         h = np.exp(-(np.abs(e) * self._inv_e + np.abs(edot) * self._inv_edot)) * self.force_prev if p.use_h else 0.0
         F = gains.kp * e + gains.kd * edot + h  # eq. 7 without its integral, which is T_I
         self.force_prev = F
         raw_T = -J.T @ F / lam_max + self.tension_integral
         T = self.slack.apply(raw_T, J)
-        self.saturated = bool(T.max() >= self.slack.limit_n)
+        self._at_limit = T >= self.slack.limit_n
+        self.saturated = bool(self._at_limit.any())
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
                      "compliance_max_m_n": lam_max}
         return T
