@@ -95,3 +95,23 @@ def test_compliance_law_holds_a_deep_single_tendon_bend_where_the_paper_law_runs
                 preroll_timeout_s=0.05)
     assert np.linalg.norm(res.reference_m[-1] - res.tip_m[-1]) < 1e-4
     assert res.metrics["tracked"] and res.tensions_n.max() < 60
+
+
+def test_a_reference_out_of_reach_saturates_but_the_leak_brings_the_arm_back():
+    """A move into the workspace's interior out of reach ((-0.06, 0, 0.25) m on `default`: no
+    tension set within 147 N reaches it) drives every tendon to the limit; once the reference
+    is back in reach, the leak of the saturated integral lets the arm follow it (final error
+    below 0.1 mm), where without it the arm stays locked at the limit 0.3 m away."""
+    robot = preset("default")
+    T = np.zeros(6)
+    T[0] = 20.0
+    back = PCCStatics(robot).solve(T).tip_m
+    path = point_to_point(np.array([[0, 0, 0.4], [0.12, 0.0, 0.266], [-0.06, 0, 0.25], [0.12, 0.0, 0.266], back]),
+                          move_s=1.5, dwell_s=2.0)
+    final = {}
+    for leak in (1.0, 0.0):
+        res = track(MTJController(robot, MTJParams(use_h=False, law="compliance", saturation_leak_s=leak)),
+                    FixedGains(Gains(0.2, 8.0, 0.0)), PCCPlant(robot), path, preroll_timeout_s=0.05)
+        assert res.tensions_n.max() >= robot.tendons.working_limit_n - 1e-9  # it did saturate on the way
+        final[leak] = np.linalg.norm(res.reference_m[-1] - res.tip_m[-1])
+    assert final[1.0] < 1e-4 and final[0.0] > 0.1

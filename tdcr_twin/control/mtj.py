@@ -40,7 +40,11 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
    a segment at zero), which the slack handling adds back as needed. Anti-windup per tendon:
    a tendon at the working limit may only unwind (holding the whole integral, as the paper's
    law does, can lock the arm at the limit: the integral that caused the saturation is then
-   never undone).
+   never undone), and while any tendon is at the limit the whole integral leaks with the time
+   constant ``saturation_leak_s`` (1 s): a reference out of reach (a straight move across the
+   workspace's interior, say) drives every tendon to the limit in a shape from which the
+   integral alone would not come back; the leak lets the arm relax and pick the reference
+   up again once it is back in reach.
 
 ``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables.
 """
@@ -108,7 +112,8 @@ class MTJParams:
     law: ``"paper"`` (eqs. 6-11) or ``"compliance"`` (gains normalized by the local
     compliance, integral in tendon space: module docstring; gains then in the units given
     there); compliance_floor: the smallest eigenvalue of Lambda used, as a fraction of its
-    largest (``compliance.TaskCompliance.normalizers``)."""
+    largest (``compliance.TaskCompliance.normalizers``); saturation_leak_s: the time
+    constant [s] with which that law's integral leaks while a tension is at the limit (0: off)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -122,10 +127,13 @@ class MTJParams:
     bumpless: bool = True
     law: str = "paper"
     compliance_floor: float = 0.002
+    saturation_leak_s: float = 1.0
 
     def __post_init__(self):
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
+        if not (self.saturation_leak_s >= 0 and np.isfinite(self.saturation_leak_s)):
+            raise ValueError(f"saturation_leak_s must be a finite number >= 0, got {self.saturation_leak_s!r}")
         if not 0 < self.compliance_floor <= 1:
             raise ValueError(f"compliance_floor must be in (0, 1], got {self.compliance_floor!r}")
         if not (self.dt_s > 0 and np.isfinite(self.dt_s)):
@@ -211,7 +219,10 @@ class MTJController:
         lam_max, N = self.compliance.normalizers(lengths_m, p.compliance_floor)
         dT = -J.T @ (N @ (gains.ki * e)) * p.dt_s
         dT[self._at_limit & (dT > 0)] = 0.0  # anti-windup per tendon: a tendon at the limit may only unwind
-        self.tension_integral = self.slack.without_common_mode(self.tension_integral + dT)
+        T_I = self.tension_integral + dT
+        if self.saturated and p.saturation_leak_s > 0:  # and the whole integral leaks while any is there
+            T_I = T_I * (1.0 - min(1.0, p.dt_s / p.saturation_leak_s))
+        self.tension_integral = self.slack.without_common_mode(T_I)
         h = np.exp(-(np.abs(e) * self._inv_e + np.abs(edot) * self._inv_edot)) * self.force_prev if p.use_h else 0.0
         F = gains.kp * e + gains.kd * edot + h  # eq. 7 without its integral, which is T_I
         self.force_prev = F
