@@ -120,6 +120,13 @@ def tracking(controller: str, time_scale: float, duration: float | None, out: Pa
             "cycles": summary.get("cycles"), "stderr": proc.stderr[-2000:]}
 
 
+def short_status(status: str) -> str:
+    """One word for hardware.run's status: done, problems ("done with problems: ..."), tripped,
+    interrupted or error (the whole status is in the run's summary.json)."""
+    head = status.split(":")[0]
+    return "problems" if head == "done with problems" else head.split()[0]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--time-scale", type=float, default=1.5)
@@ -147,8 +154,8 @@ def main(argv=None) -> int:
         for controller in ("fixed", "fuzzy", "drl"):
             r = tracking(controller, args.time_scale, args.duration, out)
             print(f"{controller:<7} {r['rmse_mm']:6.1f}mm {r['max_mm']:6.1f}mm {r['cycles'] or 0:7d} "
-                  f"{r['overruns'] or 0:9d} {r['lag_s'] * 1e3:6.0f}ms {r['wall_s']:6.0f}s  {r['status']}", flush=True)
-            if r["rc"] != 0:
+                  f"{r['overruns'] or 0:9d} {r['lag_s'] * 1e3:6.0f}ms {r['wall_s']:6.0f}s  {short_status(r['status'])}", flush=True)
+            if r["rc"] != 0:  # the whole status (e.g. "done with problems: ...") and the run's messages
                 print(r["stderr"])
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\nwall {time.time() - t_start:.0f} s, peak memory {peak:.0f} MB (this process; the controller runs in "

@@ -17,8 +17,27 @@ starts more than one period late is counted as an overrun and flagged in the log
 
 Whatever ends the run (the end of the path, a safety trip, Ctrl-C, SIGTERM, an exception):
 torque off on every servo, port closed, log flushed; then the plots and the RMSE table of
-the track phase (paper Figure 13) are written to ``--out``. Exit status: 0 done, 3 tripped,
-130 interrupted, 1 error. ``--estop`` only turns the torque off on every servo and exits.
+the track phase (paper Figure 13) are written to ``--out``, with ``summary.json`` (status,
+problems, trips, the checks' numbers). ``--estop`` only turns the torque off on every servo
+and exits.
+
+Exit status (``status`` in summary.json and the last line on stderr, "run STATUS; torque off ...", say it):
+
+  0    done: the run reached its end and every check below passed
+  4    done with problems: it reached its end, but its log is not to be trusted; summary.json
+       lists the problems (``problems``), the status line says each one:
+         late_cycles             more than --max-late-fraction (default 5 %) of the cycles of
+                                 the measured phase (track, harmonic, steps) started late
+         preroll_timed_out       (tracking) the tip was not within 3 mm of the path's start
+                                 when --preroll-s ran out
+         tensions_out_of_limits  (tracking) in more than 1 % of the track cycles a measured
+                                 tension left [min_pretension_n, soft_limit_n] by more than
+                                 the tension loop's resolution (0.46 N with configs/rig.toml)
+         diverged, saturated     (tracking) as ``tdcr-twin track`` judges them
+  3    tripped: a safety trip stopped the run (the reason follows)
+  130  interrupted: SIGINT (Ctrl-C) or SIGTERM
+  1    error: an exception, or --estop could not confirm the torque off of every servo
+  2    bad input: arguments or rig file
 """
 
 from __future__ import annotations
@@ -37,9 +56,77 @@ from .config import DEFAULT_RIG, TICKS_PER_RAD, RigConfig
 from .log import CycleLog, load_log, tracking_result
 from .safety import Trip
 
-__all__ = ["CascadeRun", "main", "step_windings"]
+__all__ = ["MAX_LATE_FRACTION", "MAX_TENSION_OUT_FRACTION", "CascadeRun", "main", "run_problems", "step_windings",
+           "tension_tolerance_n"]
 
 GOLDEN_ANGLE_RAD = np.pi * (3 - np.sqrt(5))  # 137.5 degrees: successive step directions never repeat
+
+EXIT_DONE, EXIT_ERROR, EXIT_BAD_INPUT, EXIT_TRIPPED, EXIT_PROBLEMS, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+MEASURED_PHASES = ("track", "harmonic", "steps")  # the phases whose log is the run's result
+# late_cycles: a late cycle (one that started more than a period late) left the tension loop
+# two periods or more without a correction and stretched its outer MTJ step; the loops were
+# designed (the PI) and trained (the DRL tuner) at fixed periods. At 5 % they run on average
+# within about 5 % of those rates. A computer that keeps up misses far fewer (the report's
+# eq. 17 runs: 1-9 of 7000 cycles), one that cannot, far more (27 % of a run at time scale 1
+# on a loaded 2-core machine).
+MAX_LATE_FRACTION = 0.05
+# tensions_out_of_limits: desired tensions are clamped to [min_pretension_n, soft_limit_n]
+# and the tension PI, a first-order loop on the series spring without overshoot at its
+# design period, holds a measured tension within ``tension_tolerance_n`` of the desired one.
+# Disturbances faster than its bandwidth (an MTJ step, the arm's swing) push a tension past
+# that for a cycle or two; in more than 1 % of the cycles the loop did not hold its limits
+# (late cycles: at twice the period and one more cycle of delay the PI overshoots by 25 %;
+# a snag; a servo at its torque limit).
+MAX_TENSION_OUT_FRACTION = 0.01
+
+
+def tension_tolerance_n(cfg: RigConfig) -> float:
+    """How closely the tension loop holds a tension [N]: the larger of 0.3 N, 30 % of the
+    minimum pretension and two servo ticks' worth of tension (k r / ticks per rad: a position
+    servo stops within its compliance margin of a tick from a goal that is itself rounded to
+    a tick). The pretension is reached within it, and a run's tensions must stay within it of
+    their limits (``run_problems``); 0.46 N with configs/rig.toml."""
+    per_tick = cfg.inner.series_stiffness_n_m * cfg.servos.pulley_radius_m / TICKS_PER_RAD
+    return max(0.3, 0.3 * cfg.safety.min_pretension_n, 2 * per_tick)
+
+
+def run_problems(log: dict, cfg: RigConfig, *, tracking: bool, preroll_converged: bool | None = None,
+                 preroll_s: float | None = None, preroll_tol_m: float = 0.003,
+                 max_late_fraction: float = MAX_LATE_FRACTION,
+                 max_tension_out_fraction: float = MAX_TENSION_OUT_FRACTION) -> tuple[dict, dict]:
+    """The checks of a run's log (``load_log``; module docstring, exit status 4):
+    ({problem: message}, {the checks' numbers}). Late cycles count in ``MEASURED_PHASES``; the
+    pre-roll (``preroll_converged`` False: timed out after ``preroll_s``) and the tensions
+    only when ``tracking``, the tensions over every track cycle."""
+    problems: dict[str, str] = {}
+    phase = np.asarray(log["phase"])
+    measured = np.isin(phase, MEASURED_PHASES)
+    names = [p for p in MEASURED_PHASES if np.any(phase == p)]
+    late = int(np.sum(log["overrun"][measured] == 1))
+    n = int(measured.sum())
+    checks: dict = {"measured_cycles": n, "late_cycles": late, "late_fraction": late / n if n else 0.0,
+                    "max_late_fraction": max_late_fraction}
+    if n and late / n > max_late_fraction:
+        problems["late_cycles"] = (f"{late} of the {n} cycles ({100 * late / n:.1f} %) of the {'/'.join(names)} "
+                                   f"phase started late, more than {100 * max_late_fraction:g} % (a busy computer or "
+                                   "a slow bus: the log's overrun column)")
+    if tracking and preroll_converged is False:
+        problems["preroll_timed_out"] = (f"the pre-roll timed out after {preroll_s or 0:.1f} s: tracking started with "
+                                         f"the tip more than {preroll_tol_m * 1e3:g} mm from the path's start")
+    track = phase == "track"
+    if tracking and np.any(track):
+        lo, hi, tol = cfg.safety.min_pretension_n, cfg.safety.soft_limit_n, tension_tolerance_n(cfg)
+        T = np.column_stack([log[f"T{i}_n"][track] for i in range(1, len(cfg.servos.ids) + 1)])
+        out = np.any((T < lo - tol) | (T > hi + tol), axis=1)
+        share = float(out.mean())
+        checks.update(tension_out_fraction=share, max_tension_out_fraction=max_tension_out_fraction,
+                      tension_tolerance_n=tol)
+        if share > max_tension_out_fraction:
+            problems["tensions_out_of_limits"] = (
+                f"a measured tension was outside {lo:g}-{hi:g} N by more than {tol:.2f} N in {100 * share:.1f} % "
+                f"of the track cycles, more than {100 * max_tension_out_fraction:g} % (measured "
+                f"{np.nanmin(T):.2f}-{np.nanmax(T):.2f} N)")
+    return problems, checks
 
 
 def step_windings(tau_s, amplitude_rad: float, hold_s: float, phase_rad) -> np.ndarray:
@@ -272,10 +359,9 @@ class CascadeRun:
             casc.hold(t, target)
             return None  # no reference yet
 
-        # done when each tendon's error, averaged over the last 20 cycles, is within the larger
-        # of 0.3 N and two servo ticks' worth of tension (a position servo dithers by a tick)
-        per_tick = self.rig.cfg.inner.series_stiffness_n_m * self.rig.cfg.servos.pulley_radius_m / TICKS_PER_RAD
-        tol = max(0.3, 0.3 * lim.min_pretension_n, 2 * per_tick)
+        # done when each tendon's error, averaged over the last 20 cycles, is within the tension
+        # loop's resolution (a position servo dithers by a tick)
+        tol = tension_tolerance_n(self.rig.cfg)
         recent: list[np.ndarray] = []
         while not (len(recent) == 20 and np.all(np.mean(recent, axis=0) < tol)):
             t, sample = self.cycle_once(hold)
@@ -330,9 +416,9 @@ class CascadeRun:
 
 
 def load_trajectory(name: str):
-    from tdcr_twin.trajectories import eq15, eq17, from_csv
+    from tdcr_twin.trajectories import by_name
 
-    return {"eq15": eq15, "eq17": eq17}.get(name, lambda: from_csv(name))()
+    return by_name(name)
 
 
 def _harmonic(text: str) -> tuple[float, float, float]:
@@ -355,8 +441,20 @@ def _steps(text: str) -> tuple[float, float, int]:
     return amp_mm * 1e-3, hold, int(count)
 
 
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 0 <= v <= 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction from 0 to 1, got {text!r}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=__doc__[__doc__.index("Exit status"):])
     p.add_argument("--port", required=True, help="serial device of the main board (/dev/ttyUSB0, or the emulator's)")
     p.add_argument("--cameras", help="two camera sources A,B (index, /dev/videoN or URL): xz view first")
     p.add_argument("--camera-models", help="their calibration files A.json,B.json (python -m hardware.calibrate)")
@@ -375,6 +473,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_steps, metavar="AMP_MM,HOLD_S,COUNT",
                    help="instead of tracking (after --harmonic if given): steps of the bend for tdcr-twin identify "
                         "(e.g. 4,0.8,20)")
+    p.add_argument("--max-late-fraction", type=_fraction, default=MAX_LATE_FRACTION, metavar="F",
+                   help=f"exit status 4 when more than this fraction of the measured cycles started late "
+                        f"(default {MAX_LATE_FRACTION:g})")
     p.add_argument("--estop", action="store_true", help="only turn the torque off on every servo and exit")
     p.add_argument("--no-progress", action="store_true")
     return p
@@ -403,13 +504,15 @@ def main(argv=None) -> int:
         cfg = RigConfig.load(args.rig)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     if args.estop:
         return estop(cfg, args.port)
     if not (args.time_scale > 0 and np.isfinite(args.time_scale)):
-        raise SystemExit(f"--time-scale must be > 0, got {args.time_scale}")
+        print(f"error: --time-scale must be > 0, got {args.time_scale}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if not args.cameras or not args.camera_models:
-        raise SystemExit("--cameras A,B and --camera-models A.json,B.json are needed (two cameras)")
+        print("error: --cameras A,B and --camera-models A.json,B.json are needed (two cameras)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     from tdcr_twin.control.baselines import baseline_params, make_tuner
     from tdcr_twin.robot import load
 
@@ -436,7 +539,7 @@ def main(argv=None) -> int:
         runner.stop_requested = f"signal {signal.Signals(signum).name}"
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    status, code, info = "done", 0, {}
+    status, code, info = "done", EXIT_DONE, {}
     excite = args.harmonic is not None or args.steps is not None
     try:
         rig.open()
@@ -451,14 +554,14 @@ def main(argv=None) -> int:
         if args.steps is not None:
             info = {**info, **runner.run_steps(*args.steps)}
     except Trip as exc:
-        status, code = f"tripped: {exc.reason}", 3
+        status, code = f"tripped: {exc.reason}", EXIT_TRIPPED
     except (BusError, RigError) as exc:  # the serial watchdog and a rig not as described: trips too
         cascade.safety.trip(runner._elapsed_us * 1e-6, str(exc))
-        status, code = f"tripped: {exc}", 3
+        status, code = f"tripped: {exc}", EXIT_TRIPPED
     except Interrupted as exc:
-        status, code = f"interrupted ({exc})", 130
+        status, code = f"interrupted ({exc})", EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 - any failure ends with the torque off, then is reported
-        status, code = f"error: {exc!r}", 1
+        status, code = f"error: {exc!r}", EXIT_ERROR
         traceback.print_exc()
     finally:
         for s in previous:  # a second Ctrl-C must not cut the shutdown short
@@ -469,9 +572,8 @@ def main(argv=None) -> int:
             signal.signal(s, h)
     info = {"cycles": runner.cycle, "overruns": runner.overruns, **info}
     trips = [{"t_s": t, "reason": r} for t, r in cascade.safety.trips]
-    summary = {"status": status, "torque_off_confirmed": rig.torque_off_ok, "controller": args.controller,
-               "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}
-    print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
+    summary = {"status": status, "problems": [], "torque_off_confirmed": rig.torque_off_ok,
+               "controller": args.controller, "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}
     tool = Path(sys.executable).with_name("tdcr-twin")  # the project environment's command
     if args.harmonic is not None:
         print(f"harmonic inputs logged to {out / 'log.csv'}: {tool} validate-kinematics --log "
@@ -479,28 +581,39 @@ def main(argv=None) -> int:
     if args.steps is not None:
         print(f"step inputs logged to {out / 'log.csv'}: {tool} identify --log {out / 'log.csv'} "
               f"--robot {robot.name} --out {out / 'identify'}", file=sys.stderr)
-    if runner.overruns:
-        print(f"warning: {runner.overruns} of {runner.cycle} cycles overran their period (a busy computer; "
-              "see the log's flags)", file=sys.stderr)
-    if not excite:
+    problems: dict[str, str] = {}
+    try:
+        cycles = load_log(out / "log.csv")
+    except ValueError as exc:
+        cycles = None
+        print(f"the log cannot be checked: {exc}", file=sys.stderr)
+    if cycles is not None and len(cycles["t_s"]):
+        problems, summary["checks"] = run_problems(
+            cycles, cfg, tracking=not excite, preroll_converged=info.get("preroll_converged"),
+            preroll_s=info.get("preroll_s"), preroll_tol_m=runner.preroll_tol_m,
+            max_late_fraction=args.max_late_fraction)
+    if not excite and cycles is not None:
         try:
-            res = tracking_result(load_log(out / "log.csv"), floor_n=cfg.safety.min_pretension_n,
-                                  limit_n=cfg.safety.soft_limit_n,
+            res = tracking_result(cycles, floor_n=cfg.safety.min_pretension_n, limit_n=cfg.safety.soft_limit_n,
                                   preroll_converged=bool(info.get("preroll_converged")))
             from tdcr_twin.evaluation import write_outputs
 
             write_outputs(res, out, title=f"{args.controller} on the rig ({traj.name})")
-            summary["metrics"] = m = res.metrics
+            summary["metrics"] = res.metrics
+            for key, message in res.metrics.get("problems", {}).items():  # tdcr-twin track's verdict
+                problems.setdefault(key, message)
             print((out / "results.md").read_text())
-            if not m["preroll_converged"]:
-                print(f"warning: the pre-roll timed out after {m['preroll_s']:.1f} s: tracking started with the "
-                      "tip away from the path's start", file=sys.stderr)
-            if not m["tensions_within_limits"]:
-                print(f"warning: tensions left {cfg.safety.min_pretension_n:g}-{cfg.safety.soft_limit_n:g} N "
-                      f"(measured {m['tension_min_n']:.2f}-{m['tension_max_n']:.2f} N)", file=sys.stderr)
         except ValueError as exc:
             print(f"no tracking results: {exc}", file=sys.stderr)
+    summary["problems"] = list(problems)
+    if code == EXIT_DONE and problems:
+        status, code = "done with problems: " + "; ".join(problems.values()), EXIT_PROBLEMS
+        summary["status"] = status
+    elif runner.overruns and "late_cycles" not in problems:
+        print(f"note: {runner.overruns} of {runner.cycle} cycles overran their period (see the log's flags)",
+              file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
     return code
 
 

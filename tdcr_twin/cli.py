@@ -162,6 +162,7 @@ def cmd_validate_kinematics(args) -> int:
 
     out = Path(args.out)
     log = Path(args.log) if args.log else out / "log.csv"
+    run_code = 0
     if args.port:
         if not (args.cameras and args.camera_models):
             raise ValueError("with --port, --cameras and --camera-models are needed too")
@@ -172,10 +173,13 @@ def cmd_validate_kinematics(args) -> int:
             cmd += ["--steps", args.steps]
         if args.rig:
             cmd += ["--rig", args.rig]
-        code = subprocess.call(cmd)
-        if code != 0:
-            print(f"the harmonic run ended with status {code} (see {out / 'summary.json'})", file=sys.stderr)
-            return code
+        run_code = subprocess.call(cmd)
+        if run_code not in (0, 4):  # 4: the recording is complete but has problems (hardware.run --help)
+            print(f"the harmonic run ended with status {run_code} (see {out / 'summary.json'})", file=sys.stderr)
+            return run_code
+        if run_code == 4:
+            status = json.loads((out / "summary.json").read_text())["status"]
+            print(f"warning: the harmonic run ended {status}; validating it anyway (exit status 4)", file=sys.stderr)
     elif not args.log:
         raise ValueError("give --log FILE, or --port with --cameras and --camera-models to record one")
     robot = robot_mod.load(args.robot)
@@ -191,7 +195,7 @@ def cmd_validate_kinematics(args) -> int:
     print(f"{'FK RMSE, offset removed [mm]':28}" + "".join(f" {fk0[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
     print(f"{'J dL/dt RMSE [mm/s]':28}" + "".join(f" {v[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
     print(f"(camera speed RMS {m['camera_speed_rms_m_s'] * 1e3:.1f} mm/s); wrote {out / 'kinematics.png'}")
-    return 0
+    return run_code
 
 
 def cmd_identify(args) -> int:

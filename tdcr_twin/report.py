@@ -118,7 +118,9 @@ def _section(step: str, out: Path, parts: Path, status: dict) -> str:
     text = (parts / f"{step}.txt").read_text(encoding="utf-8") if (parts / f"{step}.txt").exists() else ""
     lines = [f"## {TITLES[step]}", ""]
     code = status.get(step)
-    if code not in (0, None):
+    if code == 4:  # hardware.run (and validate-kinematics after it): finished, but with problems
+        lines += ["**Completed with problems (exit 4)**: see the run's status in the output below.", ""]
+    elif code not in (0, None):
         lines += [f"**This step failed (exit {code}).** The end of its output:", "", "```",
                   *text.splitlines()[-25:], "```", ""]
         return "\n".join(lines)
@@ -206,7 +208,7 @@ def summary(out: Path) -> list[str]:
             if len(f) >= 6 and f[0] in ("eq15", "eq17") and f[2] in ("fixed", "fuzzy", "drl"):
                 rows.append((f"{f[0]} ({f[1]} arm), {f[2]} gains: PCC / twin / held-out mean",
                              f"{f[3]} / {f[4]} / {f[5]}", "-", ""))
-            elif len(f) >= 8 and f[0] in ("fixed", "fuzzy", "drl") and f[-1] in ("done", "tripped", "failed"):
+            elif len(f) >= 8 and f[0] in ("fixed", "fuzzy", "drl") and f[-1] in ("done", "problems", "tripped", "failed"):
                 rows.append((f"eq17 on the emulated hardware, {f[0]} gains", f"{f[1]} RMSE, {f[2]} max", "-", ""))
     if not rows:
         return []

@@ -7,10 +7,16 @@ It prints the serial device, the camera sources and their calibration files to p
 ``python -m hardware.run`` (and writes them to ``DIR/emulator.json``), then runs until
 Ctrl-C, SIGTERM or ``--duration`` seconds of simulated time.
 
-Faults (``--fault``, repeatable; times in simulated seconds, END optional = to the end):
+Faults (``--fault``, repeatable; END optional = to the end). START and END are simulated
+seconds on the run's clock, not from the emulator's start: from the moment a run turns a
+servo's torque on (``hardware.run`` does so just before its first cycle, so they are the
+``t_s`` of its log, to within a physics step) until the next run's first PING (when it
+opens the port). Before that no fault acts, and every run starts the clock again:
 
     drop:RATE@START[-END]          withhold that fraction of the bus's answers
     corrupt:RATE@START[-END]       flip one byte of that fraction of the answers
+    latency:MS@START[-END]         answer MS milliseconds late (wall clock, as a USB adapter's
+                                   latency timer; past the host's 34 ms timeout: lost)
     stale@START[-END]              the load-cell board flags its sample stale
     freeze@START[-END]             the board's sample and sequence number stop (no flag)
     camera:NAME@START[-END]        camera NAME (cam_xz, cam_yz) sends no frames
@@ -39,17 +45,26 @@ CAMERAS = ("cam_xz", "cam_yz")
 
 @dataclass(frozen=True)
 class Fault:
+    """One fault over [start_s, end_s) of simulated time on ``clock``: "run" (the run's clock,
+    ``RobotBody.run_time_s``: what ``parse`` and ``--fault`` give) or "emulator" (the twin's
+    own time, ``body.twin.time_s``: for a test that injects a fault "now" into a running run)."""
+
     kind: str
     args: tuple
     start_s: float
     end_s: float
+    clock: str = "emulator"
+
+    def __post_init__(self):
+        if self.clock not in ("run", "emulator"):
+            raise ValueError(f"fault clock must be 'run' or 'emulator', got {self.clock!r}")
 
     @classmethod
     def parse(cls, spec: str) -> "Fault":
-        """'KIND[:ARG...]@START[-END]' (module docstring)."""
+        """'KIND[:ARG...]@START[-END]' (module docstring), on the run's clock."""
         head, at, when = spec.partition("@")
         if not at:
-            raise ValueError(f"fault {spec!r}: needs @START[-END] (simulated seconds)")
+            raise ValueError(f"fault {spec!r}: needs @START[-END] (simulated seconds of the run)")
         kind, *args = head.split(":")
         start, dash, end = when.partition("-")
         try:
@@ -58,7 +73,7 @@ class Fault:
             raise ValueError(f"fault {spec!r}: START and END must be numbers of seconds") from None
         if not (0 <= t0 < t1):
             raise ValueError(f"fault {spec!r}: needs 0 <= START < END")
-        need = {"drop": 1, "corrupt": 1, "stale": 0, "freeze": 0, "camera": 1, "overtension": 2}
+        need = {"drop": 1, "corrupt": 1, "latency": 1, "stale": 0, "freeze": 0, "camera": 1, "overtension": 2}
         if kind not in need:
             raise ValueError(f"fault {spec!r}: unknown kind {kind!r}; kinds: {', '.join(need)}")
         if len(args) != need[kind]:
@@ -68,6 +83,10 @@ class Fault:
                 args = (float(args[0]),)
                 if not 0 <= args[0] <= 1:
                     raise ValueError
+            elif kind == "latency":
+                args = (float(args[0]),)
+                if not 0 <= args[0] < float("inf"):
+                    raise ValueError
             elif kind == "overtension":
                 args = (int(args[0]), float(args[1]))
                 if not (1 <= args[0] <= 6 and args[1] >= 0):
@@ -76,7 +95,7 @@ class Fault:
                 raise ValueError
         except ValueError:
             raise ValueError(f"fault {spec!r}: bad argument(s) {args}") from None
-        return cls(kind, tuple(args), t0, t1)
+        return cls(kind, tuple(args), t0, t1, clock="run")
 
 
 class Emulator:
@@ -114,21 +133,26 @@ class Emulator:
         self.body = RobotBody(rig, cfg, self.servos, self.board, self.lock, video=video, server=self.server)
         self.faults = [f if isinstance(f, Fault) else Fault.parse(f) for f in faults]
         self.body.schedule = self._apply_faults
+        self.bus.on_ping = lambda device_id: self.body.end_run()  # a host opens the port: a new run
         self.out = Path(out)
         self.info: dict = {}
 
     def _apply_faults(self, body, t: float) -> None:
-        drop = corrupt = 0.0
+        drop = corrupt = latency_ms = 0.0
         stale = freeze = False
         dropout: set = set()
         over = body.faults.over_tension_n * 0.0
+        t_run = body.run_time_s
         for f in self.faults:
-            if not f.start_s <= t < f.end_s:
+            t_f = t if f.clock == "emulator" else t_run
+            if t_f is None or not f.start_s <= t_f < f.end_s:
                 continue
             if f.kind == "drop":
                 drop = max(drop, f.args[0])
             elif f.kind == "corrupt":
                 corrupt = max(corrupt, f.args[0])
+            elif f.kind == "latency":
+                latency_ms = max(latency_ms, f.args[0])
             elif f.kind == "stale":
                 stale = True
             elif f.kind == "freeze":
@@ -137,7 +161,7 @@ class Emulator:
                 dropout.add(f.args[0])
             elif f.kind == "overtension":
                 over[f.args[0] - 1] += f.args[1]
-        self.bus.drop_rate, self.bus.corrupt_rate = drop, corrupt
+        self.bus.drop_rate, self.bus.corrupt_rate, self.bus.latency_s = drop, corrupt, latency_ms * 1e-3
         with self.lock:
             self.board.stale, self.board.freeze = stale, freeze
         body.faults.camera_dropout = dropout
@@ -204,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=str(DEFAULT_EMULATOR), help="the emulated robot's unknowns")
     p.add_argument("--time-scale", type=float, help="wall seconds per simulated second (default: the config's)")
     p.add_argument("--seed", type=int)
-    p.add_argument("--fault", action="append", default=[], help="fault injection (see below)")
+    p.add_argument("--fault", action="append", default=[], help="fault injection, on the run's clock (see below)")
     p.add_argument("--duration", type=float, help="stop after SECONDS of simulated time")
     p.add_argument("--no-cameras", action="store_true", help="serial devices only")
     p.add_argument("--out", default="runs/emulator", help="where emulator.json and the camera models go")
@@ -231,7 +255,8 @@ def main(argv=None) -> int:
             print(f"camera models:  {','.join(info['camera_models'])}")
         print(f"time scale:     {cfg.time_scale:g} wall s per robot s"
               + (" (slower than real time)" if cfg.time_scale > 1 else ""))
-        print(f"robot:          {info['robot']}; faults: {', '.join(args.fault) or 'none'}")
+        print(f"robot:          {info['robot']}; faults: {', '.join(args.fault) or 'none'}"
+              + (" (seconds from the run's torque-on)" if args.fault else ""))
         print(f"run:            {info['run_command']}", flush=True)
         while not stop.is_set() and emu.alive() and emu.error is None:
             time.sleep(0.1)

@@ -17,9 +17,11 @@ instruction packets (``hardware.protocol.PacketParser``) and answers as the devi
 - a partial packet followed by 20 ms of silence is dropped (the devices' inter-byte timeout).
 
 Fault injection, changeable while running, drawn from a seeded ``numpy.random.Generator``:
-``drop_rate`` (the device executes but the answer is lost) and ``corrupt_rate`` (one bit of
+``drop_rate`` (the device executes but the answer is lost), ``corrupt_rate`` (one bit of
 one parameter or checksum byte of the answer is flipped, so the host gets a complete packet
-whose checksum fails; header, ID, LEN and error byte are left intact).
+whose checksum fails; header, ID, LEN and error byte are left intact) and ``latency_s``
+(every answer that late on top of the above [wall s], as a USB adapter's latency timer:
+the host's cycles slow down; beyond its packet timeout, 34 ms in the SDK, answers are lost).
 """
 
 from __future__ import annotations
@@ -80,6 +82,8 @@ class EmulatedBus:
         self._rng = np.random.default_rng(seed)
         self._drop_rate = 0.0
         self._corrupt_rate = 0.0
+        self._latency_s = 0.0
+        self.on_ping = None  # on_ping(device_id): called when a PING to a known ID arrives
         self._counters = BusCounters()
         self._counter_lock = threading.Lock()
         self._parser = p.PacketParser()
@@ -107,6 +111,18 @@ class EmulatedBus:
     @corrupt_rate.setter
     def corrupt_rate(self, rate: float) -> None:
         self._corrupt_rate = self._check_rate("corrupt_rate", rate)
+
+    @property
+    def latency_s(self) -> float:
+        """Extra delay of every answer [wall s] (module docstring)."""
+        return self._latency_s
+
+    @latency_s.setter
+    def latency_s(self, seconds: float) -> None:
+        seconds = float(seconds)
+        if not 0.0 <= seconds < float("inf"):
+            raise ValueError(f"latency_s must be a finite number >= 0, got {seconds}")
+        self._latency_s = seconds
 
     @staticmethod
     def _check_rate(name: str, rate: float) -> float:
@@ -211,6 +227,8 @@ class EmulatedBus:
                 if device is None:
                     self._count("unknown_id")
                     return
+                if packet.code == p.PING and self.on_ping is not None:
+                    self.on_ping(packet.device_id)
                 answers = device.answers(packet.code)  # the level in force when the packet arrived
                 error, params = device.handle(packet.code, packet.params)
                 if not answers:
@@ -243,7 +261,7 @@ class EmulatedBus:
             reply = bytes(buf)
             self._count("corrupted")
         wire_s = 10.0 * (len(packet.raw) + len(reply)) / self.baud
-        time.sleep(delay_s + wire_s)
+        time.sleep(delay_s + wire_s + self._latency_s)
         try:
             os.write(self._master, reply)
         except (BlockingIOError, OSError):

@@ -156,6 +156,8 @@ class RobotBody:
         self._next_frame_s = 0.0
         self.error: BaseException | None = None
         self.schedule = None  # schedule(body, t_s): fault injection, called every step
+        self.run_start_s: float | None = None  # twin time when the latest run started (run_time_s)
+        self._torque_on = False
         self._publish_registers()
 
     # --- one physics step ----------------------------------------------------------------
@@ -168,6 +170,9 @@ class RobotBody:
             speed_reg = np.array([sv.moving_speed() for sv in self.servos], float)
             margin = np.array([max(sv.compliance()[:2]) for sv in self.servos], float)
             torque_frac = np.array([sv.torque_limit() for sv in self.servos], float) / 1023.0
+        if torque.any() and not self._torque_on:
+            self.run_start_s = self.twin.time_s  # a run starts (run_time_s)
+        self._torque_on = bool(torque.any())
         speed = np.where(speed_reg == 0, AX12A_NO_LOAD_SPEED_RAD_S,
                          np.minimum(speed_reg * RPM_PER_SPEED_UNIT * 2 * np.pi / 60, AX12A_NO_LOAD_SPEED_RAD_S))
         winding_sign = s.direction  # +1: increasing angle winds
@@ -221,6 +226,22 @@ class RobotBody:
                 sv.set_state(int(tick), 0, int(ld) | (cw if ld else 0))
             self.board.set_sample(t_us, board_n, raw, saturated, over)
             self.board.tick(t_us)
+
+    @property
+    def run_time_s(self) -> float | None:
+        """Simulated seconds since the latest run started, the clock of the ``--fault`` times:
+        a run starts at the first physics step that sees a servo's torque on after every
+        servo's was off or after a host pinged the devices (``end_run``); ``hardware.run``
+        pings them when it opens the port and turns the torque on just before its first
+        cycle, so this is its log's ``t_s`` to within a step. None before the first run and
+        from a ping to the next start."""
+        return None if self.run_start_s is None else self.twin.time_s - self.run_start_s
+
+    def end_run(self) -> None:
+        """A host is looking for its devices (a PING): the latest run is over, the next step
+        with a servo's torque on starts the next one (even if a crashed host left it on)."""
+        self.run_start_s = None
+        self._torque_on = False
 
     # --- the thread ----------------------------------------------------------------------
     def settle_slack(self, seconds: float = 0.5) -> None:
