@@ -62,3 +62,19 @@ def test_the_summary_judges_each_figure_against_its_target(tmp_path):
     assert table["eq17 (long arm), drl gains: PCC / twin / held-out mean"][0] == "0.9mm / 1.1mm / 99.7mm"
     assert table["eq17 on the emulated hardware, drl gains"][0] == "2.3mm RMSE, 6.2mm max"
     assert summary(tmp_path / "nothing") == []
+
+
+def test_a_step_that_completed_with_problems_shows_its_output_and_says_so(tmp_path):
+    """Exit 4 (hardware.run, validate-kinematics after it: the run reached its end with problems)
+    is not a failure: the output is shown, under a line that says so; the summary reads the
+    hardware table's one-word status 'problems' too."""
+    from tdcr_twin.report import summary
+
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    (parts / "kinematics.txt").write_text("FK RMSE [mm]   3.61\n[exit 4, 37 s]\n")
+    (parts / "transfer.txt").write_text("drl        2.3mm    6.2mm    7094       900     45ms    109s  problems\n")
+    page = write_report(tmp_path, {"kinematics": 4}).read_text()
+    assert "Completed with problems (exit 4)" in page and "FK RMSE [mm]   3.61" in page
+    assert "This step failed" not in page
+    assert any("eq17 on the emulated hardware, drl gains" in ln for ln in summary(tmp_path))
