@@ -35,7 +35,7 @@ def main():
         pts = eq15_path(t) if name == "eq15" else eq17_circle(t)
         worst, where, missing = 0.0, None, 0
         for ti, p in zip(t, pts):
-            out = reach(solver, p, max_tension_n=budget)
+            out = reach(solver, p, max_tension_n=budget, lowest=True)  # the lowest tensions, not the first found
             if out is None:
                 missing += 1
                 continue

@@ -266,17 +266,28 @@ class UnreachablePathError(ValueError):
 
 def check_reachable(traj: Trajectory, statics, *, max_tension_n: float, samples: int = 24, tol_m: float = 1e-3):
     """Refuse ``traj`` if any of ``samples`` evenly spaced points is out of reach with tensions
-    of at most ``max_tension_n`` (PCC inverse statics, ``workspace.reach``)."""
+    of at most ``max_tension_n`` (PCC inverse statics, ``workspace.reach``).
+
+    A continuation along the path: each sample's search starts from the previous sample's
+    tensions and shape, and falls back to ``reach``'s other starts when that does not reach.
+    Returns the tensions (samples, n_tendons) [N] that reach the samples."""
     from .workspace import reach
 
     ts = np.linspace(0.0, traj.duration_s, samples)
     length = statics.robot.total_length_m
+    previous, found = None, []
     for t, p in zip(ts, traj.position(ts)):
-        if np.linalg.norm(p) > length:
+        if np.linalg.norm(p) > length + tol_m:
             raise UnreachablePathError(
                 f"path {traj.name!r} leaves the workspace at t = {t:.3f} s: {np.round(p, 4).tolist()} m is "
                 f"{np.linalg.norm(p):.3f} m from the base, farther than the arm is long ({length:.3f} m)", float(t))
-        if reach(statics, p, max_tension_n=max_tension_n, tol_m=tol_m) is None:
+        out = reach(statics, p, max_tension_n=max_tension_n, tol_m=tol_m,
+                    initial_tensions_n=None if previous is None else previous.tensions_n,
+                    warm_start=None if previous is None else previous.statics)
+        if out is None:
             raise UnreachablePathError(
                 f"path {traj.name!r} leaves the workspace at t = {t:.3f} s: {np.round(p, 4).tolist()} m "
                 f"is not reachable with tensions <= {max_tension_n:g} N", float(t))
+        previous = out
+        found.append(out.tensions_n)
+    return np.array(found)
