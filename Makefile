@@ -11,7 +11,7 @@ OUT    ?= runs/demo
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test install lock bench clean
+.PHONY: demo test install lock bench load-check clean
 
 install: $(STAMP)
 
@@ -26,6 +26,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# The real-time tests (hardware loop on the emulator, scale-out training) with one core held
+# busy, REPEATS rounds, stopping at the first failure: make load-check [REPEATS=3]
+REPEATS ?= 3
+load-check: $(STAMP)
+	PY=$(PY) bash bench/load_check.sh $(REPEATS)
 
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) bench/statics.py

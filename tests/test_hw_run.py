@@ -5,6 +5,7 @@ as the emulated servos' torque-enable registers show."""
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -25,10 +26,11 @@ TIME_SCALE = 2.0  # the emulator and the controller share two cores with the tes
 
 @pytest.fixture
 def emulator(tmp_path):
+    """``start(faults=(), time_scale=TIME_SCALE, **config)``: an emulator, stopped after the test."""
     emus = []
 
-    def start(faults=(), **cfg):
-        emu = Emulator(RigConfig.load(), EmulatorConfig.load(time_scale=TIME_SCALE, **cfg), faults=faults,
+    def start(faults=(), time_scale=TIME_SCALE, **cfg):
+        emu = Emulator(RigConfig.load(), EmulatorConfig.load(time_scale=time_scale, **cfg), faults=faults,
                        out=tmp_path / "emulator")
         emus.append(emu)
         emu.start()
@@ -40,10 +42,10 @@ def emulator(tmp_path):
 
 
 def start_run(emu, out: Path, *args) -> subprocess.Popen:
-    """``python -m hardware.run`` against ``emu`` in its own process."""
+    """``python -m hardware.run`` against ``emu`` in its own process, at its time scale."""
     info = emu.info
     cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
+           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(info["time_scale"]),
            "--out", str(out), "--no-progress", *args]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -59,8 +61,77 @@ def finish(proc: subprocess.Popen, out: Path, timeout_s: float = 240) -> tuple[i
     return proc.returncode, json.loads((out / "summary.json").read_text()), stderr
 
 
-def run_controller(emu, out: Path, *args):
-    return finish(start_run(emu, out, *args), out)
+# A run that trips although the test provoked nothing (no fault yet, or none of its kind) was
+# starved by a loaded machine: an answer past the SDK's 34 ms (wall) timeout, a late sample or
+# frame. So was a run that ends "done with problems" for more than 5 % late cycles (its log is
+# not to be trusted, hardware.run's own verdict). Both are hardware.run's right reactions (the
+# fault tests below and tests/test_hw_run_status.py judge them), but the run did not get to what
+# the test is about. It is tried again on a fresh emulator that runs slower than real time by
+# the next of ATTEMPT_TIME_SCALES (the emulator and the controller then get 2x, 4x the wall time
+# per robot second: what --time-scale is for), in a fresh folder; the last attempt is judged as
+# it is. Everything is judged on the robot's (board) clock, the same at any time scale. A trip
+# that the test's own mechanism causes repeats every time, so retrying hides no bug that is not
+# flaky; the faults provoked here trip a quiet machine's run with a probability of about 1e-10
+# per cycle (test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on).
+ATTEMPT_TIME_SCALES = (TIME_SCALE, 2 * TIME_SCALE, 4 * TIME_SCALE, 4 * TIME_SCALE)
+RUN_ATTEMPTS = len(ATTEMPT_TIME_SCALES)
+RUN_TIMEOUT_S = 120.0  # robot seconds a run may take before it counts as hung (the longest here: about 25)
+
+
+class NotReached(AssertionError):
+    """The run ended before the phase a test waits for."""
+
+
+def starved(summary: dict, expected_trip: str | None = None, late: bool = True) -> bool:
+    """A run the loaded machine kept from its subject (see RUN_ATTEMPTS); ``late``: also one
+    with too many late cycles."""
+    status = summary["status"]
+    if status.startswith("tripped"):
+        return expected_trip is None or expected_trip not in status
+    return late and "late_cycles" in summary.get("problems", [])
+
+
+def attempts(start, out: Path, go, expected_trip: str | None = None, late: bool = True):
+    """``go(emu)`` -> (exit status, summary, stderr) on an emulator from ``start`` (the fixture),
+    tried again (see ATTEMPT_TIME_SCALES) while the run was ``starved`` or ended before the phase
+    ``go`` waits for (NotReached): (exit status, summary, stderr, the emulator of the last
+    attempt). Every attempt's outcome is printed (pytest shows it with a failure)."""
+    emu = None
+    for attempt, scale in enumerate(ATTEMPT_TIME_SCALES, 1):
+        if emu is None or emu.info["time_scale"] != scale:
+            if emu is not None:
+                emu.stop()
+            emu = start(time_scale=scale)
+        else:
+            emu.faults.clear()  # the faults the last attempt injected
+        shutil.rmtree(out, ignore_errors=True)
+        try:
+            code, summary, stderr = go(emu)
+        except NotReached as exc:
+            print(f"attempt {attempt} (time scale {scale:g}): the run ended before the phase waited for; "
+                  f"{last_line(exc)}")
+            if attempt == RUN_ATTEMPTS:
+                raise
+            continue
+        print(f"attempt {attempt} (time scale {scale:g}): exit {code}, {summary['status']}")
+        if attempt == RUN_ATTEMPTS or not starved(summary, expected_trip, late):
+            return code, summary, stderr, emu
+
+
+def last_line(exc: Exception) -> str:
+    """The last line of the run's standard error in a NotReached (its status line)."""
+    return str(exc).strip().splitlines()[-1]
+
+
+def finish_run(emu, proc: subprocess.Popen, out: Path) -> tuple[int, dict, str]:
+    """``finish`` with a timeout of RUN_TIMEOUT_S robot seconds at the emulator's time scale."""
+    return finish(proc, out, RUN_TIMEOUT_S * emu.info["time_scale"])
+
+
+def run_controller(start, out: Path, *args):
+    """A run without faults: (exit status, summary.json, standard error, emulator); any trip is
+    the loaded machine's and the run is tried again (``attempts``)."""
+    return attempts(start, out, lambda emu: finish_run(emu, start_run(emu, out, *args), out))
 
 
 def torque_enabled(emu) -> list[bool]:
@@ -69,9 +140,10 @@ def torque_enabled(emu) -> list[bool]:
 
 
 def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_off(emulator, tmp_path):
-    emu = emulator()
-    code, summary, stderr = run_controller(emu, tmp_path / "run", "--trajectory", "eq17", "--controller", "drl",
-                                           "--duration", "3", "--preroll-s", "6")
+    # the pre-roll ends once the tip has stayed within 3 mm of the path's start for 0.5 s (here
+    # after 7.9-10.2 s of robot time, measured); one that runs out is a problem (exit 4)
+    code, summary, stderr, emu = run_controller(emulator, tmp_path / "run", "--trajectory", "eq17", "--controller",
+                                                "drl", "--duration", "3", "--preroll-s", "15")
     assert code == 0, stderr[-3000:]
     assert summary["status"] == "done" and summary["torque_off_confirmed"] is True
     assert not any(torque_enabled(emu))
@@ -79,7 +151,16 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
     phase = np.array(log["phase"])
     track = phase == "track"
     t_track = log["t_s"][track]
-    assert t_track[-1] - t_track[0] >= 2.9 and track.sum() >= 150  # 3 s of board time, cycles of 10 ms
+    # the phases in order, the track phase to the end of the log
+    first = int(np.argmax(track))
+    assert set(phase[:first]) == {"pretension", "preroll"} and phase[first - 1] == "preroll" and np.all(track[first:])
+    # 3 s of board time (not a number of cycles: a loaded machine's late cycles span more than a
+    # period each): the phase cycles while t - t_0 < 3 s, t_0 the last pre-roll cycle's time, so
+    # its last cycle is the first at or past 3 s; the logged times' rounding (6 significant
+    # digits) within one unit of the 6th digit
+    tau = t_track - log["t_s"][first - 1]
+    eps = 10.0 ** (np.floor(np.log10(t_track[-1])) - 5)
+    assert tau[-1] >= 3.0 - eps and np.all(tau[:-1] < 3.0 + eps), tau[-3:]
     # camera feedback throughout: a new valid tip on most outer cycles (the cameras run at
     # 20 fps against a 20 Hz outer loop) and never a gap near the 0.5 s trip
     valid = log["tip_valid"][track] == 1
@@ -94,22 +175,34 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
 
 
 def wait_for_phase(proc: subprocess.Popen, log_path: Path, phase: str, timeout_s: float = 120.0) -> None:
+    """Until the run's log reaches ``phase``; NotReached if the run ended first. ``timeout_s`` of
+    wall time only bounds a hung run, no judgment of speed: the phases waited for start within
+    about 3 s of robot time (pretension, a 1 s pre-roll), 24 s of wall time at the slowest of
+    ATTEMPT_TIME_SCALES."""
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end and proc.poll() is None:
         if log_path.exists() and f",{phase}," in log_path.read_text():
             return
         time.sleep(0.2)
-    _, stderr = proc.communicate(timeout=30) if proc.poll() is None else ("", proc.stderr.read())
-    raise AssertionError(f"the run never reached {phase}: {stderr[-3000:]}")
+    if proc.poll() is None:
+        proc.kill()
+    _, stderr = proc.communicate(timeout=30)
+    raise NotReached(f"the run never reached {phase}: {stderr[-3000:]}")
 
 
-def run_with_fault(emu, out: Path, kind: str, args: tuple, length_s: float, *extra):
-    """Start a run on fixed gains, inject the fault once it tracks; (status, summary, stderr)."""
-    proc = start_run(emu, out, "--trajectory", "eq17", "--controller", "fixed", "--preroll-s", "1", *extra)
-    wait_for_phase(proc, out / "log.csv", "track")
-    now = emu.body.twin.time_s
-    emu.faults.append(Fault(kind, args, now, now + length_s))
-    return finish(proc, out)
+def run_with_fault(start, out: Path, kind: str, args: tuple, length_s: float, *extra, expected_trip: str):
+    """Start a run on fixed gains, inject the fault once it tracks; (status, summary, stderr,
+    emulator). A run that trips before, or for another reason than ``expected_trip``, is tried
+    again (``attempts``)."""
+
+    def go(emu):
+        proc = start_run(emu, out, "--trajectory", "eq17", "--controller", "fixed", "--preroll-s", "1", *extra)
+        wait_for_phase(proc, out / "log.csv", "track")
+        now = emu.body.twin.time_s
+        emu.faults.append(Fault(kind, args, now, now + length_s))
+        return finish_run(emu, proc, out)
+
+    return attempts(start, out, go, expected_trip)
 
 
 @pytest.mark.parametrize("kind, args, length_s, reason", [
@@ -119,8 +212,8 @@ def run_with_fault(emu, out: Path, kind: str, args: tuple, length_s: float, *ext
     ("camera", ("cam_xz",), 5.0, "camera tip invalid"),
 ])
 def test_a_fault_trips_with_its_reason_and_the_torque_goes_off(emulator, tmp_path, kind, args, length_s, reason):
-    emu = emulator()
-    code, summary, stderr = run_with_fault(emu, tmp_path / "run", kind, args, length_s, "--duration", "20")
+    code, summary, stderr, emu = run_with_fault(emulator, tmp_path / "run", kind, args, length_s, "--duration", "20",
+                                                expected_trip=reason)
     assert code == 3, stderr[-3000:]
     assert summary["status"].startswith("tripped") and reason in summary["status"], summary["status"]
     assert summary["trips"] and reason in summary["trips"][0]["reason"]
@@ -128,23 +221,31 @@ def test_a_fault_trips_with_its_reason_and_the_torque_goes_off(emulator, tmp_pat
 
 
 def test_dropped_and_corrupted_packets_are_retried_and_the_run_goes_on(emulator, tmp_path):
-    emu = emulator()
     out = tmp_path / "run"
-    proc = start_run(emu, out, "--trajectory", "eq17", "--controller", "fixed", "--preroll-s", "1", "--duration", "3")
-    wait_for_phase(proc, out / "log.csv", "track")
-    now = emu.body.twin.time_s
-    emu.faults += [Fault("drop", (0.03,), now, float("inf")), Fault("corrupt", (0.03,), now, float("inf"))]
-    code, summary, stderr = finish(proc, out)
-    assert code == 0, stderr[-3000:]
-    assert summary["status"] == "done"
+
+    def go(emu):
+        proc = start_run(emu, out, "--trajectory", "eq17", "--controller", "fixed", "--preroll-s", "1",
+                         "--duration", "3")
+        wait_for_phase(proc, out / "log.csv", "track")
+        now = emu.body.twin.time_s
+        emu.faults.extend([Fault("drop", (0.03,), now, float("inf")), Fault("corrupt", (0.03,), now, float("inf"))])
+        return finish_run(emu, proc, out)
+
+    # A read fails when both its attempts fail (0.06^2 = 0.4 %), the run trips after more than
+    # 3 failed reads in a row: about 1e-10 per cycle from these faults. A trip is the machine's.
+    code, summary, stderr, emu = attempts(emulator, out, go, late=False)
+    # the run goes on to its end: done, or done with problems (exit 4) that judge its log, not
+    # the bus (here the 1 s pre-roll, too short to converge: preroll_timed_out)
+    assert code in (0, 4) and summary["status"].startswith("done"), stderr[-3000:]
+    assert not summary["trips"]
     c = emu.bus.counters()
     assert c.dropped > 0 and c.corrupted > 0
     assert not any(torque_enabled(emu))
 
 
 def test_a_silent_bus_trips_on_the_error_threshold_and_still_ends_torque_off(emulator, tmp_path):
-    emu = emulator()
-    code, summary, stderr = run_with_fault(emu, tmp_path / "run", "drop", (1.0,), 3.0, "--duration", "20")
+    code, summary, stderr, emu = run_with_fault(emulator, tmp_path / "run", "drop", (1.0,), 3.0, "--duration", "20",
+                                                expected_trip="consecutive failures")
     assert code == 3, stderr[-3000:]
     assert summary["status"].startswith("tripped") and "consecutive failures" in summary["status"]
     assert summary["trips"] and "consecutive failures" in summary["trips"][0]["reason"]
@@ -154,14 +255,19 @@ def test_a_silent_bus_trips_on_the_error_threshold_and_still_ends_torque_off(emu
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_ends_the_run_with_the_torque_off(emulator, tmp_path, sig):
-    emu = emulator()
     out = tmp_path / "run"
-    proc = start_run(emu, out, "--controller", "fixed", "--duration", "30")
-    wait_for_phase(proc, out / "log.csv", "pretension")
-    time.sleep(1.0)
-    assert any(torque_enabled(emu))
-    proc.send_signal(sig)
-    code, summary, _ = finish(proc, out, 60)
+    powered = []
+
+    def go(emu):
+        proc = start_run(emu, out, "--controller", "fixed", "--duration", "30")
+        wait_for_phase(proc, out / "log.csv", "pretension")
+        time.sleep(1.0)
+        powered.append(any(torque_enabled(emu)))
+        proc.send_signal(sig)
+        return finish(proc, out, 60)
+
+    code, summary, _, emu = attempts(emulator, out, go)  # a trip before the signal: the machine's
+    assert powered[-1]
     assert code == 130 and summary["status"] == f"interrupted (signal {sig.name})", summary["status"]
     assert summary["cycles"] > 0 and "overruns" in summary
     assert not any(torque_enabled(emu))
@@ -207,17 +313,37 @@ def test_step_windings_in_closed_form():
 def test_step_inputs_follow_the_pretension_and_are_logged(emulator, tmp_path):
     from hardware.run import step_windings
 
-    emu = emulator()
-    code, summary, stderr = run_controller(emu, tmp_path, "--steps", "3,0.3,4")
+    out = tmp_path / "run"
+    code, summary, stderr, emu = run_controller(emulator, out, "--steps", "3,0.3,4")
     assert code == 0 and summary["status"] == "done" and summary["steps"] == [0.003, 0.3, 4], stderr
     assert not any(torque_enabled(emu))
-    log = load_log(tmp_path / "log.csv")
+    log = load_log(out / "log.csv")
     phase = np.array(log["phase"])
     steps = np.flatnonzero(phase == "steps")
-    assert len(steps) >= 4 * 0.3 / 0.01 - 2 and np.all(phase[:steps[0]] == "pretension")
+    # the phases in order: pretension, then the steps to the end of the log
+    assert steps.size and np.all(phase[:steps[0]] == "pretension")
+    assert np.array_equal(steps, np.arange(steps[0], len(phase)))
     servos = RigConfig.load().servos
     last = steps[0] - 1  # the last pretension cycle: its time starts the steps, its positions are the base
     t0 = float(log["t_s"][last])
+    # Judged on board time, as the phase runs (CascadeRun._drive: cycles while tau < count * hold),
+    # not on its number of cycles: a cycle that starts more than a period late resets the cycle's
+    # deadline (CascadeRun.wait), so the board clock advances by more than a period in it, and a
+    # busy computer logs fewer cycles (measured: 93 to 117 where 120 periods fit).
+    tau_all = log["t_s"][steps] - t0
+    hold_s, count = 0.3, 4
+    # t_s is logged to 6 significant digits: each time within half a unit of its 6th digit, a
+    # difference of two within one unit of the larger one's
+    eps = 10.0 ** (np.floor(np.log10(log["t_s"][-1])) - 5)
+    # the last cycle is the first at or past count * hold, all before it inside: the phase spans
+    # count * hold of board time, and overshoots it by less than its last cycle's step
+    assert tau_all[-1] >= count * hold_s - eps and np.all(tau_all[:-1] < count * hold_s + eps), tau_all[-3:]
+    # every hold logged (what tdcr-twin identify needs): a hold is 0.3 s of board time (30
+    # periods, 0.6 s of wall time or more), so a hold without a cycle would take one cycle late by
+    # more than that; on a loaded 2-core machine the longest cycle of this phase was 2.5 to 5
+    # periods (measured, the same machine running two more busy processes besides the tests)
+    for j in range(count):
+        assert np.any((tau_all > j * hold_s + eps) & (tau_all < (j + 1) * hold_s - eps)), (j, np.diff(tau_all).max())
     base = servos.winding_rad([log[f"pos{i}"][last] for i in range(1, 7)])
     ph = 2 * np.pi * np.array([0, 1, 2, 0, 1, 2]) / 3
     for k in steps:

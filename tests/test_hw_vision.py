@@ -441,13 +441,16 @@ def test_camera_reads_the_mjpeg_stream_and_times_out_in_dropout():
     pub.start()
     try:
         cfg = CameraConfig(server.url("cam_xz"), width=320, height=240, read_timeout_s=0.5)
+        t_open = time.monotonic()
         with Camera(cfg) as cam:
             frames = [cam.read(2.0) for _ in range(10)]
             assert all(f is not None for f in frames)
             seqs, times = [f.seq for f in frames], [f.t_s for f in frames]
             assert np.all(np.diff(seqs) > 0) and np.all(np.diff(times) > 0)
             assert frames[-1].image.shape == (240, 320, 3) and frames[-1].image.dtype == np.uint8
-            assert abs(time.monotonic() - frames[-1].t_s) < 0.5
+            # stamped on the monotonic clock while the camera was open (an age bound would also
+            # judge how fast a busy machine runs the test)
+            assert t_open <= times[0] and times[-1] <= time.monotonic()
             server.dropout("cam_xz", True)
             time.sleep(0.2)
             cam.read(0.0)  # whatever arrived before the dropout
@@ -490,7 +493,9 @@ def test_stereo_tracker_end_to_end_through_the_emulator(rig):
         try:
             cfgs = [CameraConfig(server.url(n), width=WIDTH, height=HEIGHT, name=n) for n in ("cam_xz", "cam_yz")]
             with Camera(cfgs[0]) as a, Camera(cfgs[1]) as b:
-                tracker = StereoTracker((a, b), (models["cam_xz"], models["cam_yz"]))
+                # no age limit: the controller's 0.25 s (tested on prepared frames above) also
+                # judges how fast a busy machine decodes and triangulates; these frames hold still
+                tracker = StereoTracker((a, b), (models["cam_xz"], models["cam_yz"]), max_age_s=60.0)
                 readings = [tracker.read() for _ in range(3)]
         finally:
             stop.set()
@@ -501,18 +506,21 @@ def test_stereo_tracker_end_to_end_through_the_emulator(rig):
 
 
 def test_missing_camera_fails_fast_with_a_clear_message():
+    """Fast: without waiting for the open timeout, here long (20 s), so that a busy machine's
+    slow start of the capture back end is not mistaken for it."""
+    timeout_s = 20.0
     t0 = time.monotonic()
     with pytest.raises(CameraError, match=r"/dev/video99.*plugged in"):
-        Camera(CameraConfig("/dev/video99"))
+        Camera(CameraConfig("/dev/video99", open_timeout_s=timeout_s))
     with pytest.raises(CameraError, match=r"/dev/video99"):
-        Camera(CameraConfig(99))
+        Camera(CameraConfig(99, open_timeout_s=timeout_s))
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     url = f"http://127.0.0.1:{port}/cam_xz.mjpg"
     with pytest.raises(CameraError, match=r"cannot open the stream http://127\.0\.0\.1:\d+/cam_xz\.mjpg.*running"):
-        Camera(CameraConfig(url, open_timeout_s=2.0))
-    assert time.monotonic() - t0 < 3.0
+        Camera(CameraConfig(url, open_timeout_s=timeout_s))
+    assert time.monotonic() - t0 < timeout_s  # all three together in less than one timeout
 
 
 def test_calibration_of_a_mujoco_camera_matches_from_mujoco():

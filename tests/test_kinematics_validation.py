@@ -4,6 +4,7 @@ emulator is the nominal robot."""
 
 import json
 import os
+import shutil
 from dataclasses import replace
 import subprocess
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_hw_run import ATTEMPT_TIME_SCALES, RUN_ATTEMPTS, RUN_TIMEOUT_S, starved
 
 from hardware.config import RigConfig
 from hardware.emulator.__main__ import Emulator
@@ -61,19 +63,30 @@ def test_bad_inputs_are_refused():
 
 
 def test_harmonic_inputs_on_the_nominal_emulator_validate_to_the_cameras_accuracy(tmp_path):
-    cfg = EmulatorConfig.load(time_scale=2.0, damping_scale=1.0, tendon_friction_n=0.0, backlash_rad=0.0,
-                              loadcell_noise_n=0.0, loadcell_drift_n_s=0.0)
-    with Emulator(RigConfig.load(), cfg, out=tmp_path / "emulator") as emu:
-        info = emu.start()
-        out = tmp_path / "kin"
-        cmd = [sys.executable, "-m", "tdcr_twin.cli", "validate-kinematics", "--robot", "long",
-               "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-               "--camera-models", ",".join(info["camera_models"]), "--time-scale", "2",
-               "--harmonic", "4,8,1", "--out", str(out)]
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
-                              env={**os.environ, "OMP_NUM_THREADS": "1"})
-        assert proc.returncode == 0, proc.stderr[-3000:]
-        assert torque_off(emu)
+    out = tmp_path / "kin"
+    # A run that a loaded machine starved (a trip, too many late cycles: hardware.run's exit
+    # status, passed on) did not record the harmonic inputs as they are meant; it is tried again
+    # on a slower emulator, as in test_hw_run.py (ATTEMPT_TIME_SCALES), and the last attempt is
+    # judged as it is. The validation works on the robot's clock, the same at any time scale.
+    for attempt, scale in enumerate(ATTEMPT_TIME_SCALES, 1):
+        cfg = EmulatorConfig.load(time_scale=scale, damping_scale=1.0, tendon_friction_n=0.0, backlash_rad=0.0,
+                                  loadcell_noise_n=0.0, loadcell_drift_n_s=0.0)
+        with Emulator(RigConfig.load(), cfg, out=tmp_path / "emulator") as emu:
+            info = emu.start()
+            cmd = [sys.executable, "-m", "tdcr_twin.cli", "validate-kinematics", "--robot", "long",
+                   "--port", info["port"], "--cameras", ",".join(info["cameras"]),
+                   "--camera-models", ",".join(info["camera_models"]), "--time-scale", f"{scale:g}",
+                   "--harmonic", "4,8,1", "--out", str(out)]
+            shutil.rmtree(out, ignore_errors=True)
+            proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=RUN_TIMEOUT_S * scale,
+                                  env={**os.environ, "OMP_NUM_THREADS": "1"})
+            off = torque_off(emu)
+        summary = out / "summary.json"
+        print(f"attempt {attempt} (time scale {scale:g}): exit {proc.returncode}")
+        if attempt == RUN_ATTEMPTS or not (summary.exists() and starved(json.loads(summary.read_text()))):
+            break
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert off
     m = json.loads((out / "kinematics.json").read_text())
     assert m["samples"] > 60
     # camera (about 0.4 mm) + the constant-curvature model against the twin's chain (about 0.2 %

@@ -12,7 +12,8 @@ import sys
 import pytest
 import torch
 
-from training.factories import make_env, make_exploration, make_networks, make_replay_buffer, make_updater
+from training.factories import (WorkerCollector, make_env, make_exploration, make_networks, make_replay_buffer,
+                                make_updater)
 from training.train_ddpg import DEFAULT_CONFIG, main, make_collector, require_ray
 
 TINY = ["--set", "env.plant=\"pcc\"", "--set", "collector.total_frames=400", "--set", "collector.frames_per_batch=100",
@@ -26,6 +27,15 @@ def ray_local():
     ray.init(num_cpus=2, include_dashboard=False)
     yield ray
     ray.shutdown()
+
+
+@pytest.fixture
+def torch_threads():
+    """``torch_threads(n)`` sets this process's torch thread count for the test (the learner's,
+    and the local collector's policy's); the count before is restored afterwards."""
+    before = torch.get_num_threads()
+    yield torch.set_num_threads
+    torch.set_num_threads(before)
 
 
 def learner(seed: int = 0, sigma_end: float = 0.05, annealing_frames: int = 1000):
@@ -58,13 +68,19 @@ def structure(obj):
     return type(obj).__name__
 
 
-def test_ray_workers_act_with_the_pushed_weights_and_collect_what_process_workers_collect(ray_local):
+def test_ray_workers_act_with_the_pushed_weights_and_collect_what_process_workers_collect(ray_local, torch_threads):
     """Two Ray actors: their deterministic actor output (``action_raw``, before the noise) is the
     learner's actor on the observations they saw, before and after a DDPG update pushed to
     them, and after the update it is not the old actor's; the annealed noise (sigma 0) reaches
     them too. Two TorchRL worker processes with the same seed and the same updates collect
-    exactly the same frames (both seed worker i's environment and torch generator from the
-    run's seed by TorchRL's set_seed chain)."""
+    exactly the same frames: both seed worker i's environment and torch generator from the
+    run's seed by TorchRL's set_seed chain, and the bit equality rests on set thread counts,
+    not on the shell's OMP_NUM_THREADS: every worker runs one thread (``WorkerCollector``,
+    ``worker_thread_vars``) and the learner keeps its count behind both backends
+    (``LearnerMultiSyncCollector``). The learner runs at 2 threads here, where TorchRL's own
+    MultiSyncCollector would drop it to 1 (2 - 2 workers): the updates then rounded differently
+    and 45 of the 480 observations of the next batches differed by up to 6e-8."""
+    torch_threads(2)
     batches = {}
     for backend in ("ray", "multiprocess"):
         env, actor, critic, explore, noise = learner(sigma_end=0.0, annealing_frames=40)
@@ -89,6 +105,7 @@ def test_ray_workers_act_with_the_pushed_weights_and_collect_what_process_worker
             noise.step(batch.numel())
             collector.update_policy_weights_()
         collector.shutdown()
+        assert torch.get_num_threads() == 2, backend  # the learner's count, through the run and the shutdown
         assert not torch.equal(got[0]["observation"][0], got[0]["observation"][1])  # two seeds, two streams
         batches[backend] = got
     for a, b in zip(batches["ray"], batches["multiprocess"], strict=True):
@@ -100,7 +117,8 @@ def test_ray_training_runs_and_writes_the_checkpoint_of_a_local_run(ray_local, t
     """train_ddpg.py --collector ray --workers 2: four collection rounds with updates in between,
     every episode logged, and a checkpoint with the keys, tensor shapes and types of a local
     run's (so --resume and ship_policy.py read either); and the same run on worker processes
-    gives the same episodes and weights."""
+    gives the same episodes and bit for bit the same weights, as both run every worker at one
+    thread and the learner at the config's ``threads`` (1)."""
     local, remote = tmp_path / "local", tmp_path / "ray"
     assert main(["--out", str(local), "--no-progress", *TINY]) == 0
     assert main(["--out", str(remote), "--no-progress", "--collector", "ray", "--workers", "2", *TINY]) == 0
@@ -131,13 +149,16 @@ def test_ray_training_runs_and_writes_the_checkpoint_of_a_local_run(ray_local, t
         assert torch.equal(v, ck_mp["updater"]["actor"][k]), k
 
 
-def test_multiprocess_worker_collects_what_the_local_collector_collects_for_a_seed():
+def test_multiprocess_worker_collects_what_the_local_collector_collects_for_a_seed(torch_threads):
     """What TorchRL guarantees: MultiSyncCollector.set_seed(s) seeds its worker's environment and
     torch generator with s, so one worker process gives, frame for frame (random frames,
     exploration noise, a weight change pushed between batches), what the local collector gives
-    on an environment seeded s with torch seeded s. Whole training runs are not compared: there
+    on an environment seeded s with torch seeded s, when the local policy runs at the worker's
+    one thread (set here: bit equality of the actor's products is only guaranteed at equal
+    thread counts). Whole training runs are not compared: there
     the local run's exploration noise and the learner's replay sampling draw from one torch
     generator, while a worker owns its own, so the two runs diverge after the first update."""
+    torch_threads(WorkerCollector.threads)
     out = {}
     for backend in ("multiprocess", "local"):
         env, actor, critic, explore, noise = learner()

@@ -17,7 +17,9 @@ worker, multiprocess for more. Every backend is synchronous: each batch holds
 in this process, and the policy weights (with the exploration noise's annealed sigma) are
 pushed to the workers after every batch. Worker ``i`` gets the environment and
 torch seeds of TorchRL's ``set_seed`` chain from the run's seed, so a multiprocess and a Ray
-run with the same seed and worker count log the same episodes and learn the same weights.
+run with the same seed and worker count on one machine log the same episodes and learn bit for
+bit the same weights: both run every worker at one thread (``training.factories.worker_thread_vars``)
+and the learner at ``threads`` (``LearnerMultiSyncCollector``); other thread counts round differently.
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
@@ -26,6 +28,24 @@ return, steps, average discounted return and the critic's estimate at the start 
 ``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
 ``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
 for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
+
+Config values (``--set group.key=value``: JSON, or a bare string such as ``env.plant=pcc``;
+``--config FILE.json``; a resumed run's ``config.json``; ``--seed``, ``--workers``) are checked
+against ``SCHEMA`` (type and range of every key, e.g. ``ddpg.gamma`` in (0, 1),
+``collector.total_frames`` an integer >= 1; an integral number such as ``1e5`` counts as an
+integer) and the rules between keys (``ddpg.buffer_size >= ddpg.batch_size``,
+``collector.total_frames`` a multiple of ``frames_per_batch``, ...) before anything is written.
+Further ``env.KEY`` values are keyword arguments of the environment, which checks them.
+
+Ctrl-C stops training: the workers are shut down, the checkpoint is written (a second Ctrl-C
+waits for it), and ``--resume`` continues from there (while worker processes start, Ctrl-C is
+ignored: they inherit that, so that it reaches this process only). ``--resume`` of a run that already has its
+``collector.total_frames`` does nothing (a larger ``--set collector.total_frames`` trains on);
+of a run interrupted in its final evaluation, it does that evaluation.
+
+Exit status: 0 done (also: nothing left to do); 2 bad command line or config (one line
+``train_ddpg.py: error: ...``, no run folder made); 130 interrupted by Ctrl-C (checkpoint
+saved); 1 crashed (a traceback; the checkpoint is saved if the weights are finite).
 
 Hyperparameters (the paper's table is not available; each value's source):
 
@@ -48,20 +68,29 @@ Hyperparameters (the paper's table is not available; each value's source):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import csv
 import json
 import logging
+import math
+import operator
 import os
 import random
+import signal
 import sys
+import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+BACKENDS = ("auto", "local", "multiprocess", "ray")
 
 DEFAULT_CONFIG = {
     "seed": 0,
@@ -77,29 +106,310 @@ DEFAULT_CONFIG = {
 }
 
 
+class ConfigError(SystemExit):
+    """A config value or option that is not allowed, and why (``str(exc)``). A SystemExit, so
+    that a script calling ``apply_overrides`` stops with the message; ``main`` prints it as
+    argparse prints its errors and exits with argparse's status, 2."""
+
+
+def in_interval(x: float, interval: str) -> bool:
+    """Whether ``x`` lies in an interval written as in maths: ``"> 0"``, ``">= 1"``, ``"(0, 1]"``."""
+    if interval[0] in "<>":
+        op, bound = interval.split()
+        return {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}[op](x, float(bound))
+    low, high = (float(b) for b in interval[1:-1].split(","))
+    return (low < x if interval[0] == "(" else low <= x) and (x < high if interval[-1] == ")" else x <= high)
+
+
+@dataclass(frozen=True)
+class Key:
+    """The allowed values of one config key: ``kind`` int, float (any finite number), bool, str
+    or dict (a JSON object); an ``interval`` (``in_interval``) or ``choices``; null too if
+    ``optional``; ``check(value)`` returns what else is wrong with a value, or None."""
+
+    kind: type
+    interval: str = ""
+    choices: tuple = ()
+    optional: bool = False
+    check: Callable[[object], str | None] | None = None
+
+    def describe(self) -> str:
+        if self.choices:
+            text = "one of " + ", ".join(repr(c) for c in self.choices)
+        else:
+            text = {int: "an integer", float: "a number", bool: "true or false", str: "a string",
+                    dict: "a JSON object"}[self.kind]
+            if self.interval:
+                text += (" " if self.interval[0] in "<>" else " in ") + self.interval
+        return f"null or {text}" if self.optional else text
+
+    def __call__(self, value):
+        """``value`` if it is allowed (an integral number as an int: ``1e5`` is 100000), else
+        ValueError saying what was expected."""
+        if value is None and self.optional:
+            return None
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if self.kind is int and number and math.isfinite(value) and value == int(value):
+            value = int(value)
+        elif not (self.kind is float and number and math.isfinite(value)) and not (
+                self.kind not in (int, float) and isinstance(value, self.kind)):
+            raise ValueError(f"expected {self.describe()}, got {value!r}")
+        if (self.choices and value not in self.choices) or (self.interval and not in_interval(value, self.interval)):
+            raise ValueError(f"expected {self.describe()}, got {value!r}")
+        problem = self.check(value) if self.check else None
+        if problem:
+            raise ValueError(problem)
+        return value
+
+
+def robot_problem(name: str) -> str | None:
+    """None if ``name`` is a robot preset or a valid robot TOML file, else what is wrong."""
+    from tdcr_twin.robot import load
+
+    try:
+        load(name)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def trajectory_problem(name: str) -> str | None:
+    """None if ``name`` is a built-in path (eq15, eq17) or a valid CSV of t,x,y,z, else why not."""
+    from tdcr_twin.trajectories import by_name
+
+    try:
+        by_name(name)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def ranges_problem(ranges: dict) -> str | None:
+    """None if ``ranges`` are valid ``RandomizationRanges`` fields with [low, high] pairs."""
+    from tdcr_twin.twin import RandomizationRanges
+
+    try:
+        RandomizationRanges.from_dict(ranges)
+    except (TypeError, ValueError) as exc:
+        return str(exc)
+    return None
+
+
+# The allowed values of every config key (``--set``, ``--config`` files, a resumed run's
+# config.json: ``validate_config``). ``env`` may hold further keyword arguments of the
+# gain-tuning environment (``ENV_PASSED_ON``); the environment checks those itself.
+SCHEMA = {
+    "seed": Key(int, "[0, 4294967295]"),  # NumPy's seed range
+    "env": {"robot": Key(str, check=robot_problem), "plant": Key(str, choices=("twin", "pcc", "mixed")),
+            "randomize": Key(bool), "n_moves": Key(int, ">= 1"),
+            "ranges": Key(dict, optional=True, check=ranges_problem)},  # null: configs/randomization.toml
+    "ddpg": {"gamma": Key(float, "(0, 1)"), "tau": Key(float, "(0, 1]"), "lr_actor": Key(float, "> 0"),
+             "lr_critic": Key(float, "> 0"), "batch_size": Key(int, ">= 1"), "buffer_size": Key(int, ">= 1"),
+             "updates_per_frame": Key(float, "> 0"), "update": Key(str, choices=("direct", "torchrl"))},
+    "exploration": {"kind": Key(str, choices=("gaussian", "ou")), "sigma_init": Key(float, ">= 0"),
+                    "sigma_end": Key(float, ">= 0"), "annealing_fraction": Key(float, "[0, 1]")},
+    "collector": {"total_frames": Key(int, ">= 1"), "frames_per_batch": Key(int, ">= 1"),
+                  "init_random_frames": Key(int, ">= 0"), "workers": Key(int, ">= 1"),
+                  "backend": Key(str, choices=BACKENDS), "ray_address": Key(str, optional=True),
+                  "ray_cpus_per_worker": Key(float, ">= 0")},
+    "eval": {"every_episodes": Key(int, ">= 1"), "duration_s": Key(float, "> 0", optional=True),
+             "trajectory": Key(str, check=trajectory_problem)},
+    "checkpoint": {"every_episodes": Key(int, ">= 1")},
+    "threads": Key(int, ">= 1"),
+}
+# Cross-key rules (validate_config): ddpg.buffer_size >= ddpg.batch_size; exploration.sigma_end
+# <= sigma_init (> 0 for "ou"); collector.total_frames a multiple of frames_per_batch; and the
+# collector's (resolve_backend): frames_per_batch a multiple of workers for process and Ray
+# workers, one worker for "local", ray_address only for "ray", Ray installed for "ray".
+
+
+def env_passed_on() -> list[str]:
+    """ENV_PASSED_ON: the gain-tuning environment's keyword arguments that a JSON config may set
+    beyond SCHEMA["env"] (not ``mtj_params``, an object, nor ``render_mode``)."""
+    import inspect
+
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    return [k for k in inspect.signature(MTJGainTuningEnv).parameters
+            if k not in SCHEMA["env"] and k not in ("mtj_params", "render_mode")]
+
+
 def parse_value(text: str):
+    """A ``--set`` value: JSON (``400``, ``1e-4``, ``true``, ``null``, ``"pcc"``, ``[0, 2]``) or, if
+    it is not JSON, the text itself (``pcc``)."""
     try:
         return json.loads(text)
     except json.JSONDecodeError:
         return text
 
 
+def set_key(cfg: dict, key: str, value) -> None:
+    """``cfg[group][name] = value`` for ``key`` ``"group.name"`` (or ``"name"``), checked against
+    SCHEMA; ConfigError ``"KEY: ..."`` for an unknown key or a value not allowed."""
+    *groups, last = key.split(".")
+    spec, node = SCHEMA, cfg
+    for g in groups:
+        if not isinstance(spec, dict) or not isinstance(spec.get(g), dict):
+            groups_known = sorted(k for k in SCHEMA if isinstance(SCHEMA[k], dict))
+            raise ConfigError(f"{key}: no config group {g!r} (groups: {groups_known})")
+        spec, node = spec[g], node.setdefault(g, {})
+    if isinstance(spec.get(last), dict):
+        raise ConfigError(f"{key}: {last!r} is a group of keys: set them one by one ({key}.KEY=value)")
+    if last in spec:
+        try:
+            node[last] = spec[last](value)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+    elif groups == ["env"] and last in env_passed_on():
+        node[last] = value  # the environment checks it (validate_config)
+    else:
+        known = sorted([*spec, *(env_passed_on() if groups == ["env"] else [])])
+        raise ConfigError(f"{key}: unknown key {last!r} (keys: {', '.join(known)})")
+
+
 def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
+    """A copy of ``cfg`` with ``group.key=value`` items (``parse_value``) set, each value checked
+    (``set_key``); ConfigError ``"--set KEY: ..."`` on the first bad one."""
     cfg = copy.deepcopy(cfg)
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep:
-            raise SystemExit(f"--set needs group.key=value, got {item!r}")
-        *groups, last = key.split(".")
-        node = cfg
-        for g in groups:
-            if g not in node or not isinstance(node[g], dict):
-                raise SystemExit(f"--set {key}: no config group {g!r} (groups: {sorted(k for k in cfg if isinstance(cfg[k], dict))})")
-            node = node[g]
-        if last not in node and groups != ["env"]:
-            raise SystemExit(f"--set {key}: unknown key {last!r} (keys: {sorted(node)})")
-        node[last] = parse_value(value)
+            raise ConfigError(f"--set needs group.key=value, got {item!r}")
+        try:
+            set_key(cfg, key, parse_value(value))
+        except ConfigError as exc:
+            raise ConfigError(f"--set {exc}") from None
     return cfg
+
+
+def merge_config(cfg: dict, data: dict, source: str) -> dict:
+    """A copy of ``cfg`` with the values of ``data`` (a JSON config: groups of keys) set and
+    checked; ConfigError ``"SOURCE: KEY: ..."``."""
+    cfg = copy.deepcopy(cfg)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a JSON object of config groups, got {type(data).__name__}")
+    try:
+        for k, v in data.items():
+            if isinstance(SCHEMA.get(k), dict):
+                if not isinstance(v, dict):
+                    raise ConfigError(f"{k}: expected a JSON object (a config group), got {v!r}")
+                for name, value in v.items():
+                    set_key(cfg, f"{k}.{name}", value)
+            else:
+                set_key(cfg, k, v)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return cfg
+
+
+def validate_config(cfg: dict) -> dict:
+    """A checked copy of a whole config: every key of DEFAULT_CONFIG present, every value allowed
+    (SCHEMA; integral numbers as ints), the cross-key rules below SCHEMA, and further ``env`` keys
+    checked by building the environment once. ConfigError says what is wrong."""
+    new = merge_config({}, cfg, "config")
+    for group, keys in DEFAULT_CONFIG.items():
+        for k in keys if isinstance(keys, dict) else [None]:
+            if (group not in new) or (k is not None and k not in new[group]):
+                raise ConfigError(f"config: {group if k is None else f'{group}.{k}'} is missing")
+    d, e, c = new["ddpg"], new["exploration"], new["collector"]
+    if d["buffer_size"] < d["batch_size"]:
+        raise ConfigError(f"ddpg.buffer_size ({d['buffer_size']}) must be >= ddpg.batch_size ({d['batch_size']}): "
+                          "batches are drawn from the buffer")
+    if e["sigma_end"] > e["sigma_init"]:
+        raise ConfigError(f"exploration.sigma_end ({e['sigma_end']}) must be <= exploration.sigma_init "
+                          f"({e['sigma_init']}): the noise anneals from sigma_init down to sigma_end")
+    if e["kind"] == "ou" and e["sigma_init"] == 0:
+        raise ConfigError("exploration.sigma_init must be > 0 for kind 'ou' (its noise is annealed by the factor "
+                          "sigma_end / sigma_init)")
+    if c["total_frames"] % c["frames_per_batch"]:
+        raise ConfigError(f"collector.total_frames ({c['total_frames']}) must be a multiple of "
+                          f"collector.frames_per_batch ({c['frames_per_batch']}): the collector gathers whole batches")
+    try:
+        check_backend(c)
+    except ConfigError:
+        raise
+    except SystemExit as exc:
+        raise ConfigError(str(exc.code)) from None
+    if any(k not in SCHEMA["env"] for k in new["env"]):
+        check_env(new["env"])
+    return new
+
+
+def check_env(env_cfg: dict) -> None:
+    """Build the gain-tuning environment from ``env_cfg`` once: its constructor checks the
+    keyword arguments that SCHEMA does not know. ConfigError ``"env: ..."`` with its message."""
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+    from tdcr_twin.twin import RandomizationRanges
+
+    kwargs = dict(env_cfg)
+    if isinstance(kwargs.get("ranges"), dict):
+        kwargs["ranges"] = RandomizationRanges.from_dict(kwargs["ranges"])
+    try:
+        MTJGainTuningEnv(**kwargs).close()
+    except (TypeError, ValueError, IndexError) as exc:
+        given = ", ".join(f"env.{k}={json.dumps(v)}" for k, v in env_cfg.items() if k not in SCHEMA["env"])
+        raise ConfigError(f"env: the environment refuses {given}: {exc}") from None
+
+
+def check_out(out: Path) -> None:
+    """``--out`` is a folder or can be made one: ConfigError if it, or a folder above it, is a file."""
+    for p in (out, *out.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise ConfigError(f"--out {out}: {'it' if p == out else p} is a file, not a folder")
+            return
+
+
+def read_json(path: Path, option: str):
+    try:
+        return json.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{option}: cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{option}: {path} is not JSON: {exc}") from None
+
+
+@contextlib.contextmanager
+def ctrl_c_held(note: str):
+    """Hold Ctrl-C (SIGINT) back while the block runs (the checkpoint is written, the workers
+    shut down): a Ctrl-C meanwhile prints ``note``, and KeyboardInterrupt is raised when the
+    block is done. Outside the main thread, inside another such block or with SIGINT ignored
+    the block runs as it is."""
+    current = signal.getsignal(signal.SIGINT)
+    if (threading.current_thread() is not threading.main_thread() or current is signal.SIG_IGN
+            or getattr(current, "holds_ctrl_c", False)):
+        yield
+        return
+    caught = []
+
+    def hold(signum, frame):
+        caught.append(signum)
+        print(note, file=sys.stderr, flush=True)
+
+    hold.holds_ctrl_c = True
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, current if current is not None else signal.default_int_handler)
+    if caught:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def ctrl_c_ignored():
+    """Ignore Ctrl-C (SIGINT) while the block runs. Processes started in it inherit that: a
+    Ctrl-C at the terminal (sent to the whole process group) then reaches this process only,
+    which stops them, instead of interrupting them with tracebacks of their own (worker
+    processes import torch for seconds before TorchRL catches it). Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    current = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, current if current is not None else signal.default_int_handler)
 
 
 def rng_states() -> dict:
@@ -130,6 +440,15 @@ def trim_log(path: Path, episodes: int) -> None:
             csv.writer(f).writerows(kept)
 
 
+def finished(out: Path, frames: int) -> bool:
+    """Whether the run in ``out`` ended at ``frames`` with its final evaluation and summary.json
+    (not if it was interrupted after training, in the final evaluation)."""
+    try:
+        return json.loads((out / "summary.json").read_text())["frames"] == frames
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
 def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
     """The actor's linear layers and the environment's mappings, for DRLGainTuner."""
     import torch
@@ -142,24 +461,23 @@ def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
 
 
 def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory: str = "eq15") -> dict:
-    """Deterministic tracking of ``trajectory`` (eq15 or eq17) on the nominal twin with the
-    exported actor (the NumPy path that the demo and the hardware run)."""
+    """Deterministic tracking of ``trajectory`` (eq15, eq17 or a CSV file of t,x,y,z) on the
+    nominal twin with the exported actor (the NumPy path that the demo and the hardware run)."""
     from tdcr_twin.control import MTJController
     from tdcr_twin.control.baselines import baseline_params
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.evaluation import track
     from tdcr_twin.plants import TwinPlant
     from tdcr_twin.robot import load
-    from tdcr_twin.trajectories import eq15, eq17
+    from tdcr_twin.trajectories import by_name
 
     robot = load(robot_name)
-    traj = {"eq15": eq15, "eq17": eq17}[trajectory]()
+    traj = by_name(trajectory)
     res = track(MTJController(robot, baseline_params()), DRLGainTuner.load(actor_file), TwinPlant(robot), traj,
                 duration_s=duration_s)
     return res.metrics
 
 
-BACKENDS = ("auto", "local", "multiprocess", "ray")
 RAY_MISSING = ("Ray is not installed; it is an optional extra of tdcr-twin: pip install -e '.[ray]' "
                "(make install includes it)")
 
@@ -175,11 +493,13 @@ def require_ray():
 
 def ray_worker_env() -> dict:
     """Ray ``runtime_env`` of the workers: the project root on the import path (``training`` is
-    not an installed package), one BLAS/OpenMP thread, and the driver's MuJoCo GL back end.
+    not an installed package), one BLAS/OpenMP thread (``training.factories.worker_thread_vars``,
+    as the process workers get), and the driver's MuJoCo GL back end.
     Local workers inherit the driver's environment, workers on other nodes of a cluster do not."""
+    from training.factories import worker_thread_vars
+
     pythonpath = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    env = {"PYTHONPATH": pythonpath, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env = {"PYTHONPATH": pythonpath, **worker_thread_vars(), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     env["PYOPENGL_PLATFORM"] = os.environ.get("PYOPENGL_PLATFORM", env["MUJOCO_GL"])
     return {"env_vars": env}
 
@@ -240,10 +560,10 @@ def make_collector(cfg: dict, policy, *, total_frames: int, random_frames: int, 
     A Ray collector needs Ray initialized (``connect_ray``)."""
     import functools
 
-    from torchrl.collectors import Collector, MultiSyncCollector
+    from torchrl.collectors import Collector
     from torchrl.envs.utils import ExplorationType
 
-    from training.factories import WorkerCollector, make_env
+    from training.factories import LearnerMultiSyncCollector, WorkerCollector, make_env, worker_thread_vars
 
     cc = cfg["collector"]
     backend, workers = resolve_backend(cc)
@@ -255,8 +575,19 @@ def make_collector(cfg: dict, policy, *, total_frames: int, random_frames: int, 
     env_fns = [functools.partial(make_env, cfg["env"]) for _ in range(workers)]
     if backend == "multiprocess":
         # Each process worker counts init_random_frames over its own frames: give it its share.
-        collector = MultiSyncCollector(env_fns, policy, init_random_frames=random_frames // workers,
-                                       collector_class=WorkerCollector, **common)
+        # The workers start (in the constructor) with the thread variables a Ray actor gets, not
+        # this process's: NumPy's BLAS pool in them is sized by these and never resized.
+        saved = {var: os.environ.get(var) for var in worker_thread_vars()}
+        os.environ.update(worker_thread_vars())
+        try:
+            collector = LearnerMultiSyncCollector(env_fns, policy, init_random_frames=random_frames // workers,
+                                                  collector_class=WorkerCollector, **common)
+        finally:
+            for var, value in saved.items():
+                if value is None:
+                    os.environ.pop(var, None)
+                else:
+                    os.environ[var] = value
     else:
         require_ray()
         # RayCollector divides init_random_frames between its workers itself.
@@ -318,8 +649,43 @@ def plot_training(out: Path) -> Path | None:
     return out / "training.png"
 
 
+def configure(args: argparse.Namespace) -> dict:
+    """The run's config from the command line (a resumed run's: its config.json, then ``--set``
+    and the collector options), every value checked (``validate_config``). Nothing is written:
+    a ConfigError leaves no run folder behind."""
+    out = Path(args.out)
+    check_out(out)
+    cli = {k: v for k, v in (("backend", args.collector), ("ray_address", args.ray_address)) if v is not None}
+    if args.workers is not None:
+        try:
+            cli["workers"] = SCHEMA["collector"]["workers"](args.workers)
+        except ValueError as exc:
+            raise ConfigError(f"--workers: {exc}") from None
+    if args.resume:
+        for option, given in (("--seed", args.seed is not None), ("--config", args.config)):
+            if given:
+                raise ConfigError(f"{option}: a resumed run keeps its config.json (and seed); change values with --set")
+        if not (out / "checkpoint.pt").exists():
+            raise ConfigError(f"--resume: no checkpoint at {out / 'checkpoint.pt'}")
+        cfg = merge_config(DEFAULT_CONFIG, read_json(out / "config.json", "--resume"), str(out / "config.json"))
+    else:
+        cfg = copy.deepcopy(DEFAULT_CONFIG)
+        if args.config:
+            cfg = merge_config(cfg, read_json(Path(args.config), "--config"), f"--config {args.config}")
+    cfg = apply_overrides(cfg, args.set)  # on --resume e.g. more frames
+    if args.seed is not None:
+        try:
+            cfg["seed"] = SCHEMA["seed"](args.seed)
+        except ValueError as exc:
+            raise ConfigError(f"--seed: {exc}") from None
+    cfg["collector"].update(cli)  # on --resume e.g. another collector
+    return validate_config(cfg)
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="train_ddpg.py", description=__doc__.split("\n\n")[0],
+                                 epilog=__doc__[__doc__.index("Config values"):__doc__.index("Hyperparameters")],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/ddpg", help="run folder")
     ap.add_argument("--seed", type=int, help="seed (default: the config's)")
     ap.add_argument("--config", help="JSON file with config groups to merge")
@@ -330,32 +696,37 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, help="environment workers (collector.workers)")
     ap.add_argument("--ray-address", help="Ray cluster to join (collector.ray_address; default: a local instance)")
     args = ap.parse_args(argv)
-    cli = {k: v for k, v in (("backend", args.collector), ("workers", args.workers),
-                             ("ray_address", args.ray_address)) if v is not None}
-
     out = Path(args.out)
-    ckpt_path = out / "checkpoint.pt"
-    if args.resume:
-        if not ckpt_path.exists():
-            raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
-        cfg = apply_overrides(json.loads((out / "config.json").read_text()), args.set)  # e.g. more frames
-        cfg["collector"] = {**DEFAULT_CONFIG["collector"], **cfg["collector"], **cli}  # e.g. resume on Ray
-        backend, workers = check_backend(cfg["collector"])
-        (out / "config.json").write_text(json.dumps(cfg, indent=2))
-    else:
-        cfg = copy.deepcopy(DEFAULT_CONFIG)
-        if args.config:
-            for k, v in json.loads(Path(args.config).read_text()).items():
-                cfg[k] = {**cfg[k], **v} if isinstance(v, dict) else v
-        cfg = apply_overrides(cfg, args.set)
-        if args.seed is not None:
-            cfg["seed"] = args.seed
-        cfg["collector"].update(cli)
-        backend, workers = check_backend(cfg["collector"])  # before anything is written
+    saved = {}  # "frames": the frame count of the checkpoint on disk (train keeps it up to date)
+    try:
+        try:
+            cfg = configure(args)
+        except ConfigError as exc:
+            print(f"{ap.prog}: error: {exc}", file=sys.stderr)
+            exc.code = 2  # argparse's status for bad input; str(exc) stays the message
+            raise
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg, indent=2))
-        (out / "command.txt").write_text("python training/train_ddpg.py " + " ".join(
-            argv if argv is not None else sys.argv[1:]) + "\n")
+        if not args.resume:
+            (out / "command.txt").write_text("python training/train_ddpg.py " + " ".join(
+                argv if argv is not None else sys.argv[1:]) + "\n")
+        return train(cfg, out, resume=args.resume, progress=not args.no_progress, saved=saved)
+    except KeyboardInterrupt:
+        hint = f"continue with --resume (python training/train_ddpg.py --out {out} --resume)"
+        if "frames" in saved:
+            print(f"interrupted at {saved['frames']} frames, checkpoint saved, {hint}", file=sys.stderr)
+        elif args.resume:
+            print(f"interrupted before training resumed: the checkpoint is as it was, {hint}", file=sys.stderr)
+        else:
+            print("interrupted before the first checkpoint: nothing to resume, run the command again", file=sys.stderr)
+        return 130  # 128 + SIGINT, as a shell reports a process ended by Ctrl-C
+
+
+def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) -> int:
+    """Train with the checked ``cfg`` into ``out`` (``resume``: from its checkpoint.pt). Keeps
+    ``saved["frames"]`` at the frame count of the checkpoint on disk. Returns 0 when done."""
+    ckpt_path = out / "checkpoint.pt"
+    backend, workers = resolve_backend(cfg["collector"])
 
     import numpy as np
     import torch
@@ -375,18 +746,20 @@ def main(argv=None) -> int:
     actor, critic = make_networks(env)
     cc, dc, ec = cfg["collector"], cfg["ddpg"], cfg["exploration"]
     total = int(cc["total_frames"])
-    explore, noise = make_exploration(actor, env, {**ec, "annealing_frames": int(ec["annealing_fraction"] * total)})
+    annealing = max(1, int(ec["annealing_fraction"] * total))  # annealing_fraction 0: sigma_end from the first frame
+    explore, noise = make_exploration(actor, env, {**ec, "annealing_frames": annealing})
     updater = make_updater(actor, critic, dc)
     rb = make_replay_buffer(int(dc["buffer_size"]), int(dc["batch_size"]))
     state = {"frames": 0, "episodes": 0, "updates": 0, "best_rmse_mm": float("inf"), "wall_s": 0.0}
 
-    if args.resume:
+    if resume:
         ck = torch.load(ckpt_path, weights_only=False)
         updater.load_state_dict(ck["updater"])
         noise.load_state_dict(ck["noise"])
         rb.load_state_dict(ck["replay_buffer"])
         set_rng_states(ck["rng"])
         state = ck["state"]
+        saved["frames"] = state["frames"]
         env.set_seed(seed + 1000 * (state["episodes"] + 1))  # fresh episodes, not the first ones again
         for name in ("log.csv", "eval.csv"):  # rows written after the checkpoint (a killed run) go
             trim_log(out / name, state["episodes"])
@@ -394,15 +767,11 @@ def main(argv=None) -> int:
               file=sys.stderr)
 
     remaining = total - state["frames"]
-    if remaining <= 0:
-        print("nothing left to do: total_frames reached", file=sys.stderr)
-        return 0
+    if remaining <= 0 and finished(out, state["frames"]):
+        print(f"nothing left to do: the run has its collector.total_frames ({total}); set a larger one with --set "
+              "collector.total_frames=N to train on", file=sys.stderr)
+        return 0  # the run is complete, as asked
     random_frames = max(0, int(cc["init_random_frames"]) - state["frames"])
-    # The learner and the replay buffer stay here; worker environments (if any) are seeded from
-    # the episode count, so that a resumed run draws fresh episodes.
-    started_ray = connect_ray(cc.get("ray_address"), min_cpus=workers) if backend == "ray" else False
-    collector = make_collector(cfg, explore, total_frames=remaining, random_frames=random_frames,
-                               seed=seed + 1000 * (state["episodes"] + 1), env=env)
     tb = TensorboardLogger(exp_name="ddpg", log_dir=str(out / "tensorboard"))
     log_new = not (out / "log.csv").exists()
     log_f = open(out / "log.csv", "a", newline="")
@@ -418,9 +787,11 @@ def main(argv=None) -> int:
     gamma = float(dc["gamma"])
 
     def save_checkpoint():
-        torch.save({"updater": updater.state_dict(), "noise": noise.state_dict(),
-                    "replay_buffer": rb.state_dict(), "rng": rng_states(), "state": state}, out / "checkpoint.tmp")
-        os.replace(out / "checkpoint.tmp", ckpt_path)  # never a half-written checkpoint
+        with ctrl_c_held("Ctrl-C: writing the checkpoint first"):
+            torch.save({"updater": updater.state_dict(), "noise": noise.state_dict(),
+                        "replay_buffer": rb.state_dict(), "rng": rng_states(), "state": state}, out / "checkpoint.tmp")
+            os.replace(out / "checkpoint.tmp", ckpt_path)  # never a half-written checkpoint
+            saved["frames"] = state["frames"]
 
     def evaluate():
         path = export_actor(actor, env_config, out / "actor_last.npz",
@@ -437,12 +808,25 @@ def main(argv=None) -> int:
 
     next_eval = (state["episodes"] // cfg["eval"]["every_episodes"] + 1) * cfg["eval"]["every_episodes"]
     next_ckpt = (state["episodes"] // cfg["checkpoint"]["every_episodes"] + 1) * cfg["checkpoint"]["every_episodes"]
-    bar = tqdm(total=total, initial=state["frames"], unit="frame", disable=args.no_progress, file=sys.stderr)
+    bar = tqdm(total=total, initial=state["frames"], unit="frame", disable=not progress, file=sys.stderr)
     t0 = time.perf_counter() - state["wall_s"]
     last_eval = float("nan")
     pending = {}  # per worker row: the rewards of the episode under way and its first transition
+    collector, started_ray, interrupted = None, False, False
     try:
-        for batch in collector:
+        # The learner and the replay buffer stay here; worker environments (if any) are seeded from
+        # the episode count, so that a resumed run draws fresh episodes. No collector if only the
+        # end of the run is missing (interrupted in its final evaluation).
+        if remaining > 0:
+            started_ray = connect_ray(cc.get("ray_address"), min_cpus=workers) if backend == "ray" else False
+            # Worker processes start with Ctrl-C ignored: it reaches the learner only, which stops them.
+            if backend == "multiprocess":
+                print(f"starting {workers} worker processes (Ctrl-C is ignored until they run)", file=sys.stderr)
+            with ctrl_c_ignored() if backend == "multiprocess" else contextlib.nullcontext():
+                collector = make_collector(cfg, explore, total_frames=remaining, random_frames=random_frames,
+                                           seed=seed + 1000 * (state["episodes"] + 1), env=env)
+            t0 = time.perf_counter() - state["wall_s"]  # training time: from here
+        for batch in collector if collector is not None else ():
             n = batch.numel()
             rb.extend(batch.reshape(-1))
             state["frames"] += n
@@ -492,20 +876,29 @@ def main(argv=None) -> int:
                 save_checkpoint()
                 next_ckpt += cfg["checkpoint"]["every_episodes"]
             bar.set_postfix(episodes=state["episodes"], updates=state["updates"], eval_mm=f"{last_eval:.1f}")
-    finally:
-        bar.close()
-        collector.shutdown()
-        if started_ray:
-            require_ray().shutdown()
-        state["wall_s"] = time.perf_counter() - t0
-        if all(bool(torch.isfinite(q).all()) for q in list(actor.parameters()) + list(critic.parameters())):
-            save_checkpoint()  # on Ctrl-C or an error too, but never over a good one with broken weights
-        else:
-            print("non-finite network weights: the last checkpoint is kept", file=sys.stderr)
-        log_f.close()
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:  # also on Ctrl-C (a second one waits for this) or an error
+        with ctrl_c_held("Ctrl-C: stopping the workers and writing the checkpoint first"):
+            bar.close()
+            if collector is not None:
+                # Interrupted, process workers may wait on a batch that is never read: terminate
+                # them after 3 s rather than TorchRL's 10.
+                collector.shutdown(timeout=3.0 if interrupted else None)
+            if started_ray:
+                require_ray().shutdown()
+            state["wall_s"] = time.perf_counter() - t0
+            finite = all(bool(torch.isfinite(q).all()) for q in list(actor.parameters()) + list(critic.parameters()))
+            if finite:
+                save_checkpoint()  # never over a good one with broken weights
+            else:
+                print("non-finite network weights: the last checkpoint is kept", file=sys.stderr)
+            log_f.close()
     final = evaluate()
     eval_f.close()
-    save_checkpoint()  # with the final evaluation's best actor
+    if finite:
+        save_checkpoint()  # with the final evaluation's best actor
     plot_training(out)
     summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
                "wall_s": round(state["wall_s"], 1), "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),
@@ -516,4 +909,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    status = main()
+    # Done: a late Ctrl-C must not break the interpreter's clean-up (Ray's and OpenGL's exit
+    # handlers take a moment) with a traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise SystemExit(status)
