@@ -133,9 +133,19 @@ def cmd_track(args) -> int:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
     gains = Gains.from_vector(args.gains) if args.gains is not None else None
-    tuner = make_tuner(args.controller, robot.name, gains=gains, policy=args.policy)
-    params = baseline_params(dt_s=args.dt, use_h=args.mtj)
-    run = run_tracking(robot, tuner, args.plant, traj, args.out, label=f"{args.controller} MTJ", params=params,
+    if args.law == "compliance":
+        from .control.baselines import compliance_gains, compliance_params
+
+        if args.controller != "fixed":
+            raise ValueError(f"--law compliance has fixed gains only (its gains are in other units than the "
+                             f"paper law's, which the {args.controller} tuner sets), not --controller {args.controller}")
+        tuner = make_tuner("fixed", robot.name, gains=gains or compliance_gains(robot.name, args.plant))
+        params = compliance_params(dt_s=args.dt, use_h=args.mtj)
+    else:
+        tuner = make_tuner(args.controller, robot.name, gains=gains, policy=args.policy)
+        params = baseline_params(dt_s=args.dt, use_h=args.mtj)
+    label = f"{args.controller} MTJ" + (", compliance law" if args.law == "compliance" else "")
+    run = run_tracking(robot, tuner, args.plant, traj, args.out, label=label, params=params,
                        duration_s=args.duration, from_rest=args.from_rest,
                        video=args.plant == "twin" and not args.no_video,
                        camera=args.camera)
@@ -330,6 +340,10 @@ periods""")
                     help="fixed gains (eq. 14 order; default: the tuned baseline)")
     tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "
                     "which the baseline search chose)")
+    tr.add_argument("--law", choices=["paper", "compliance"], default="paper",
+                    help="MTJ law: the paper's eqs. 6-11, or gains normalized by the arm's local compliance with the "
+                         "integral in tendon space (docs/workspace_control.md; fixed gains only, default: its "
+                         "provisional gains for the robot and plant)")
     tr.add_argument("--plant", choices=["pcc", "twin"], default="pcc")
     tr.add_argument("--trajectory", default="eq15", help=f"built-in path ({', '.join(BUILT_IN)}) or FILE.csv (t,x,y,z)")
     tr.add_argument("--duration", type=float, help="path duration [s] (default: one period)")

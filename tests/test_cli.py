@@ -212,3 +212,26 @@ def test_track_help_lists_the_exit_statuses():
     for key in ("preroll_timed_out", "diverged", "saturated"):
         assert key in text
     assert f"max({DIVERGED_MIN_ERROR_M * 1e3:g} mm" in text and f"{SATURATED_SHARE:.0%}" in text
+
+
+def test_track_with_the_compliance_law_holds_a_deep_bend_the_paper_law_loses(tmp_path):
+    """A 3 s move from the straight arm to the tip of tendon 1 alone at 30.6 N, then a 4 s hold
+    (PCC plant): the paper's law with the tuned baseline diverges (exit 4); --law compliance
+    tracks it (exit 0); --law compliance refuses a gain tuner (exit 2)."""
+    from tdcr_twin.trajectories import point_to_point
+
+    T = np.zeros(6)
+    T[0] = 30.6
+    tip = PCCStatics(preset("default")).solve(T).tip_m
+    path = point_to_point(np.array([[0, 0, 0.4], tip]), move_s=3.0, dwell_s=4.0)
+    t = np.linspace(0, path.duration_s, 141)
+    csv = tmp_path / "deep.csv"
+    np.savetxt(csv, np.column_stack([t, path.position(t)]), delimiter=",", header="t,x,y,z", comments="")
+    common = ["track", "--trajectory", str(csv), "--no-check", "--plant", "pcc", "--json"]
+    paper = run(*common, "--out", str(tmp_path / "paper"))
+    assert paper.returncode == 4 and "diverged" in json.loads(paper.stdout.splitlines()[-1])["problems"]
+    law = run(*common, "--law", "compliance", "--out", str(tmp_path / "compliance"))
+    assert law.returncode == 0, law.stderr
+    assert json.loads(law.stdout.splitlines()[-1])["rmse_m"]["norm"] < 0.01
+    bad = run(*common, "--law", "compliance", "--controller", "fuzzy", "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and "fixed gains only" in bad.stderr
