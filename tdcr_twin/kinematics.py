@@ -207,6 +207,7 @@ class Kinematics:
         self.length_matrix = M  # L = M q, eq. (1) of the module docstring
         self._n_shape = (n,)
         self._M_pinv = np.linalg.pinv(M)
+        self._M_pinv_bending = np.delete(self._M_pinv, np.arange(0, 3 * K, 3), axis=0)  # (2 K, n)
         if np.linalg.matrix_rank(M) < 3 * K:
             raise ValueError("tendon layout does not determine the configuration (rank-deficient M)")
         straight = np.zeros((K, 3))
@@ -288,15 +289,8 @@ class Kinematics:
         orthogonal to equal length changes of one segment's tendons, for three or more
         tendons evenly spread).
         """
-        q = self.config_from_lengths(lengths_m).tolist()
-        Rs, _, w = _chain(q)
-        columns = []
-        G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        for k in range(len(q)):
-            _, d_tx, d_ty = _segment_derivatives(*q[k], w[k])
-            columns.extend([(0.0, 0.0, 0.0), _matvec(G, d_tx), _matvec(G, d_ty)])
-            G = _matmul(G, Rs[k])
-        return np.array(columns).T @ self._M_pinv
+        # the bending rows of M^+ (those of theta_x, theta_y; the arc lengths' rows drop out)
+        return self.bending_config_jacobian(lengths_m) @ self._M_pinv_bending
 
     def disk_frames(self, lengths_m) -> tuple[np.ndarray, np.ndarray]:
         """Positions (n_disks + 1, 3) [m] and rotations (n_disks + 1, 3, 3) of every disk.
