@@ -169,6 +169,9 @@ def test_the_schema_covers_every_config_key_and_the_defaults_are_allowed():
 
 
 def test_ctrl_c_held_lets_the_block_finish_then_interrupts(capsys):
+    before = signal.getsignal(signal.SIGINT)  # not always Python's default: Ray Tune, run earlier, sets its own
+    if not callable(before):
+        signal.signal(signal.SIGINT, before := signal.default_int_handler)
     done = []
     with pytest.raises(KeyboardInterrupt):
         with ctrl_c_held("writing the checkpoint first"):
@@ -177,7 +180,7 @@ def test_ctrl_c_held_lets_the_block_finish_then_interrupts(capsys):
             done.append(True)
     assert done == [True]
     assert "writing the checkpoint first" in capsys.readouterr().err
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+    assert signal.getsignal(signal.SIGINT) is before  # put back
 
 
 def test_ctrl_c_before_training_says_what_there_is_to_resume(tmp_path, capsys, monkeypatch):
