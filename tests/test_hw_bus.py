@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, PacketHandler, PortHandler
+from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, PacketHandler, PortHandler, port_handler
 
 from hardware import protocol as p
 from hardware.emulator.bus import EmulatedBus
@@ -31,12 +31,24 @@ class Rig:
         self.path = self.emulator.start()
 
 
-def wait_for(condition, timeout_s=1.0):
-    """Poll ``condition`` until true (the emulator answers nothing to a broadcast to wait on)."""
+def wait_for(condition, timeout_s=10.0):
+    """Poll ``condition`` until true (the emulator answers nothing to a broadcast to wait on);
+    ``timeout_s`` only bounds a hang (the conditions here hold within milliseconds)."""
     deadline = time.monotonic() + timeout_s
     while not condition():
         assert time.monotonic() < deadline, "condition not met in time"
         time.sleep(0.001)
+
+
+@pytest.fixture(autouse=True)
+def patient_sdk(monkeypatch):
+    """The SDK's reply timeout (the packet's transmit time + 2 x LATENCY_TIMER + 2 ms: 34 ms with
+    a USB adapter's 16 ms latency timer) from a 100 ms timer, 202 ms. The emulated devices answer
+    from a thread of this process, behind the test's thread (the SDK polls the port holding the
+    GIL) and whatever else a loaded machine runs: with one core busy and other jobs beside, 34 ms
+    was missed in 2 tests of one load-check round in three. No test here judges the timeout's
+    length, only which requests time out (about 20 of them, which now take 3 s more)."""
+    monkeypatch.setattr(port_handler, "LATENCY_TIMER", 100)
 
 
 @pytest.fixture
@@ -364,7 +376,7 @@ def test_tare_waits_for_the_board(rig, bus):
     applied = []
 
     def physics():
-        deadline = time.monotonic() + 1.0
+        deadline = time.monotonic() + 10.0  # bounds a hang: the request comes within milliseconds
         while time.monotonic() < deadline:
             mask = rig.board.tare_requested()
             if mask:
@@ -512,7 +524,7 @@ def test_protocol_md_example(rig, sdk):
     port.clearPort()
     port.writePort(request)
     reply = b""
-    deadline = time.monotonic() + 0.5
+    deadline = time.monotonic() + 5.0  # bounds a hang: the reply comes within milliseconds
     while len(reply) < len(expected) and time.monotonic() < deadline:
         reply += port.readPort(len(expected) - len(reply))
     assert reply == expected
