@@ -1,6 +1,8 @@
 """Transfer table: DRL-MTJ, Fuzzy-MTJ and fixed gains along eq. 15 (on `default`) and eq. 17
 (on `long`), on the PCC plant, the nominal twin and 20 seeded twins whose tendon friction and
-joint damping are drawn outside the training ranges.
+joint damping are drawn outside the training ranges. Fixed and fuzzy with the compliance law
+(the PCC column with the PCC plant's baselines, the twin columns with the twin's) and with
+the paper's law (``-paper``, its baselines); DRL-MTJ with the paper's law, as trained.
 
     .venv/bin/python bench/transfer.py [--twins 20] [--policy-default FILE] [--policy-long FILE]
 
@@ -24,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from tdcr_twin.control import MTJController  # noqa: E402
-from tdcr_twin.control.baselines import DEFAULT_POLICY, POLICIES, baseline_params, make_tuner  # noqa: E402
+from tdcr_twin.control.baselines import DEFAULT_POLICY, POLICIES, make_controller  # noqa: E402
 from tdcr_twin.evaluation import held_out_draws, track  # noqa: E402
 from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import preset  # noqa: E402
@@ -32,9 +34,11 @@ from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
 from tdcr_twin.twin import Twin  # noqa: E402
 
 
-def rmse(robot, tuner, plant, traj) -> float:
+def rmse(robot, controller, plant, traj) -> float:
+    """``controller``: (tuner, MTJParams)."""
+    tuner, params = controller
     try:
-        m = track(MTJController(robot, baseline_params()), tuner, plant, traj).metrics
+        m = track(MTJController(robot, params), tuner, plant, traj).metrics
     except Exception as exc:  # a failed run counts, with its reason
         print(f"  run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return float("inf")
@@ -48,24 +52,25 @@ def main():
     ap.add_argument("--policy-long", default=str(POLICIES / "drl_mtj_long.npz"))
     args = ap.parse_args()
     t_start = time.perf_counter()
-    print(f"{'path':<5} {'robot':<8} {'controller':<10} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
+    print(f"{'path':<5} {'robot':<8} {'controller':<12} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
           f"{'held-out worst':>15} {'DRL < fuzzy':>12}")
     for traj, rname, policy in ((eq15(), "default", args.policy_default), (eq17(), "long", args.policy_long)):
         robot = preset(rname)
-        names = ["fixed", "fuzzy"] + (["drl"] if Path(policy).exists() else [])
+        names = ["fixed", "fuzzy", "fixed-paper", "fuzzy-paper"] + (["drl"] if Path(policy).exists() else [])
         twin = Twin(robot)
         draws = held_out_draws(robot.n_tendons, args.twins)
         results = {}
         for name in names:
-            def tuner():
-                return make_tuner(name, rname, policy=policy if name == "drl" else None)
-            pcc = rmse(robot, tuner(), PCCPlant(robot), traj)
+            def tuner(plant, name=name):
+                base, _, law = name.partition("-")
+                return make_controller(base, rname, plant, law=law or None, policy=policy if name == "drl" else None)
+            pcc = rmse(robot, tuner("pcc"), PCCPlant(robot), traj)
             twin.nominal()
-            nominal = rmse(robot, tuner(), TwinPlant(twin), traj)
+            nominal = rmse(robot, tuner("twin"), TwinPlant(twin), traj)
             held = []
             for d in draws:
                 twin.set_parameters(**d)
-                held.append(rmse(robot, tuner(), TwinPlant(twin), traj))
+                held.append(rmse(robot, tuner("twin"), TwinPlant(twin), traj))
             twin.nominal()
             results[name] = (pcc, nominal, np.array(held))
         for name in names:
@@ -73,10 +78,10 @@ def main():
             wins = ""
             if name == "drl":
                 wins = f"{int(np.sum(held < results['fuzzy'][2]))} of {len(held)}"
-            print(f"{traj.name:<5} {rname:<8} {name:<10} {pcc:>6.1f}mm {nominal:>6.1f}mm {held.mean():>12.1f}mm "
+            print(f"{traj.name:<5} {rname:<8} {name:<12} {pcc:>6.1f}mm {nominal:>6.1f}mm {held.mean():>12.1f}mm "
                   f"{held.max():>13.1f}mm {wins:>12}")
         if "drl" not in names:
-            print(f"{traj.name:<5} {rname:<8} {'drl':<10} (no policy file {policy})")
+            print(f"{traj.name:<5} {rname:<8} {'drl':<12} (no policy file {policy})")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
 

@@ -460,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-models", help="their calibration files A.json,B.json (python -m hardware.calibrate)")
     p.add_argument("--trajectory", default="eq17", help="eq17, eq15 or FILE.csv (t,x,y,z)")
     p.add_argument("--controller", default="drl", choices=["drl", "fuzzy", "fixed"])
+    p.add_argument("--law", choices=["compliance", "paper"],
+                   help="MTJ law (default: compliance for fixed and fuzzy, with the twin's tuned baselines; paper for "
+                        "drl); see tdcr-twin track --help")
     p.add_argument("--policy", help="DRL actor file (default: the one shipped for the rig's robot)")
     p.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (default configs/rig.toml)")
     p.add_argument("--loadcell-calibration", help="per-cell calibration file (python -m hardware.calibrate loadcells)")
@@ -513,7 +516,7 @@ def main(argv=None) -> int:
     if not args.cameras or not args.camera_models:
         print("error: --cameras A,B and --camera-models A.json,B.json are needed (two cameras)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from tdcr_twin.control.baselines import baseline_params, make_tuner
+    from tdcr_twin.control.baselines import default_law, make_controller
     from tdcr_twin.robot import load
 
     from .cascade import Cascade
@@ -522,8 +525,14 @@ def main(argv=None) -> int:
 
     robot = load(cfg.robot)
     traj = load_trajectory(args.trajectory)
-    tuner = make_tuner(args.controller, robot.name, policy=args.policy)
-    cascade = Cascade(robot, cfg, tuner, baseline_params(dt_s=cfg.outer_period_s))
+    law = default_law(args.controller) if args.law is None else args.law
+    try:  # a real arm runs the gains tuned on the twin, the plant it was identified as
+        tuner, params = make_controller(args.controller, robot.name, "twin", law=law, policy=args.policy,
+                                        dt_s=cfg.outer_period_s)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    cascade = Cascade(robot, cfg, tuner, params)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log = CycleLog(out / "log.csv")
@@ -573,7 +582,8 @@ def main(argv=None) -> int:
     info = {"cycles": runner.cycle, "overruns": runner.overruns, **info}
     trips = [{"t_s": t, "reason": r} for t, r in cascade.safety.trips]
     summary = {"status": status, "problems": [], "torque_off_confirmed": rig.torque_off_ok,
-               "controller": args.controller, "trajectory": traj.name, "robot": robot.name, "trips": trips, **info}
+               "controller": args.controller, "law": law, "trajectory": traj.name, "robot": robot.name, "trips": trips,
+               **info}
     tool = Path(sys.executable).with_name("tdcr-twin")  # the project environment's command
     if args.harmonic is not None:
         print(f"harmonic inputs logged to {out / 'log.csv'}: {tool} validate-kinematics --log "

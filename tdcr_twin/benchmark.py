@@ -302,22 +302,23 @@ def _paper(name: str) -> ControllerSpec:
     return ControllerSpec(name, lambda robot, plant_name: make_tuner(name, robot.name), baseline_params())
 
 
-def _fixed_compliance() -> ControllerSpec:
-    from .control.baselines import compliance_gains, compliance_params
-    from .control.tuners import FixedGains
+def _compliance(name: str) -> ControllerSpec:
+    from .control.baselines import compliance_params, make_controller
 
-    return ControllerSpec("fixed-compliance",
-                          lambda robot, plant_name: FixedGains(compliance_gains(robot.name, plant_name)),
+    return ControllerSpec(f"{name}-compliance",
+                          lambda robot, plant_name: make_controller(name, robot.name, plant_name, law="compliance")[0],
                           compliance_params())
 
 
-# The built-in controllers: the paper's law with the shipped fixed, fuzzy and DRL tuners, and
-# the compliance-normalized law with its fixed gains per plant. Add entries to compare more.
+# The built-in controllers: the paper's law with its fixed, fuzzy and DRL tuners (the paper
+# law's baselines and the shipped actors), and the compliance-normalized law with its fixed
+# and fuzzy baselines per plant. Add entries to compare more.
 CONTROLLER_SPECS: dict[str, ControllerSpec] = {
     "fixed": _paper("fixed"),
     "fuzzy": _paper("fuzzy"),
     "drl": _paper("drl"),
-    "fixed-compliance": _fixed_compliance(),
+    "fixed-compliance": _compliance("fixed"),
+    "fuzzy-compliance": _compliance("fuzzy"),
 }
 
 

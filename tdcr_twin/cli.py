@@ -122,7 +122,7 @@ def cmd_render(args) -> int:
 
 def cmd_track(args) -> int:
     from .control import Gains
-    from .control.baselines import baseline_params, make_tuner
+    from .control.baselines import default_law, make_controller
     from .evaluation import run_tracking
     from .statics import PCCStatics
     from .trajectories import by_name, check_reachable
@@ -133,18 +133,10 @@ def cmd_track(args) -> int:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
     gains = Gains.from_vector(args.gains) if args.gains is not None else None
-    if args.law == "compliance":
-        from .control.baselines import compliance_gains, compliance_params
-
-        if args.controller != "fixed":
-            raise ValueError(f"--law compliance has fixed gains only (its gains are in other units than the "
-                             f"paper law's, which the {args.controller} tuner sets), not --controller {args.controller}")
-        tuner = make_tuner("fixed", robot.name, gains=gains or compliance_gains(robot.name, args.plant))
-        params = compliance_params(dt_s=args.dt, use_h=args.mtj)
-    else:
-        tuner = make_tuner(args.controller, robot.name, gains=gains, policy=args.policy)
-        params = baseline_params(dt_s=args.dt, use_h=args.mtj)
-    label = f"{args.controller} MTJ" + (", compliance law" if args.law == "compliance" else "")
+    law = default_law(args.controller) if args.law is None else args.law
+    tuner, params = make_controller(args.controller, robot.name, args.plant, law=law, gains=gains, policy=args.policy,
+                                    dt_s=args.dt, use_h=args.mtj)
+    label = f"{args.controller} MTJ, {law} law"
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=label, params=params,
                        duration_s=args.duration, from_rest=args.from_rest,
                        video=args.plant == "twin" and not args.no_video,
@@ -155,7 +147,7 @@ def cmd_track(args) -> int:
     for message in run["metrics"]["problems"].values():
         print(f"tdcr-twin: warning: {message}", file=sys.stderr)
     if args.json:
-        print(json.dumps({"controller": args.controller, "plant": args.plant, "trajectory": traj.name,
+        print(json.dumps({"controller": args.controller, "law": law, "plant": args.plant, "trajectory": traj.name,
                           "robot": robot.name, **run["metrics"]}))
     return 0 if run["metrics"]["tracked"] else EXIT_DID_NOT_TRACK
 
@@ -337,13 +329,15 @@ periods""")
     tr.add_argument("--policy", metavar="FILE.npz", help="with --controller drl: the actor file "
                     "(default: the one shipped for the robot, tdcr_twin/policies/drl_mtj_NAME.npz)")
     tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz",
-                    help="fixed gains (eq. 14 order; default: the tuned baseline)")
+                    help="fixed gains (eq. 14 order; default: the tuned baseline of the law and plant; compliance law "
+                         "units: K_P [-], K_I [1/s], K_D [s])")
     tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "
                     "which the baseline search chose)")
-    tr.add_argument("--law", choices=["paper", "compliance"], default="paper",
-                    help="MTJ law: the paper's eqs. 6-11, or gains normalized by the arm's local compliance with the "
-                         "integral in tendon space (docs/workspace_control.md; fixed gains only, default: its "
-                         "provisional gains for the robot and plant)")
+    tr.add_argument("--law", choices=["compliance", "paper"],
+                    help="MTJ law. compliance (default for fixed and fuzzy): gains normalized by the arm's local "
+                         "compliance, integral in tendon space (docs/workspace_control.md), with the baselines tuned "
+                         "for the robot and --plant; paper (default for drl, whose actors set its gains): the "
+                         "paper's eqs. 6-11 with the paper law's baselines, for the paper's tables")
     tr.add_argument("--plant", choices=["pcc", "twin"], default="pcc")
     tr.add_argument("--trajectory", default="eq15", help=f"built-in path ({', '.join(BUILT_IN)}) or FILE.csv (t,x,y,z)")
     tr.add_argument("--duration", type=float, help="path duration [s] (default: one period)")

@@ -109,7 +109,7 @@ def comparison_plot(runs: dict, path: Path, title: str) -> Path:
 
 
 def run_demo(out: Path, *, video: bool = True) -> dict:
-    from .control.baselines import baseline_params, make_tuner
+    from .control.baselines import default_law, make_controller
     from .evaluation import run_tracking
 
     robot = preset("default")
@@ -122,25 +122,30 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
     print()
     traj = eq15()
     runs = {}
-    for name in ("fixed", "fuzzy", "drl"):
-        runs[name] = run_tracking(robot, make_tuner(name), "twin", traj, out / name, label=f"{name} MTJ",
-                                  params=baseline_params(), video=video)
+    for name in ("fixed", "fuzzy", "drl"):  # each with its default law and the twin's baseline
+        tuner, params = make_controller(name, robot.name, "twin")
+        runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=f"{name} MTJ, {default_law(name)} law",
+                                  params=params, video=video)
+    dt_s = params.dt_s
     table = ["| controller | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | max error [mm] | "
              "tensions [N] |", "|---|---|---|---|---|---|---|"]
     print(f"\nTracking eq. 15 on the MuJoCo twin ({traj.duration_s:.2f} s, control period "
-          f"{baseline_params().dt_s * 1e3:.0f} ms; pre-roll from the straight arm not counted):")
+          f"{dt_s * 1e3:.0f} ms; pre-roll from the straight arm not counted):")
     print(f"{'controller':<10} {'RMSE x':>8} {'RMSE y':>8} {'RMSE z':>8} {'RMSE':>8} {'max':>8} {'tensions [N]':>14}")
     for name, run in runs.items():
         m = run["metrics"]
         r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
         print(f"{name:<10} {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm {r['norm']:>6.1f}mm "
               f"{m['max_error_m'] * 1e3:>6.1f}mm {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<6.1f}")
-        table.append(f"| {name} | {r['x']:.2f} | {r['y']:.2f} | {r['z']:.2f} | {r['norm']:.2f} | "
+        table.append(f"| {name} ({default_law(name)} law) | {r['x']:.2f} | {r['y']:.2f} | {r['z']:.2f} | "
+                     f"{r['norm']:.2f} | "
                      f"{m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |")
     (out / "results.md").write_text(
         f"# Eq. 15 on the MuJoCo twin of the `{robot.name}` arm\n\n" + "\n".join(table) + "\n\n"
-        "Gains: `tdcr_twin/control/baselines.py` (tuned by `training/tune_baselines.py` on a different path); "
-        "DRL-MTJ: the shipped actor `tdcr_twin/policies/drl_mtj_default.npz` (`tdcr_twin/policies/drl_mtj_default.md`).\n")
+        "Fixed and fuzzy: the compliance law with the twin's baselines (`tdcr_twin/control/compliance_baselines.json`, "
+        "tuned by `training/tune_compliance.py` on the training path generator, never on eq. 15); "
+        "DRL-MTJ: the paper's law with the shipped actor `tdcr_twin/policies/drl_mtj_default.npz` "
+        "(`tdcr_twin/policies/drl_mtj_default.md`).\n")
     (out / "results.json").write_text(json.dumps({k: v["metrics"] for k, v in runs.items()}, indent=2))
     comparison_plot(runs, out / "comparison.png", f"Eq. 15 on the twin of the {robot.name} arm")
     print(f"\nwrote {out / 'results.md'}, {out / 'comparison.png'} and, per controller, "

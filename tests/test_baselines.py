@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tdcr_twin.control import FixedGains, FuzzyGainTuner, Gains, MTJController
-from tdcr_twin.control.baselines import BASELINES, baseline_params, make_tuner
+from tdcr_twin.control.baselines import BASELINES, baseline_params, make_controller, make_tuner
 from tdcr_twin.evaluation import run_tracking
 from tdcr_twin.plants import PCCPlant, TwinPlant
 from tdcr_twin.robot import preset
@@ -97,3 +97,57 @@ def test_run_tracking_writes_its_files_and_matches_track(tmp_path):
     np.testing.assert_array_equal(run["result"].tip_m, again.tip_m)  # deterministic
     with pytest.raises(ValueError, match="plant must be 'pcc' or 'twin'"):
         run_tracking(robot, make_tuner("fixed"), "robot", eq15(), tmp_path, label="x")
+
+
+# A deep single bend (tendon 1 of the proximal segment) and an S-shape of each arm, where the
+# paper law's baselines lose the target (docs/workspace_control.md).
+DEEP_TENSIONS = {"default": ([30.0, 0, 0, 0, 0, 0], [0, 0, 25.0, 0, 12.0, 0]),
+                 "long": ([20.0, 0, 0, 0, 0, 0], [0, 0, 16.0, 0, 8.0, 0])}
+
+
+@pytest.mark.parametrize("robot_name", ["default", "long"])
+@pytest.mark.parametrize("plant_name", ["pcc", "twin"])
+@pytest.mark.parametrize("name", ["fixed", "fuzzy"])
+def test_compliance_baselines_hold_deep_targets_on_their_plant(name, plant_name, robot_name):
+    """Each plant's compliance-law baseline, fixed and fuzzy, from the straight arm: within 2 mm
+    of a deep bend and an S-shape 10 s later, tensions within the floor and the working limit."""
+    robot = preset(robot_name)
+    for T in DEEP_TENSIONS[robot_name]:
+        target = PCCStatics(robot).solve(T).tip_m
+        plant = PCCPlant(robot) if plant_name == "pcc" else TwinPlant(robot)
+        tuner, params = make_controller(name, robot_name, plant_name)
+        ctl = MTJController(robot, params)
+        assert params.law == "compliance"
+        m = plant.reset()
+        for _ in range(200):
+            g = tuner.gains(np.concatenate([m.tip_m, target - m.tip_m, m.tensions_n]), -ctl.velocity)
+            T_cmd = ctl.step(m.tip_m, m.tendon_lengths_m, target, np.zeros(3), g)
+            assert np.all(T_cmd >= ctl.slack.floor_n - 1e-9) and np.all(T_cmd <= robot.tendons.working_limit_n + 1e-9)
+            m = plant.apply(T_cmd)
+        assert np.linalg.norm(plant.true_tip_m - target) < 2e-3, (T, np.linalg.norm(plant.true_tip_m - target))
+
+
+def test_make_controller_picks_the_law_and_the_plants_baseline():
+    from tdcr_twin.control.baselines import COMPLIANCE_BASELINES, default_law
+
+    assert default_law("fixed") == default_law("fuzzy") == "compliance" and default_law("drl") == "paper"
+    for robot_name in ("default", "long"):
+        for plant in ("pcc", "twin"):
+            tuner, params = make_controller("fixed", robot_name, plant)
+            assert params.law == "compliance" and params.use_h is False
+            np.testing.assert_array_equal(tuner.gains(np.zeros(12), np.zeros(3)).as_vector(),
+                                          COMPLIANCE_BASELINES[robot_name][plant]["fixed"])
+            assert isinstance(make_controller("fuzzy", robot_name, plant)[0], FuzzyGainTuner)
+            assert "tune_compliance.py" in COMPLIANCE_BASELINES[robot_name][plant]["provenance"]["command"]
+    # the old baselines stay loadable by name: the paper law's, as make_tuner builds them
+    tuner, params = make_controller("fixed", "long", "twin", law="paper", dt_s=0.05)
+    assert params.law == "paper"
+    np.testing.assert_array_equal(tuner.gains(np.zeros(12), np.zeros(3)).as_vector(), BASELINES["long"]["fixed"])
+    with pytest.raises(ValueError, match="paper law"):
+        make_controller("drl", "default", "twin", law="compliance")
+    with pytest.raises(ValueError, match="law must be one of"):
+        make_controller("fixed", "default", "twin", law="pid")
+    with pytest.raises(ValueError, match="plant must be"):
+        make_controller("fixed", "default", "robot")
+    with pytest.raises(ValueError, match="explicit gains apply to the fixed controller only"):
+        make_controller("fuzzy", "default", "pcc", gains=Gains([1] * 3, [1] * 3, [0] * 3))

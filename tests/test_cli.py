@@ -93,7 +93,8 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
         assert (tmp_path / name / "tracking.mp4").stat().st_size > 50_000
         assert (tmp_path / name / "tracking.png").stat().st_size > 20_000
     table = (tmp_path / "results.md").read_text()
-    assert "| fixed |" in table and "| fuzzy |" in table and "| drl |" in table
+    assert "| fixed (compliance law) |" in table and "| fuzzy (compliance law) |" in table
+    assert "| drl (paper law) |" in table
     assert (tmp_path / "comparison.png").stat().st_size > 20_000
     assert "Tracking eq. 15 on the MuJoCo twin" in out.stdout
 
@@ -216,8 +217,9 @@ def test_track_help_lists_the_exit_statuses():
 
 def test_track_with_the_compliance_law_holds_a_deep_bend_the_paper_law_loses(tmp_path):
     """A 3 s move from the straight arm to the tip of tendon 1 alone at 30.6 N, then a 4 s hold
-    (PCC plant): the paper's law with the tuned baseline diverges (exit 4); --law compliance
-    tracks it (exit 0); --law compliance refuses a gain tuner (exit 2)."""
+    (PCC plant): the paper's law with its baseline diverges (exit 4); the compliance law, the
+    fixed controller's default, tracks it (exit 0) and says so; the DRL actor, which sets the
+    paper law's gains, refuses the compliance law (exit 2)."""
     from tdcr_twin.trajectories import point_to_point
 
     T = np.zeros(6)
@@ -228,10 +230,11 @@ def test_track_with_the_compliance_law_holds_a_deep_bend_the_paper_law_loses(tmp
     csv = tmp_path / "deep.csv"
     np.savetxt(csv, np.column_stack([t, path.position(t)]), delimiter=",", header="t,x,y,z", comments="")
     common = ["track", "--trajectory", str(csv), "--no-check", "--plant", "pcc", "--json"]
-    paper = run(*common, "--out", str(tmp_path / "paper"))
+    paper = run(*common, "--law", "paper", "--out", str(tmp_path / "paper"))
     assert paper.returncode == 4 and "diverged" in json.loads(paper.stdout.splitlines()[-1])["problems"]
-    law = run(*common, "--law", "compliance", "--out", str(tmp_path / "compliance"))
+    law = run(*common, "--out", str(tmp_path / "compliance"))
     assert law.returncode == 0, law.stderr
-    assert json.loads(law.stdout.splitlines()[-1])["rmse_m"]["norm"] < 0.01
-    bad = run(*common, "--law", "compliance", "--controller", "fuzzy", "--out", str(tmp_path / "bad"))
-    assert bad.returncode == 2 and "fixed gains only" in bad.stderr
+    line = json.loads(law.stdout.splitlines()[-1])
+    assert line["law"] == "compliance" and line["rmse_m"]["norm"] < 0.01
+    bad = run(*common, "--law", "compliance", "--controller", "drl", "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and "paper law" in bad.stderr

@@ -11,6 +11,7 @@ gain): tune your own robot with ``training/tune_baselines.py --robot FILE.toml``
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -18,8 +19,9 @@ from .fuzzy import FuzzyGainTuner
 from .mtj import Gains, MTJParams
 from .tuners import FixedGains
 
-__all__ = ["BASELINES", "COMPLIANCE_BASELINES", "CONTROLLERS", "DEFAULT_POLICY", "baseline_params", "compliance_gains",
-           "compliance_params", "make_tuner", "shipped_policy"]
+__all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS", "DEFAULT_POLICY", "LAWS",
+           "baseline_params", "compliance_fuzzy", "compliance_gains", "compliance_params", "default_law",
+           "make_controller", "make_tuner", "shipped_policy"]
 
 # Per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z; K_D x, y, z), and the
 # fuzzy tuner's per-axis (low, high) of each gain and its input scales.
@@ -38,12 +40,23 @@ BASELINES = {'default': {'fixed': [2.373, 2.373, 4.801, 119.1, 119.1, 10.99, 0.0
 
 CONTROLLERS = ("fixed", "fuzzy", "drl")
 
-# Fixed gains of the compliance-normalized law (MTJParams(law="compliance"), eq. 14 order, in
-# that law's units: K_P [-], K_I [1/s], K_D [s]), per robot and plant. Provisional: one set for
-# every arm and plant, from the hold runs of docs/workspace_control.md, until the per-plant
-# search on the training path generator replaces it.
-COMPLIANCE_BASELINES = {robot: {plant: [0.2, 0.2, 0.2, 8.0, 8.0, 8.0, 0.0, 0.0, 0.0] for plant in ("pcc", "twin")}
-                        for robot in ("default", "long")}
+# The compliance-normalized law's baselines (MTJParams(law="compliance"); gains in eq. 14
+# order and that law's units: K_P [-], K_I [1/s], K_D [s]), per robot and plant: fixed gains
+# and a Fuzzy-MTJ, tuned by training/tune_compliance.py on the training path generator
+# (tdcr_twin.benchmark.training_paths), with the command and validation cost of each. An arm
+# or plant without an entry gets PROVISIONAL_COMPLIANCE (the hold runs of
+# docs/workspace_control.md) and a note.
+COMPLIANCE_FILE = Path(__file__).with_name("compliance_baselines.json")
+PROVISIONAL_COMPLIANCE = [0.2, 0.2, 0.2, 8.0, 8.0, 8.0, 0.0, 0.0, 0.0]
+
+
+def _compliance_table() -> dict:
+    if not COMPLIANCE_FILE.exists():
+        return {}
+    return json.loads(COMPLIANCE_FILE.read_text())
+
+
+COMPLIANCE_BASELINES = _compliance_table()
 
 # The shipped DRL-MTJ actors, one per built-in arm that has one (training/train_ddpg.py;
 # provenance in each file's config and in tdcr_twin/policies/drl_mtj_NAME.md).
@@ -67,11 +80,31 @@ def compliance_params(**overrides) -> MTJParams:
     return MTJParams(**{"use_h": False, "law": "compliance", **overrides})
 
 
-def compliance_gains(robot_name: str, plant: str) -> Gains:
-    """The compliance law's fixed gains for ``robot_name`` on ``plant`` ("pcc" or "twin")."""
+def _compliance_entry(robot_name: str, plant: str) -> dict | None:
     if plant not in ("pcc", "twin"):
         raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
-    return Gains.from_vector(COMPLIANCE_BASELINES.get(robot_name, COMPLIANCE_BASELINES["default"])[plant])
+    entry = COMPLIANCE_BASELINES.get(robot_name, {}).get(plant)
+    if entry is None and robot_name not in COMPLIANCE_BASELINES:
+        print(f"note: no compliance-law baseline for robot {robot_name!r}; using the default arm's "
+              "(tune yours with training/tune_compliance.py --robot FILE.toml)", file=sys.stderr)
+        entry = COMPLIANCE_BASELINES.get("default", {}).get(plant)
+    return entry
+
+
+def compliance_gains(robot_name: str, plant: str) -> Gains:
+    """The compliance law's fixed gains for ``robot_name`` on ``plant`` ("pcc" or "twin")."""
+    entry = _compliance_entry(robot_name, plant)
+    return Gains.from_vector(PROVISIONAL_COMPLIANCE if entry is None else entry["fixed"])
+
+
+def compliance_fuzzy(robot_name: str, plant: str) -> FuzzyGainTuner:
+    """The compliance law's Fuzzy-MTJ for ``robot_name`` on ``plant``."""
+    entry = _compliance_entry(robot_name, plant)
+    if entry is None or "fuzzy" not in entry:
+        raise ValueError(f"no tuned compliance-law Fuzzy-MTJ for {robot_name!r} on {plant!r} "
+                         "(training/tune_compliance.py --install)")
+    f = entry["fuzzy"]
+    return FuzzyGainTuner(f["ranges"], e_scale_m=f["e_scale_m"], edot_scale_m_s=f["edot_scale_m_s"])
 
 
 def _tuned(robot_name: str) -> dict:
@@ -106,3 +139,41 @@ def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = 
         raise ValueError(f"explicit gains apply to the fixed controller only, not to {name!r}")
     f = _tuned(robot_name)["fuzzy"]
     return FuzzyGainTuner(f["ranges"], e_scale_m=f["e_scale_m"], edot_scale_m_s=f["edot_scale_m_s"])
+
+
+LAWS = ("compliance", "paper")  # MTJParams.law values a controller can run with
+
+
+def default_law(controller: str) -> str:
+    """The law a controller runs with unless told otherwise: the compliance law for the fixed
+    and fuzzy baselines (tuned per plant on the training path generator), the paper's for
+    the DRL actors (trained with it)."""
+    return "paper" if controller == "drl" else "compliance"
+
+
+def make_controller(controller: str, robot_name: str, plant: str, *, law: str | None = None, gains: Gains | None = None,
+                    policy=None, **param_overrides):
+    """(gain tuner, MTJParams) of a named controller on ``plant`` ("pcc" or "twin"; a real
+    robot runs the twin's). ``law`` None: ``default_law(controller)``. With ``law="paper"``
+    the fixed and fuzzy controllers are the paper law's baselines (``BASELINES``, one per arm,
+    kept for comparison and for the paper's tables); with ``law="compliance"`` they are that
+    law's per-plant baselines. The DRL actors set the paper law's gains, so they refuse the
+    compliance law. ``param_overrides`` go to the MTJParams (dt_s, use_h, ...)."""
+    law = default_law(controller) if law is None else law
+    if law not in LAWS:
+        raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; available: {list(CONTROLLERS)}")
+    if law == "paper":
+        return make_tuner(controller, robot_name, gains=gains, policy=policy), baseline_params(**param_overrides)
+    if controller == "drl":
+        raise ValueError("the DRL actors set the paper law's gains (units of eqs. 6-11); run them with the paper law")
+    if policy is not None:
+        raise ValueError(f"a policy file applies to the drl controller only, not to {controller!r}")
+    if controller == "fixed":
+        tuner = FixedGains(gains if gains is not None else compliance_gains(robot_name, plant))
+    elif gains is not None:
+        raise ValueError(f"explicit gains apply to the fixed controller only, not to {controller!r}")
+    else:
+        tuner = compliance_fuzzy(robot_name, plant)
+    return tuner, compliance_params(**param_overrides)

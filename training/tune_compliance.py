@@ -1,0 +1,299 @@
+"""Per-plant tuning of the compliance law's baselines, fixed gains and Fuzzy-MTJ, on the
+training path generator (issue 15, deliverable 5).
+
+    .venv/bin/python training/tune_compliance.py --robot default --plant twin [--seed 0] [--install]
+
+Training set: ``benchmark.training_paths(robot, default_rng(seed), --paths)`` (minimum-jerk
+moves between workspace targets, with and without 5-20 rad/s ripples, slow loops; never
+eq. 15, eq. 17 or a benchmark path). Plants: ``pcc``, the PCC plant; ``twin``, the nominal
+twin and ``--twins`` randomized ones (``Twin.randomize`` with ``default_rng([seed, k])``,
+the gain-tuning environment's friction, damping, stiffness and mass ranges). Validation,
+never searched on: ``--val-paths`` paths of seed ``seed + 1`` on the same plants (twins of
+their own seeds); it picks between the fixed search's best point and its best point on the
+training set that validates better, and is what the summary reports.
+
+Cost of a candidate (metres): the mean, over every path and plant, of the run's RMSE of the
+tip-error norm (eq. 16), where a run that diverged or saturated (``evaluation.track``'s
+verdict) costs ``FAILURE_COST_M`` (a pre-roll that timed out counts by the RMSE that
+follows: on a twin with tendon friction the tip can hunt around the path's first point
+for longer than the 20 s pre-roll and then track the path); the worse of that and the
+same mean over the first ``MARGIN_PATHS`` paths with every gain ``GAIN_MARGIN`` times larger
+(a gain margin: a quasi-static plant alone rewards gains at its stability edge).
+
+1. Fixed gains: a grid of one K_P, K_I and K_D for all axes (``GRID``, 27 candidates), then
+   Nelder-Mead on the logarithms of six gains (x and y share theirs, the arm being symmetric
+   about its axis to within its tendon pattern; K_D + ``KD_OFFSET_S`` so that zero is
+   reachable) from the best grid point with a simplex of a factor 2 per gain,
+   ``--fixed-evals``. The grid spans K_D up to 0.15 s: on the dynamic twin the derivative
+   term is mostly a feed-forward of the reference velocity (edot = v_ref - v), which a
+   ripple needs, and a first search without the grid, started at K_D = 0, never left it.
+2. Fuzzy-MTJ: Nelder-Mead on the logarithms of its range factors on the tuned fixed K_P and
+   K_I, its K_D range and input scales (``tune_baselines.fuzzy_from``), ``--fuzzy-evals``.
+
+Every evaluation is appended to ``--out``/compliance_ROBOT_PLANT.json as it finishes (a crash
+loses nothing searched so far). eq. 15 and eq. 17 are run at the end as reports only.
+``--install`` writes the result into ``tdcr_twin/control/compliance_baselines.json``, which
+``control.baselines.compliance_gains`` reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+from scipy.optimize import minimize  # noqa: E402
+
+from tdcr_twin.benchmark import ControllerSpec, training_paths  # noqa: E402
+from tdcr_twin.control import FixedGains, Gains, MTJController  # noqa: E402
+from tdcr_twin.control.baselines import COMPLIANCE_FILE, compliance_params  # noqa: E402
+from tdcr_twin.evaluation import track  # noqa: E402
+from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
+from tdcr_twin.robot import load  # noqa: E402
+from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
+from tdcr_twin.twin import Twin  # noqa: E402
+from training.tune_baselines import fuzzy_from  # noqa: E402
+
+FAILURE_COST_M = 0.2  # a run that did not track [m]: well above any tracking run's RMSE
+GAIN_MARGIN = 1.5
+MARGIN_PATHS = 2
+KD_OFFSET_S = 0.01  # [s]
+GRID = {"kp": (0.25, 0.5, 1.0), "ki": (5.0, 10.0, 20.0), "kd": (0.0, 0.05, 0.15)}  # [-], [1/s], [s]
+
+
+class PlantSet:
+    """The plants a candidate is scored on: fresh plant objects per run (a twin keeps its
+    randomized parameters across resets)."""
+
+    def __init__(self, robot, plant: str, n_twins: int, seed: int):
+        self.robot, self.plant = robot, plant
+        self.twins = []
+        if plant == "twin":
+            self.twins = [Twin(robot)]
+            for k in range(n_twins):
+                tw = Twin(robot)
+                tw.randomize(np.random.default_rng([seed, k]))
+                self.twins.append(tw)
+        elif plant != "pcc":
+            raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
+
+    def plants(self, dt_s: float) -> list:
+        if self.plant == "pcc":
+            return [PCCPlant(self.robot, dt_s=dt_s)]
+        return [TwinPlant(tw, dt_s=dt_s) for tw in self.twins]
+
+
+def run_cost(robot, params, tuner, plant, traj) -> float:
+    try:
+        m = track(MTJController(robot, params), tuner, plant, traj).metrics
+    except (RuntimeError, ValueError, FloatingPointError):  # a plant failure the run did not catch
+        return FAILURE_COST_M
+    rmse = m["rmse_m"]["norm"]
+    if {"diverged", "saturated"} & set(m["problems"]) or not np.isfinite(rmse):
+        return FAILURE_COST_M
+    return float(min(rmse, FAILURE_COST_M))
+
+
+def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
+    """Mean run cost over ``paths`` x plants; ``make_tuner(scale)`` builds a fresh tuner."""
+    costs = [run_cost(robot, params, make_tuner(1.0), p, traj) for traj in paths for p in plants.plants(params.dt_s)]
+    return float(np.mean(costs))
+
+
+def candidate_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
+    nominal = set_cost(robot, params, make_tuner, plants, paths)
+    margin = float(np.mean([run_cost(robot, params, make_tuner(GAIN_MARGIN), p, traj)
+                            for traj in paths[:MARGIN_PATHS] for p in plants.plants(params.dt_s)[:1]]))
+    return max(nominal, margin)
+
+
+def to_gains(theta) -> Gains:
+    """theta: log of K_P xy, K_P z, K_I xy, K_I z, K_D xy + offset, K_D z + offset."""
+    v = np.exp(np.asarray(theta, dtype=float))
+    v[4:6] = np.maximum(v[4:6] - KD_OFFSET_S, 0.0)
+    return Gains.from_vector(v[[0, 0, 1, 2, 2, 3, 4, 4, 5]])
+
+
+def to_theta(six) -> np.ndarray:
+    six = np.asarray(six, dtype=float)
+    return np.log(np.where(np.arange(6) >= 4, six + KD_OFFSET_S, six))
+
+
+def scaled(g: Gains, k: float) -> Gains:
+    return Gains(g.kp * k, g.ki * k, g.kd * k)
+
+
+def fuzzy_params(tuner) -> dict:
+    return {"ranges": {k: [tuner.low[k].tolist(), tuner.high[k].tolist()] for k in ("kp", "ki", "kd")},
+            "e_scale_m": float(tuner.e_scale[0]), "edot_scale_m_s": float(tuner.edot_scale[0])}
+
+
+class Search:
+    """The evaluation log, written to ``path`` after every evaluation, with progress on stderr."""
+
+    def __init__(self, path: Path, header: dict):
+        self.path, self.header, self.log, self.t0 = path, header, [], time.perf_counter()
+
+    def record(self, stage: str, params: dict, cost_m: float) -> float:
+        self.log.append({"stage": stage, **params, "cost_m": cost_m, "t_s": time.perf_counter() - self.t0})
+        best = min(r["cost_m"] for r in self.log if r["stage"] == stage)
+        print(f"{stage:<6} eval {len(self.log):3d}  cost {cost_m * 1e3:8.2f} mm  best {best * 1e3:8.2f} mm  "
+              f"{time.perf_counter() - self.t0:6.0f} s", file=sys.stderr, flush=True)
+        self.save()
+        return cost_m
+
+    def best(self, stage: str) -> dict:
+        return min((r for r in self.log if r["stage"] == stage), key=lambda r: r["cost_m"])
+
+    def save(self, **extra) -> None:
+        self.header.update(extra)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({**self.header, "log": self.log}, indent=1))
+        tmp.replace(self.path)
+
+
+def entry_of(summary: dict) -> dict:
+    """The baselines-file entry of a finished search's summary (its JSON file)."""
+    if "fuzzy" not in summary or "fixed" not in summary:
+        raise ValueError("the search is not finished (no fixed and fuzzy results in it)")
+    fixed, fuzzy = summary["fixed"], summary["fuzzy"]
+    return {"fixed": [float(f"{v:.4g}") for v in fixed["gains"]],
+            "fuzzy": {"ranges": {k: [[float(f"{v:.4g}") for v in side] for side in r] for k, r in fuzzy["ranges"].items()},
+                      "e_scale_m": float(f"{fuzzy['e_scale_m']:.4g}"),
+                      "edot_scale_m_s": float(f"{fuzzy['edot_scale_m_s']:.4g}")},
+            "provenance": {"command": summary["command"], "training_paths": summary["training_paths"],
+                           "validation_paths": summary["validation_paths"], "twins": summary["twins"],
+                           "validation_fixed_m": fixed["validation_m"], "validation_fuzzy_m": fuzzy["validation_m"],
+                           "report_only": summary.get("report_only", {})}}
+
+
+def install(robot_name: str, plant: str, entry: dict) -> Path:
+    table = json.loads(COMPLIANCE_FILE.read_text()) if COMPLIANCE_FILE.exists() else {}
+    table.setdefault(robot_name, {})[plant] = entry
+    COMPLIANCE_FILE.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+    return COMPLIANCE_FILE
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
+    ap.add_argument("--plant", choices=("pcc", "twin"), help="the plant to tune for (needed unless --install-from)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the training paths and twins (validation: seed + 1)")
+    ap.add_argument("--paths", type=int, default=6, help="training paths")
+    ap.add_argument("--val-paths", type=int, default=6, help="validation paths")
+    ap.add_argument("--twins", type=int, default=1, help="randomized twins besides the nominal one (twin plant)")
+    ap.add_argument("--start", metavar="KPxy,KPz,KIxy,KIz,KDxy,KDz",
+                    help="skip the grid and start Nelder-Mead here")
+    ap.add_argument("--fixed-evals", type=int, default=45, help="Nelder-Mead evaluations after the grid")
+    ap.add_argument("--fuzzy-evals", type=int, default=20)
+    ap.add_argument("--out", default="training/results/compliance", help="output folder")
+    ap.add_argument("--install", action="store_true", help="write the result into " + str(COMPLIANCE_FILE.name))
+    ap.add_argument("--no-report", action="store_true", help="skip the report-only runs along eq. 15 and eq. 17")
+    ap.add_argument("--install-from", metavar="JSON", help="no search: install the result of a finished one")
+    args = ap.parse_args(argv)
+    if args.install_from:
+        summary = json.loads(Path(args.install_from).read_text())
+        try:
+            entry = entry_of(summary)
+        except ValueError as exc:
+            ap.error(f"{args.install_from}: {exc}")
+        print(f"installed {summary['robot']} on {summary['plant']} into {install(summary['robot'], summary['plant'], entry)}")
+        return 0
+    if args.plant is None:
+        ap.error("--plant pcc|twin is needed")
+    start = None
+    if args.start is not None:
+        try:
+            start = np.array([float(v) for v in args.start.split(",")])
+        except ValueError:
+            start = np.array([])
+        if start.shape != (6,) or not np.all(np.isfinite(start)) or np.any(start < 0) or np.any(start[:4] <= 0):
+            ap.error(f"--start needs six gains, K_P and K_I > 0, K_D >= 0; got {args.start!r}")
+    for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    robot = load(args.robot)
+    params = compliance_params()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
+    train = training_paths(robot, np.random.default_rng(args.seed), args.paths)
+    val = training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths)
+    plants = PlantSet(robot, args.plant, args.twins, args.seed)
+    val_plants = PlantSet(robot, args.plant, args.twins, args.seed + 1)
+    search = Search(out / f"compliance_{robot.name}_{args.plant}.json", {
+        "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
+        "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],
+        "twins": 1 + args.twins if args.plant == "twin" else 0, "seed": args.seed})
+
+    # 1. fixed gains
+    def f_fixed(theta):
+        g = to_gains(theta)
+        return search.record("fixed", {"gains": g.as_vector().tolist()},
+                             candidate_cost(robot, params, lambda k: FixedGains(scaled(g, k)), plants, train))
+
+    if start is None:
+        for kp in GRID["kp"]:
+            for ki in GRID["ki"]:
+                for kd in GRID["kd"]:
+                    f_fixed(to_theta([kp, kp, ki, ki, kd, kd]))
+        best = np.array(search.best("fixed")["gains"])
+        start = best[[0, 2, 3, 5, 6, 8]]
+    theta0 = to_theta(start)
+    simplex = np.vstack([theta0] + [theta0 + np.log(2.0) * np.eye(6)[i] for i in range(6)])
+    minimize(f_fixed, theta0, method="Nelder-Mead",
+             options={"maxfev": args.fixed_evals, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6})
+    # validation picks among the start, the search's best and its runner-up on the training set
+    ranked = sorted((r for r in search.log if r["stage"] == "fixed"), key=lambda r: r["cost_m"])
+    candidates = [ranked[0]["gains"], ranked[1]["gains"] if len(ranked) > 1 else ranked[0]["gains"],
+                  to_gains(theta0).as_vector().tolist()]
+    val_costs = [set_cost(robot, params, lambda k, g=Gains.from_vector(g): FixedGains(scaled(g, k)), val_plants, val)
+                 for g in candidates]
+    fixed = Gains.from_vector(candidates[int(np.argmin(val_costs))])
+    search.save(fixed={"gains": fixed.as_vector().tolist(), "validation_m": min(val_costs),
+                       "validation_candidates": [{"gains": g, "validation_m": c} for g, c in zip(candidates, val_costs)]})
+    print(f"fixed: {np.round(fixed.as_vector(), 4).tolist()}  validation {min(val_costs) * 1e3:.2f} mm", file=sys.stderr)
+
+    # 2. fuzzy ranges around the tuned fixed gains
+    gf = fixed.as_vector()
+    kd_hi = float(max(np.max(gf[6:9]), 0.005))
+
+    def f_fuzzy(theta):
+        return search.record("fuzzy", fuzzy_params(fuzzy_from(theta, gf)),
+                             candidate_cost(robot, params, lambda k: fuzzy_from(theta, gf, k), plants, train))
+
+    fz0 = np.log([0.8, 1.2, 0.8, 1.2, 0.01, kd_hi + 0.01, 0.005, 0.05])
+    res = minimize(f_fuzzy, fz0, method="Nelder-Mead", options={"maxfev": args.fuzzy_evals, "xatol": 0.02, "fatol": 1e-6})
+    fuzzy_theta = res.x
+    fuzzy_val = set_cost(robot, params, lambda k: fuzzy_from(fuzzy_theta, gf, k), val_plants, val)
+    fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, gf))
+
+    # reports only: the paper's paths, never searched on
+    report = {}
+    for name, traj in () if args.no_report else (("eq15", eq15()), ("eq17", eq17())):
+        p = PlantSet(robot, args.plant, 0, args.seed).plants(params.dt_s)[0]
+        report[name] = {"fixed_m": run_cost(robot, params, FixedGains(fixed), p, traj)}
+        p = PlantSet(robot, args.plant, 0, args.seed).plants(params.dt_s)[0]
+        report[name]["fuzzy_m"] = run_cost(robot, params, fuzzy_from(fuzzy_theta, gf), p, traj)
+    search.save(fuzzy={**fuzzy, "validation_m": fuzzy_val}, report_only=report, wall_s=time.perf_counter() - search.t0)
+    print(f"fixed gains {np.round(fixed.as_vector(), 4).tolist()}: validation {min(val_costs) * 1e3:.2f} mm\n"
+          f"fuzzy {fuzzy}: validation {fuzzy_val * 1e3:.2f} mm\n"
+          f"report only (not searched on): " + ", ".join(f"{k} fixed {v['fixed_m'] * 1e3:.2f} mm fuzzy "
+                                                         f"{v['fuzzy_m'] * 1e3:.2f} mm" for k, v in report.items())
+          + f"\n{len(search.log)} evaluations in {time.perf_counter() - search.t0:.0f} s; wrote {search.path}")
+    if args.install:
+        print(f"installed into {install(robot.name, args.plant, entry_of({**search.header, 'log': []}))}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
