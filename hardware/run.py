@@ -528,8 +528,8 @@ def main(argv=None) -> int:
     law = default_law(args.controller) if args.law is None else args.law
     try:  # a real arm runs the gains tuned on the twin, the plant it was identified as
         tuner, params = make_controller(args.controller, robot.name, "twin", law=law, policy=args.policy,
-                                        dt_s=cfg.outer_period_s)
-    except ValueError as exc:
+                                        dt_s=cfg.outer_period_s, limit_n=cfg.safety.soft_limit_n)
+    except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     cascade = Cascade(robot, cfg, tuner, params)

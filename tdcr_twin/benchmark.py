@@ -311,8 +311,10 @@ def _compliance(name: str) -> ControllerSpec:
 
 
 # The built-in controllers: the paper's law with its fixed, fuzzy and DRL tuners (the paper
-# law's baselines and the shipped actors), and the compliance-normalized law with its fixed
-# and fuzzy baselines per plant. Add entries to compare more.
+# law's baselines and the shipped actors; named "fixed" and "fuzzy" here, as in the
+# benchmark's first results, where `tdcr-twin track` calls them --law paper), and the
+# compliance-normalized law with its fixed and fuzzy baselines per plant. Add entries to
+# compare more.
 CONTROLLER_SPECS: dict[str, ControllerSpec] = {
     "fixed": _paper("fixed"),
     "fuzzy": _paper("fuzzy"),

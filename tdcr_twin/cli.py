@@ -329,8 +329,8 @@ periods""")
     tr.add_argument("--policy", metavar="FILE.npz", help="with --controller drl: the actor file "
                     "(default: the one shipped for the robot, tdcr_twin/policies/drl_mtj_NAME.npz)")
     tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz",
-                    help="fixed gains (eq. 14 order; default: the tuned baseline of the law and plant; compliance law "
-                         "units: K_P [-], K_I [1/s], K_D [s])")
+                    help="fixed gains (eq. 14 order; default: the tuned baseline, per arm and plant for the compliance law, "
+                         "per arm for the paper law; compliance law units: K_P [-], K_I [1/s], K_D [s])")
     tr.add_argument("--mtj", action="store_true", help="use the MTJ term h (default: plain transpose Jacobian, "
                     "which the baseline search chose)")
     tr.add_argument("--law", choices=["compliance", "paper"],

@@ -115,3 +115,28 @@ def test_a_reference_out_of_reach_saturates_but_the_leak_brings_the_arm_back():
         assert res.tensions_n.max() >= robot.tendons.working_limit_n - 1e-9  # it did saturate on the way
         final[leak] = np.linalg.norm(res.reference_m[-1] - res.tip_m[-1])
     assert final[1.0] < 1e-4 and final[0.0] > 0.1
+
+
+def test_a_lower_limit_caps_the_command_and_its_anti_windup():
+    """limit_n (a rig's soft limit): the law commands no tension above it and judges saturation
+    against it, so its integral stops growing there instead of winding up against a clamp
+    it cannot see (as it does with the robot's 147 N limit when something else clamps at 10 N)."""
+    robot = preset("default")
+    with pytest.raises(ValueError, match="limit_n"):
+        MTJParams(limit_n=0.5)
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[0.2, 0.0, 0.0], [0.2, 0.0, 0.0]]))
+    tip = kin.tip(L)
+    target = tip + np.array([0.2, 0.0, -0.1])  # far out of reach under 10 N
+    g = Gains([0.2] * 3, [8.0] * 3, [0.0] * 3)
+    integral = {}
+    for limit in (10.0, None):
+        ctl = MTJController(robot, MTJParams(use_h=False, law="compliance", limit_n=limit))
+        for _ in range(40):  # the tip held still, as behind a clamp
+            T = ctl.step(tip, L, target, np.zeros(3), g)
+            if limit is not None:
+                assert T.max() <= limit + 1e-9
+        integral[limit] = np.abs(ctl.tension_integral).max()
+        if limit is not None:
+            assert ctl.saturated
+    assert integral[10.0] < 0.5 * integral[None]

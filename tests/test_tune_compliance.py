@@ -25,9 +25,11 @@ def test_training_and_validation_paths_are_other_draws_and_never_the_papers():
     robot = preset("default")
     train = training_paths(robot, np.random.default_rng(0), 2)
     val = training_paths(robot, np.random.default_rng(1), 2)
-    names = [p.name for p in train + val]
-    assert not {"eq15", "eq17"} & set(names)
+    from tdcr_twin.trajectories import eq15, eq17
+
     t = np.linspace(0, 5, 11)
+    for paper in (eq15(), eq17()):  # no training or validation path runs along a paper path
+        assert all(np.max(np.linalg.norm(p.position(t) - paper.position(t), axis=1)) > 0.01 for p in train + val)
     assert not np.allclose(train[0].position(t), val[0].position(t))
 
 

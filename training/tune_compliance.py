@@ -9,16 +9,17 @@ eq. 15, eq. 17 or a benchmark path). Plants: ``pcc``, the PCC plant; ``twin``, t
 twin and ``--twins`` randomized ones (``Twin.randomize`` with ``default_rng([seed, k])``,
 the gain-tuning environment's friction, damping, stiffness and mass ranges). Validation,
 never searched on: ``--val-paths`` paths of seed ``seed + 1`` on the same plants (twins of
-their own seeds); it picks between the fixed search's best point and its best point on the
-training set that validates better, and is what the summary reports.
+their own seeds); it picks the fixed gains among the search's best and runner-up on the
+training set and its starting point (the grid's best), and is what the summary reports.
 
 Cost of a candidate (metres): the mean, over every path and plant, of the run's RMSE of the
 tip-error norm (eq. 16), where a run that diverged or saturated (``evaluation.track``'s
 verdict) costs ``FAILURE_COST_M`` (a pre-roll that timed out counts by the RMSE that
 follows: on a twin with tendon friction the tip can hunt around the path's first point
 for longer than the 20 s pre-roll and then track the path); the worse of that and the
-same mean over the first ``MARGIN_PATHS`` paths with every gain ``GAIN_MARGIN`` times larger
-(a gain margin: a quasi-static plant alone rewards gains at its stability edge).
+same mean over the first ``MARGIN_PATHS`` paths, on the first plant only (the PCC plant or
+the nominal twin), with every gain ``GAIN_MARGIN`` times larger (a gain margin: a
+quasi-static plant alone rewards gains at its stability edge).
 
 1. Fixed gains: a grid of one K_P, K_I and K_D for all axes (``GRID``, 27 candidates), then
    Nelder-Mead on the logarithms of six gains (x and y share theirs, the arm being symmetric
@@ -33,7 +34,9 @@ same mean over the first ``MARGIN_PATHS`` paths with every gain ``GAIN_MARGIN`` 
 Every evaluation is appended to ``--out``/compliance_ROBOT_PLANT.json as it finishes (a crash
 loses nothing searched so far). eq. 15 and eq. 17 are run at the end as reports only.
 ``--install`` writes the result into ``tdcr_twin/control/compliance_baselines.json``, which
-``control.baselines.compliance_gains`` reads.
+``control.baselines`` reads (``compliance_gains``, ``compliance_fuzzy``, ``make_controller``).
+The fuzzy stage starts from scipy's default simplex (5 % of each log-coordinate): with 20
+evaluations its ranges stay close to the starting factors 0.8-1.2 around the fixed gains.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
-from tdcr_twin.benchmark import ControllerSpec, training_paths  # noqa: E402
+from tdcr_twin.benchmark import training_paths  # noqa: E402
 from tdcr_twin.control import FixedGains, Gains, MTJController  # noqa: E402
 from tdcr_twin.control.baselines import COMPLIANCE_FILE, compliance_params  # noqa: E402
 from tdcr_twin.evaluation import track  # noqa: E402

@@ -1,6 +1,12 @@
-"""The two baselines of the paper, tuned: fixed-gain MTJ and Fuzzy-MTJ, per built-in arm.
+"""The baselines, tuned: fixed-gain MTJ and Fuzzy-MTJ, for each of the two MTJ laws.
 
-Each was tuned by ``python training/tune_baselines.py --robot NAME`` (seed 0) on a training
+``make_controller(controller, robot, plant, law=None)`` is the one entry point: fixed and
+fuzzy run the compliance law by default, with the baselines of ``compliance_baselines.json``
+(per arm and plant, tuned by ``training/tune_compliance.py`` on the training path generator;
+``compliance_gains``, ``compliance_fuzzy``); ``law="paper"`` gives the paper law's baselines
+below (``BASELINES``, ``make_tuner``), and DRL-MTJ always runs the paper law.
+
+The paper law's baselines: each was tuned by ``python training/tune_baselines.py --robot NAME`` (seed 0) on a training
 path that is neither eq. 15 nor eq. 17: eight seeded minimum-jerk moves between random
 one-plane bends (``trajectories.random_moves``), the worst of the PCC plant, the nominal twin
 and the PCC plant with 1.5x the gains. The search records are ``training/results/``;
@@ -44,8 +50,8 @@ CONTROLLERS = ("fixed", "fuzzy", "drl")
 # order and that law's units: K_P [-], K_I [1/s], K_D [s]), per robot and plant: fixed gains
 # and a Fuzzy-MTJ, tuned by training/tune_compliance.py on the training path generator
 # (tdcr_twin.benchmark.training_paths), with the command and validation cost of each. An arm
-# or plant without an entry gets PROVISIONAL_COMPLIANCE (the hold runs of
-# docs/workspace_control.md) and a note.
+# without an entry for the plant gets the default arm's for that plant, with a note (and
+# PROVISIONAL_COMPLIANCE, the hold runs of docs/workspace_control.md, if that is missing too).
 COMPLIANCE_FILE = Path(__file__).with_name("compliance_baselines.json")
 PROVISIONAL_COMPLIANCE = [0.2, 0.2, 0.2, 8.0, 8.0, 8.0, 0.0, 0.0, 0.0]
 
@@ -84,9 +90,10 @@ def _compliance_entry(robot_name: str, plant: str) -> dict | None:
     if plant not in ("pcc", "twin"):
         raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
     entry = COMPLIANCE_BASELINES.get(robot_name, {}).get(plant)
-    if entry is None and robot_name not in COMPLIANCE_BASELINES:
-        print(f"note: no compliance-law baseline for robot {robot_name!r}; using the default arm's "
-              "(tune yours with training/tune_compliance.py --robot FILE.toml)", file=sys.stderr)
+    if entry is None:
+        print(f"note: no compliance-law baseline for robot {robot_name!r} on the {plant} plant; using the default "
+              f"arm's (tune yours with training/tune_compliance.py --robot FILE.toml --plant {plant} --install)",
+              file=sys.stderr)
         entry = COMPLIANCE_BASELINES.get("default", {}).get(plant)
     return entry
 
@@ -159,6 +166,8 @@ def make_controller(controller: str, robot_name: str, plant: str, *, law: str | 
     kept for comparison and for the paper's tables); with ``law="compliance"`` they are that
     law's per-plant baselines. The DRL actors set the paper law's gains, so they refuse the
     compliance law. ``param_overrides`` go to the MTJParams (dt_s, use_h, ...)."""
+    if plant not in ("pcc", "twin"):
+        raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
     law = default_law(controller) if law is None else law
     if law not in LAWS:
         raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")

@@ -113,7 +113,10 @@ class MTJParams:
     compliance, integral in tendon space: module docstring; gains then in the units given
     there); compliance_floor: the smallest eigenvalue of Lambda used, as a fraction of its
     largest (``compliance.TaskCompliance.normalizers``); saturation_leak_s: the time
-    constant [s] with which that law's integral leaks while a tension is at the limit (0: off)."""
+    constant [s] with which that law's integral leaks while a tension is at the limit (0: off);
+    limit_n: the largest tension the law commands and its anti-windup judges saturation
+    against [N] (None: the robot's working limit; a rig whose safety layer clamps lower sets
+    its soft limit here, so that the integral does not wind up against a clamp it cannot see)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -128,8 +131,11 @@ class MTJParams:
     law: str = "paper"
     compliance_floor: float = 0.002
     saturation_leak_s: float = 1.0
+    limit_n: float | None = None
 
     def __post_init__(self):
+        if self.limit_n is not None and not (np.isfinite(self.limit_n) and self.limit_n > self.floor_n):
+            raise ValueError(f"limit_n must be a finite tension above floor_n ({self.floor_n} N), got {self.limit_n!r}")
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
         if not (self.saturation_leak_s >= 0 and np.isfinite(self.saturation_leak_s)):
@@ -153,7 +159,9 @@ class MTJController:
         self.robot = robot
         self.params = params
         self.kinematics = Kinematics(robot)
-        self.slack = SlackHandler(robot.tendon_segment, params.floor_n, robot.tendons.working_limit_n,
+        limit_n = robot.tendons.working_limit_n if params.limit_n is None else min(params.limit_n,
+                                                                                    robot.tendons.working_limit_n)
+        self.slack = SlackHandler(robot.tendon_segment, params.floor_n, limit_n,
                                   params.slack, params.uniform_pretension_n)
         self._inv_e, self._inv_edot = 1.0 / params.e_max_m, 1.0 / params.edot_max_m_s  # eq. 11
         self._inv_dt = 1.0 / params.dt_s
