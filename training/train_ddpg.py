@@ -162,37 +162,34 @@ class Key:
         return value
 
 
+def _problem(call, errors=(ValueError,)) -> str | None:
+    """None if ``call()`` succeeds, else the message of the error it raised."""
+    try:
+        call()
+    except errors as exc:
+        return str(exc)
+    return None
+
+
 def robot_problem(name: str) -> str | None:
     """None if ``name`` is a robot preset or a valid robot TOML file, else what is wrong."""
     from tdcr_twin.robot import load
 
-    try:
-        load(name)
-    except ValueError as exc:
-        return str(exc)
-    return None
+    return _problem(lambda: load(name))
 
 
 def trajectory_problem(name: str) -> str | None:
     """None if ``name`` is a built-in path (eq15, eq17) or a valid CSV of t,x,y,z, else why not."""
     from tdcr_twin.trajectories import by_name
 
-    try:
-        by_name(name)
-    except ValueError as exc:
-        return str(exc)
-    return None
+    return _problem(lambda: by_name(name))
 
 
 def ranges_problem(ranges: dict) -> str | None:
     """None if ``ranges`` are valid ``RandomizationRanges`` fields with [low, high] pairs."""
     from tdcr_twin.twin import RandomizationRanges
 
-    try:
-        RandomizationRanges.from_dict(ranges)
-    except (TypeError, ValueError) as exc:
-        return str(exc)
-    return None
+    return _problem(lambda: RandomizationRanges.from_dict(ranges), (TypeError, ValueError))
 
 
 # The allowed values of every config key (``--set``, ``--config`` files, a resumed run's

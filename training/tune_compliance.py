@@ -63,7 +63,7 @@ from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
 from tdcr_twin.twin import Twin  # noqa: E402
-from training.tune_baselines import fuzzy_from  # noqa: E402
+from training.tune_baselines import fuzzy_from, scaled  # noqa: E402
 
 FAILURE_COST_M = 0.2  # a run that did not track [m]: well above any tracking run's RMSE
 GAIN_MARGIN = 1.5
@@ -128,10 +128,6 @@ def to_gains(theta) -> Gains:
 def to_theta(six) -> np.ndarray:
     six = np.asarray(six, dtype=float)
     return np.log(np.where(np.arange(6) >= 4, six + KD_OFFSET_S, six))
-
-
-def scaled(g: Gains, k: float) -> Gains:
-    return Gains(g.kp * k, g.ki * k, g.kd * k)
 
 
 def fuzzy_params(tuner) -> dict:
