@@ -133,9 +133,9 @@ def ablation(robot, n):
     straight = np.array([0.0, 0.0, robot.total_length_m])
     variants = {
         "paper": (MTJController, baseline_params(), make_tuner("fixed", robot.name)),
-        "tendon integral": (TendonIntegralOnly, compliance_params(), make_tuner("fixed", robot.name)),
-        "normalized": (NormalizedOnly, compliance_params(), FixedGains(Gains(0.2, 8.0, 0.0))),
-        "compliance law": (MTJController, compliance_params(), FixedGains(Gains(0.2, 8.0, 0.0))),
+        "tendon integral": (TendonIntegralOnly, compliance_params(error_limit_m=None, null_leak_s=0.0), make_tuner("fixed", robot.name)),
+        "normalized": (NormalizedOnly, compliance_params(error_limit_m=None, null_leak_s=0.0), FixedGains(Gains(0.2, 8.0, 0.0))),
+        "compliance law": (MTJController, compliance_params(error_limit_m=None, null_leak_s=0.0), FixedGains(Gains(0.2, 8.0, 0.0))),
     }
     out = {}
     wl = robot.tendons.working_limit_n

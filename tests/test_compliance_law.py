@@ -140,3 +140,98 @@ def test_a_lower_limit_caps_the_command_and_its_anti_windup():
         if limit is not None:
             assert ctl.saturated
     assert integral[10.0] < 0.5 * integral[None]
+
+
+def test_the_reference_governor_engages_on_saturation_and_releases_within_reach():
+    """error_limit_m: a reference 0.3 m away changes nothing until a tension saturates; from
+    then on the law acts on the error clipped to 30 mm along the same line, with the
+    reference velocity dropped (edot = -v), until the reference is back within 30 mm."""
+    robot = preset("default")
+    with pytest.raises(ValueError, match="error_limit_m"):
+        MTJParams(law="compliance", error_limit_m=0.0)
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[0.2, 0.3, 0.1], [0.2, -0.2, 0.4]]))
+    tip = kin.tip(L)
+    g = Gains([0.5, 0.5, 0.6], [10.0] * 3, [0.05] * 3)
+    direction = np.array([0.6, -0.64, -0.48])  # unit length
+    ref_vel = np.array([0.2, 0.1, 0.0])
+    gov = MTJController(robot, MTJParams(use_h=False, law="compliance", error_limit_m=0.03, limit_n=10.0))
+    plain = MTJController(robot, MTJParams(use_h=False, law="compliance", limit_n=10.0))
+    # not saturated yet: the same command as without the governor
+    np.testing.assert_array_equal(gov.step(tip, L, tip + 0.3 * direction, ref_vel, g),
+                                  plain.step(tip, L, tip + 0.3 * direction, ref_vel, g))
+    assert gov.saturated and not gov.governing  # 0.3 m asks for more than 10 N
+    for k in range(1, 4):
+        tk = tip + 1e-3 * k * direction  # the tip moves, so the filtered velocity is not zero
+        gov.step(tk, L, tip + 0.3 * direction, ref_vel, g)
+        assert gov.governing
+        e = gov.last["error_m"]
+        np.testing.assert_allclose(np.linalg.norm(e), 0.03, rtol=1e-12)
+        np.testing.assert_allclose(e / 0.03, direction, atol=1e-12)
+        np.testing.assert_allclose(gov.last["error_rate_m_s"], -gov.velocity, atol=1e-15)
+    tk = tip + 3e-3 * direction
+    gov.step(tk, L, tk + 0.02 * direction, ref_vel, g)  # within reach: released, the plain error
+    assert not gov.governing
+    np.testing.assert_allclose(gov.last["error_m"], 0.02 * direction, atol=1e-12)
+
+
+def test_null_space_part_is_the_projection_onto_tensions_that_do_not_move_the_tip():
+    """TaskCompliance.null_space_part: A n = 0, a projection (idempotent), a segment's common
+    mode all in it; and on the PCC statics (an independent model, with gravity) a tension
+    change along its S-shaped direction moves the tip less than a tenth of what the same
+    change along a direction of A's row space does."""
+    robot = preset("default")
+    comp = TaskCompliance(robot)
+    st = PCCStatics(robot)
+    T = np.array([20.0, 4.0, 4.0, 12.0, 4.0, 9.0])
+    base = st.solve(T)
+    L = base.tendon_lengths_m
+    A = comp.tension_map(L)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        n = comp.null_space_part(L, rng.normal(size=6))
+        np.testing.assert_allclose(A @ n, 0.0, atol=1e-12)
+        np.testing.assert_allclose(comp.null_space_part(L, n), n, atol=1e-12)
+    for seg in (0, 1):
+        common = (robot.tendon_segment == seg).astype(float)
+        np.testing.assert_allclose(comp.null_space_part(L, common), common, atol=1e-9)
+    s_mode = comp.null_space_part(L, rng.normal(size=6))
+    for seg in (0, 1):  # take the common modes out: what is left bends the segments against each other
+        idx = robot.tendon_segment == seg
+        s_mode[idx] -= s_mode[idx].mean()
+    s_mode /= np.linalg.norm(s_mode)
+    row = A[0] / np.linalg.norm(A[0])
+
+    def tip_motion(direction, dT=0.5):
+        return np.linalg.norm(st.solve(T + dT * direction, warm_start=base).tip_m
+                              - st.solve(T - dT * direction, warm_start=base).tip_m)
+
+    assert tip_motion(s_mode) < 0.1 * tip_motion(row)
+
+
+def _low_circle(robot, theta_rad=1.6, tip_speed_m_s=0.2, turns=1.5):
+    from tdcr_twin.trajectories import Trajectory
+
+    L = robot.total_length_m
+    r, z = L * (1 - np.cos(theta_rad)) / theta_rad, L * np.sin(theta_rad) / theta_rad
+    w = tip_speed_m_s / r
+    return Trajectory("low-circle", turns * 2 * np.pi / w,
+                      lambda t: np.column_stack([r * np.cos(w * t), r * np.sin(w * t), np.full_like(t, z)]),
+                      lambda t: np.column_stack([-r * w * np.sin(w * t), r * w * np.cos(w * t), np.zeros_like(t)]))
+
+
+def test_the_null_space_leak_keeps_a_loop_around_the_axis_from_winding_up():
+    """A circle around the axis at a low height (bend 1.6 rad, 0.2 m/s) on the PCC plant: with
+    the tendon-space integral alone its co-contraction grows turn by turn to the working
+    limit; with the null-space leak the peak tension stays below half of it and the run
+    tracks."""
+    robot = preset("default")
+    path = _low_circle(robot)
+    gains = FixedGains(Gains([0.122, 0.122, 0.208], [12.8, 12.8, 14.4], [0.0] * 3))
+    peak, tracked = {}, {}
+    for leak in (0.0, 0.3):
+        res = track(MTJController(robot, MTJParams(use_h=False, law="compliance", error_limit_m=0.03,
+                                                   null_leak_s=leak)), gains, PCCPlant(robot), path)
+        peak[leak], tracked[leak] = res.tensions_n.max(), res.metrics["tracked"]
+    assert peak[0.0] > 0.9 * robot.tendons.working_limit_n
+    assert peak[0.3] < 0.5 * robot.tendons.working_limit_n and tracked[0.3]

@@ -81,9 +81,15 @@ def baseline_params(**overrides) -> MTJParams:
     return MTJParams(**{"use_h": False, **overrides})
 
 
+# The compliance baselines' reference governor and null-space leak (MTJParams.error_limit_m,
+# null_leak_s; the choices are explained in control/mtj.py's docstring).
+COMPLIANCE_LAW = {"error_limit_m": 0.03, "null_leak_s": 0.3}
+
+
 def compliance_params(**overrides) -> MTJParams:
-    """MTJ parameters of the compliance-normalized law (h off, 50 ms period)."""
-    return MTJParams(**{"use_h": False, "law": "compliance", **overrides})
+    """MTJ parameters of the compliance-normalized law as its baselines run it (h off, 50 ms
+    period, ``COMPLIANCE_LAW``)."""
+    return MTJParams(**{"use_h": False, "law": "compliance", **COMPLIANCE_LAW, **overrides})
 
 
 def _compliance_entry(robot_name: str, plant: str) -> dict | None:

@@ -41,6 +41,23 @@ class TaskCompliance:
         self.kinematics = Kinematics(robot) if kinematics is None else kinematics
         ei = robot.backbone.bending_stiffness_nm2
         self.bending_compliance = np.repeat([seg.length_m / ei for seg in robot.segments], 2)  # C_b [rad/(N m)]
+        K = robot.n_segments
+        self._M_b = np.delete(self.kinematics.length_matrix, np.arange(0, 3 * K, 3), axis=1)  # (n, 2 K)
+
+    def tension_map(self, lengths_m) -> np.ndarray:
+        """(n_tendons,) tendon lengths [m] -> (3, n_tendons) A = J_theta C_b M_b^T [m/N]: a
+        tension change dT moves the tip by -A dT. Its null space holds each segment's common
+        mode and, with more bending angles than tip coordinates, the shapes that bend the
+        segments against each other without moving the tip."""
+        Jt = self.kinematics.bending_config_jacobian(lengths_m)
+        return (Jt * self.bending_compliance) @ self._M_b.T
+
+    def null_space_part(self, lengths_m, tensions_n) -> np.ndarray:
+        """The part (n_tendons,) [N] of ``tensions_n`` in the null space of ``tension_map``:
+        tensions that do not move the tip (the orthogonal projection, A^T (A A^T)^-1 A removed)."""
+        A = self.tension_map(lengths_m)
+        T = np.asarray(tensions_n, dtype=float)
+        return T - A.T @ np.linalg.solve(A @ A.T, A @ T)
 
     def matrix(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3, 3) Lambda [m/N]."""

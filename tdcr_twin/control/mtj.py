@@ -45,8 +45,33 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
    workspace's interior, say) drives every tendon to the limit in a shape from which the
    integral alone would not come back; the leak lets the arm relax and pick the reference
    up again once it is back in reach.
+   The integral also leaks, with the time constant ``null_leak_s`` (0.3 s in the compliance
+   baselines), its part in the null space of the tension-to-tip map (``compliance.
+   TaskCompliance.null_space_part``): with two segments there are four bending angles for
+   three tip coordinates, so some tension sets bend the segments against each other without
+   moving the tip. Increments -J^T N K_I e dt added where J pointed one way lie partly in that
+   null space once the arm has turned (a loop around the axis turns J by 360 degrees), where
+   nothing in the error undoes them: the co-contraction grows turn by turn until a tendon is
+   at the limit (measured on loops around the axis at low heights, tip speed 0.02-0.3 m/s:
+   peak tensions 80-147 N and runs that diverge without the leak; 22-57 N and every run
+   tracked with it, ``docs/workspace_control.md`` section 6).
 
-``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables.
+3. **a reference governor** (``error_limit_m``, 30 mm in the compliance baselines): once a
+   tension reaches the working limit while the error is longer than that, the law acts on
+   the error clipped to that length and ignores the reference velocity, i.e. it chases a
+   point at most 30 mm ahead of the tip on the line to the reference, until the error is
+   back within 30 mm. Without it, once the error is large (a reference out of reach for a
+   while, a move from one deep bend to another that swings the arm through a flip of its
+   configuration) the proportional term alone, J^T K_P e / lambda_max with e of 0.1-0.4 m,
+   holds the tensions at the limit and the arm stays there, ending 330-460 mm off (the
+   misses of ``docs/workspace_control.md`` section 5); with it the arm walks to the target
+   through shapes near equilibrium. It is engaged by saturation, not by the error's size
+   alone: a fast move (0.4 m/s) can lag by more than 30 mm without saturating, and a clip
+   there would limit the tip's speed to about K_I x 30 mm/s (measured: 5 -> 40 mm RMSE on
+   such a validation path). Within reach of the reference the law is unchanged.
+
+``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables;
+``error_limit_m`` is off there unless set.
 """
 
 from __future__ import annotations
@@ -116,7 +141,12 @@ class MTJParams:
     constant [s] with which that law's integral leaks while a tension is at the limit (0: off);
     limit_n: the largest tension the law commands and its anti-windup judges saturation
     against [N] (None: the robot's working limit; a rig whose safety layer clamps lower sets
-    its soft limit here, so that the integral does not wind up against a clamp it cannot see)."""
+    its soft limit here, so that the integral does not wind up against a clamp it cannot see);
+    error_limit_m: the reference governor (module docstring): once a tension saturates with
+    the error longer than this [m], the error the law acts on is clipped to this length and
+    the reference velocity dropped, until the error is within it again (None: off);
+    null_leak_s: the time constant [s] with which the compliance law's tendon-space integral
+    loses its part that does not move the tip (module docstring; 0: off)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -132,8 +162,14 @@ class MTJParams:
     compliance_floor: float = 0.002
     saturation_leak_s: float = 1.0
     limit_n: float | None = None
+    error_limit_m: float | None = None
+    null_leak_s: float = 0.0
 
     def __post_init__(self):
+        if not (self.null_leak_s >= 0 and np.isfinite(self.null_leak_s)):
+            raise ValueError(f"null_leak_s must be a finite number >= 0, got {self.null_leak_s!r}")
+        if self.error_limit_m is not None and not (np.isfinite(self.error_limit_m) and self.error_limit_m > 0):
+            raise ValueError(f"error_limit_m must be a finite distance > 0 [m] or None, got {self.error_limit_m!r}")
         if self.limit_n is not None and not (np.isfinite(self.limit_n) and self.limit_n > self.floor_n):
             raise ValueError(f"limit_n must be a finite tension above floor_n ({self.floor_n} N), got {self.limit_n!r}")
         if self.law not in LAWS:
@@ -177,6 +213,7 @@ class MTJController:
         self.velocity = np.zeros(3)
         self._tip_prev = None
         self.saturated = False
+        self.governing = False  # the reference governor is engaged (error_limit_m)
 
     @staticmethod
     def estimation_weights(e, edot, e_max, edot_max) -> np.ndarray:
@@ -207,6 +244,15 @@ class MTJController:
         self._tip_prev = tip
         e = ref - tip
         edot = ref_vel - self.velocity
+        if p.error_limit_m is not None:  # reference governor: chase a point at most error_limit_m ahead
+            dist = float(np.sqrt(e @ e))
+            if dist <= p.error_limit_m:
+                self.governing = False
+            elif self.saturated:  # engaged by a saturated command, released once within reach
+                self.governing = True
+            if self.governing:
+                e = e * (p.error_limit_m / dist)
+                edot = -self.velocity
         if p.law == "compliance":
             return self._compliance_step(J, tendon_lengths_m, e, edot, gains)
         if not self.saturated:  # anti-windup: hold the integral while a tension saturates
@@ -228,6 +274,8 @@ class MTJController:
         dT = -J.T @ (N @ (gains.ki * e)) * p.dt_s
         dT[self._at_limit & (dT > 0)] = 0.0  # anti-windup per tendon: a tendon at the limit may only unwind
         T_I = self.tension_integral + dT
+        if p.null_leak_s > 0:  # the part of the integral that does not move the tip leaks away
+            T_I = T_I - min(1.0, p.dt_s / p.null_leak_s) * self.compliance.null_space_part(lengths_m, T_I)
         if self.saturated and p.saturation_leak_s > 0:  # and the whole integral leaks while any is there
             T_I = T_I * (1.0 - min(1.0, p.dt_s / p.saturation_leak_s))
         self.tension_integral = self.slack.without_common_mode(T_I)

@@ -1,0 +1,143 @@
+"""What the compliance law's reference governor and null-space leak each do: the fixed
+compliance baseline with each of them on and off, on draws of the workspace benchmark's
+recipes that are not the benchmark's own (its targets and paths are seed 0; held-out ones
+are elsewhere), per arm and plant.
+
+    .venv/bin/python bench/law_ablation.py                    # both arms and plants
+    .venv/bin/python bench/law_ablation.py --arms default --plants pcc --path-seeds 5
+
+Holds: 16 targets of the training stream (``benchmark_targets`` with
+``default_rng([TRAINING_SEED_OFFSET, 99])``), each reached from the straight arm and from the
+previous target (32 runs), with the governor (``error_limit_m``) off and on. Paths: the
+benchmark's 12 path slots drawn with ``--path-seeds`` (default 5, 6, 7), with the leak
+(``null_leak_s``) off and on. Prints runs held / tracked, path RMSE and peak tension, and
+draws the largest tension over time of the first loop that winds up without the leak
+(``--plot``). Variants: ``law`` = the baselines' law (control.baselines.COMPLIANCE_LAW),
+``no governor`` / ``no leak`` = the same with that part off.
+"""
+
+import argparse
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from tdcr_twin.benchmark import (TRAINING_SEED_OFFSET, ControllerSpec, benchmark_paths,  # noqa: E402
+                                 benchmark_targets, hold_run)
+from tdcr_twin.control.baselines import compliance_params, make_controller  # noqa: E402
+from tdcr_twin.control.mtj import MTJController  # noqa: E402
+from tdcr_twin.evaluation import track  # noqa: E402
+from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
+from tdcr_twin.robot import preset  # noqa: E402
+
+
+def spec(name: str, **params) -> ControllerSpec:
+    return ControllerSpec(name, lambda robot, plant: make_controller("fixed", robot.name, plant)[0],
+                          compliance_params(**params))
+
+
+VARIANTS = {"law": {}, "no governor": {"error_limit_m": None}, "no leak": {"null_leak_s": 0.0}}
+
+
+def holds(robot, plant: str, variant: str, n_targets: int) -> tuple[int, int, list]:
+    targets = benchmark_targets(robot, np.random.default_rng([TRAINING_SEED_OFFSET, 99]), n_targets)
+    s = spec(variant, **VARIANTS[variant])
+    finals = []
+    for i, t in enumerate(targets):
+        for start in (None, targets[i - 1].tip_m):
+            finals.append(hold_run(robot, s, plant, start, t.tip_m)["final_error_m"])
+    finals = np.array(finals)
+    return int((finals <= 2e-3).sum()), finals.size, finals
+
+
+def path_runs(robot, plant: str, variant: str, seeds) -> list:
+    s = spec(variant, **VARIANTS[variant])
+    rows = []
+    for seed in seeds:
+        for traj in benchmark_paths(robot, np.random.default_rng(seed)):
+            p = PCCPlant(robot, dt_s=s.params.dt_s) if plant == "pcc" else TwinPlant(robot, dt_s=s.params.dt_s)
+            res = track(MTJController(robot, s.params), s.tuner_factory(robot, plant), p, traj)
+            m = res.metrics
+            rows.append({"name": f"s{seed} {traj.name}", "traj": traj, "rmse_m": m["rmse_m"]["norm"],
+                         "tracked": m["tracked"], "peak_n": float(m["tension_max_n"]),
+                         "time_s": res.time_s, "tmax_n": res.tensions_n.max(axis=1)})
+    return rows
+
+
+def plot(rows_by_variant: dict, robot, plant: str, out: Path) -> str | None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    off, on = rows_by_variant["no leak"], rows_by_variant["law"]
+    k = next((i for i, r in enumerate(off) if r["peak_n"] >= robot.tendons.working_limit_n - 1e-6
+              and "lissajous" not in r["name"]), None)
+    if k is None:
+        return None
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for r, label in ((off[k], "without the null-space leak"), (on[k], "with it (null_leak_s = 0.3 s)")):
+        ax.plot(r["time_s"], r["tmax_n"], label=f"{label}: RMSE {r['rmse_m'] * 1e3:.1f} mm"
+                + ("" if r["tracked"] else ", did not track"))
+    ax.axhline(robot.tendons.working_limit_n, color="k", lw=0.8, ls="--", label="working limit")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("largest tension [N]")
+    ax.set_title(f"{robot.name} arm, {plant} plant, {off[k]['name']}", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return off[k]["name"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--arms", default="default,long")
+    ap.add_argument("--plants", default="pcc,twin")
+    ap.add_argument("--targets", type=int, default=16, help="training-stream targets for the hold runs")
+    ap.add_argument("--path-seeds", default="5,6,7", help="seeds of the path draws (the benchmark's is 0)")
+    ap.add_argument("--plot", metavar="DIR", help="write null_space_windup_ARM_PLANT.png here")
+    args = ap.parse_args(argv)
+    seeds = [int(s) for s in args.path_seeds.split(",")]
+    t0 = time.perf_counter()
+    print(f"{'arm':<8} {'plant':<5} {'variant':<12} {'held':>7} {'paths tracked':>14} {'path RMSE med/max':>19} "
+          f"{'peak T med/max':>15}")
+    for arm in args.arms.split(","):
+        robot = preset(arm)
+        for plant in args.plants.split(","):
+            rows_by_variant = {}
+            for variant in VARIANTS:
+                held, n, _ = holds(robot, plant, variant, args.targets) if variant != "no leak" else (None, None, None)
+                rows = path_runs(robot, plant, variant, seeds) if variant != "no governor" else []
+                rows_by_variant[variant] = rows
+                held_s = f"{held}/{n}" if held is not None else "-"
+                if rows:
+                    rm = np.array([r["rmse_m"] for r in rows]) * 1e3
+                    pk = np.array([r["peak_n"] for r in rows])
+                    tr = f"{sum(r['tracked'] for r in rows)}/{len(rows)}"
+                    rms = f"{np.median(rm):.1f} / {rm.max():.1f} mm"
+                    pks = f"{np.median(pk):.0f} / {pk.max():.0f} N"
+                else:
+                    tr = rms = pks = "-"
+                print(f"{arm:<8} {plant:<5} {variant:<12} {held_s:>7} {tr:>14} {rms:>19} {pks:>15}", flush=True)
+            if args.plot:
+                Path(args.plot).mkdir(parents=True, exist_ok=True)
+                name = plot(rows_by_variant, robot, plant, Path(args.plot) / f"null_space_windup_{arm}_{plant}.png")
+                if name:
+                    print(f"  plotted {name} into {args.plot}", flush=True)
+    print("(held: final error <= 2 mm; '-': that variant is not run on that part)")
+    print(f"wall time {time.perf_counter() - t0:.1f} s, peak memory "
+          f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
