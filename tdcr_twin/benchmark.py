@@ -471,8 +471,10 @@ def plot_workspace(results: list, path, *, title: str = "", vmin_mm: float = 0.1
         axes[1, j].set_ylabel("z [m]")
     cb = fig.colorbar(sc, ax=axes, shrink=0.8, label="worst final error [mm] (o held, x not held)")
     cb.ax.axhline(held_tol_m * 1e3, color="k", lw=1.2)
-    if title:
-        fig.suptitle(title)
+    if title:  # wrapped to the figure's width
+        import textwrap
+
+        fig.suptitle("\n".join(textwrap.wrap(title, width=int(11 * (3.6 * ncol + 1.2)))))
     fig.savefig(path, dpi=90)
     plt.close(fig)
 

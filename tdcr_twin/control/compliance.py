@@ -43,13 +43,22 @@ class TaskCompliance:
         self.bending_compliance = np.repeat([seg.length_m / ei for seg in robot.segments], 2)  # C_b [rad/(N m)]
         K = robot.n_segments
         self._M_b = np.delete(self.kinematics.length_matrix, np.arange(0, 3 * K, 3), axis=1)  # (n, 2 K)
+        self._last = (None, None)  # (lengths, J_theta): a control step asks for both maps at one state
+
+    def _config_jacobian(self, lengths_m) -> np.ndarray:
+        L = np.asarray(lengths_m, dtype=float)
+        key, Jt = self._last
+        if key is None or not np.array_equal(key, L):
+            Jt = self.kinematics.bending_config_jacobian(L)
+            self._last = (L.copy(), Jt)
+        return Jt
 
     def tension_map(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3, n_tendons) A = J_theta C_b M_b^T [m/N]: a
         tension change dT moves the tip by -A dT. Its null space holds each segment's common
         mode and, with more bending angles than tip coordinates, the shapes that bend the
         segments against each other without moving the tip."""
-        Jt = self.kinematics.bending_config_jacobian(lengths_m)
+        Jt = self._config_jacobian(lengths_m)
         return (Jt * self.bending_compliance) @ self._M_b.T
 
     def null_space_part(self, lengths_m, tensions_n) -> np.ndarray:
@@ -61,7 +70,7 @@ class TaskCompliance:
 
     def matrix(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3, 3) Lambda [m/N]."""
-        Jt = self.kinematics.bending_config_jacobian(lengths_m)
+        Jt = self._config_jacobian(lengths_m)
         return (Jt * self.bending_compliance) @ Jt.T
 
     def normalizers(self, lengths_m, floor: float) -> tuple[float, np.ndarray]:
