@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from tdcr_twin.control import Gains, MTJController, MTJParams  # noqa: E402
-from tdcr_twin.control.baselines import make_controller  # noqa: E402
+from tdcr_twin.control.baselines import compliance_params, make_controller  # noqa: E402
 from tdcr_twin.evaluation import track  # noqa: E402
 from tdcr_twin.kinematics import Kinematics  # noqa: E402
 from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
@@ -46,8 +46,11 @@ def main():
     rng = np.random.default_rng(0)
     Ls = [kin.lengths_from_config(np.column_stack([[0.2, 0.2], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
           for _ in range(200)]
-    for law, use_h in (("paper", False), ("paper", True), ("compliance", False)):
-        ctl = MTJController(robot, MTJParams(use_h=use_h, law=law))
+    steps = (("paper law, TJ", MTJParams(use_h=False)), ("paper law, MTJ", MTJParams(use_h=True)),
+             ("compliance law without governor and leak", MTJParams(use_h=False, law="compliance")),
+             ("compliance law as the baselines run it", compliance_params()))
+    for label, params in steps:
+        ctl = MTJController(robot, params)
         best = np.inf
         for _ in range(5):
             t0 = time.perf_counter()
@@ -60,7 +63,7 @@ def main():
         for L in Ls:
             kin.tip(L)
         tip_cost = (time.perf_counter() - t0) / len(Ls)
-        print(f"controller step ({law} law, {'MTJ' if use_h else 'TJ'}, incl. Jacobian): "
+        print(f"controller step ({label}, incl. Jacobian): "
               f"{(best - tip_cost) * 1e6:.1f} us "
               "(target <= 50 us)")
     print()

@@ -11,8 +11,9 @@ Holds: 16 targets of the training stream (``benchmark_targets`` with
 previous target (32 runs), with the governor (``error_limit_m``) off and on. Paths: the
 benchmark's 12 path slots drawn with ``--path-seeds`` (default 5, 6, 7), with the leak
 (``null_leak_s``) off and on. Prints runs held / tracked, path RMSE and peak tension, and
-draws the largest tension over time of the first loop that winds up without the leak
-(``--plot``). Variants: ``law`` = the baselines' law (control.baselines.COMPLIANCE_LAW),
+draws the largest tension over time of the first loop around the axis (an ellipse or a
+helix, not a Lissajous figure) that reaches the working limit without the leak
+(``--plot``). The first target is reached from the last one, as in the benchmark. Variants: ``law`` = the baselines' law (control.baselines.COMPLIANCE_LAW),
 ``no governor`` / ``no leak`` = the same with that part off.
 """
 
@@ -32,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from tdcr_twin.benchmark import (TRAINING_SEED_OFFSET, ControllerSpec, benchmark_paths,  # noqa: E402
                                  benchmark_targets, hold_run)
-from tdcr_twin.control.baselines import compliance_params, make_controller  # noqa: E402
+from tdcr_twin.control.baselines import COMPLIANCE_LAW, compliance_params, make_controller  # noqa: E402
 from tdcr_twin.control.mtj import MTJController  # noqa: E402
 from tdcr_twin.evaluation import track  # noqa: E402
 from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
@@ -84,7 +85,8 @@ def plot(rows_by_variant: dict, robot, plant: str, out: Path) -> str | None:
     if k is None:
         return None
     fig, ax = plt.subplots(figsize=(7, 3.2))
-    for r, label in ((off[k], "without the null-space leak"), (on[k], "with it (null_leak_s = 0.3 s)")):
+    with_leak = f"with it (null_leak_s = {COMPLIANCE_LAW['null_leak_s']} s)"
+    for r, label in ((off[k], "without the null-space leak"), (on[k], with_leak)):
         ax.plot(r["time_s"], r["tmax_n"], label=f"{label}: RMSE {r['rmse_m'] * 1e3:.1f} mm"
                 + ("" if r["tracked"] else ", did not track"))
     ax.axhline(robot.tendons.working_limit_n, color="k", lw=0.8, ls="--", label="working limit")
@@ -106,7 +108,10 @@ def main(argv=None) -> int:
     ap.add_argument("--path-seeds", default="5,6,7", help="seeds of the path draws (the benchmark's is 0)")
     ap.add_argument("--plot", metavar="DIR", help="write null_space_windup_ARM_PLANT.png here")
     args = ap.parse_args(argv)
-    seeds = [int(s) for s in args.path_seeds.split(",")]
+    try:
+        seeds = [int(s) for s in args.path_seeds.split(",")]
+    except ValueError:
+        ap.error(f"--path-seeds must be comma-separated integers, got {args.path_seeds!r}")
     t0 = time.perf_counter()
     print(f"{'arm':<8} {'plant':<5} {'variant':<12} {'held':>7} {'paths tracked':>14} {'path RMSE med/max':>19} "
           f"{'peak T med/max':>15}")

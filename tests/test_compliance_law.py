@@ -1,6 +1,9 @@
 """The compliance-normalized MTJ law (``MTJParams(law="compliance")``): its model compliance
-against the PCC statics, its Jacobian against finite differences, and holds at deep bends
-where the paper's law runs away."""
+against the PCC statics, its Jacobian against finite differences, holds at deep bends where
+the paper's law runs away, and its two additions: the reference governor (engaged by
+saturation, released within reach) and the leak of the integral's null-space part (the
+projection checked against the PCC statics, rank-deficient cases, a loop that winds up
+without it)."""
 
 import numpy as np
 import pytest
@@ -169,10 +172,36 @@ def test_the_reference_governor_engages_on_saturation_and_releases_within_reach(
         np.testing.assert_allclose(np.linalg.norm(e), 0.03, rtol=1e-12)
         np.testing.assert_allclose(e / 0.03, direction, atol=1e-12)
         np.testing.assert_allclose(gov.last["error_rate_m_s"], -gov.velocity, atol=1e-15)
+    # no longer saturated but still far: it stays engaged (a clip that let go as soon as the
+    # tensions left the limit would chatter between the two)
+    gov.slack.limit_n = 1e6
+    gov.step(tip + 3e-3 * direction, L, tip + 0.3 * direction, ref_vel, g)
+    assert not gov.saturated and gov.governing and gov.last["governing"]
     tk = tip + 3e-3 * direction
     gov.step(tk, L, tk + 0.02 * direction, ref_vel, g)  # within reach: released, the plain error
-    assert not gov.governing
+    assert not gov.governing and not gov.last["governing"]
     np.testing.assert_allclose(gov.last["error_m"], 0.02 * direction, atol=1e-12)
+    gov.slack.limit_n = 10.0
+    for _ in range(3):
+        gov.step(tip, L, tip + 0.3 * direction, ref_vel, g)
+    assert gov.governing
+    gov.reset()
+    assert not gov.governing
+
+
+@pytest.mark.parametrize("bad", [-0.01, float("nan"), float("inf"), "0.03", True])
+def test_the_new_parameters_refuse_bad_values(bad):
+    with pytest.raises(ValueError, match="error_limit_m"):
+        MTJParams(law="compliance", error_limit_m=bad)
+    with pytest.raises(ValueError, match="null_leak_s"):
+        MTJParams(law="compliance", null_leak_s=bad)
+    with pytest.raises(ValueError, match="null_leak_s"):
+        MTJParams(law="compliance", null_leak_s=None)
+
+
+def test_the_null_space_leak_is_refused_by_the_paper_law():
+    with pytest.raises(ValueError, match="compliance law only"):
+        MTJParams(law="paper", null_leak_s=0.3)
 
 
 def test_null_space_part_is_the_projection_onto_tensions_that_do_not_move_the_tip():
@@ -207,6 +236,42 @@ def test_null_space_part_is_the_projection_onto_tensions_that_do_not_move_the_ti
                               - st.solve(T - dT * direction, warm_start=base).tip_m)
 
     assert tip_motion(s_mode) < 0.1 * tip_motion(row)
+
+
+def _one_segment_arm():
+    from tdcr_twin.robot import from_dict, to_dict
+
+    d = to_dict(preset("default"))
+    return from_dict({**d, "name": "one-segment", "segments": d["segments"][:1]})
+
+
+def test_null_space_part_where_the_map_loses_rank():
+    """On the straight arm the axial row of A is zero; a one-segment arm has two bending angles
+    for three tip coordinates (rank 2 everywhere): the projection stays a projection with
+    A n = 0, and the law with the leak runs there."""
+    for robot in (preset("default"), preset("long"), _one_segment_arm()):
+        comp = TaskCompliance(robot)
+        kin = comp.kinematics
+        rng = np.random.default_rng(1)
+        K = robot.n_segments
+        poses = [kin.straight_lengths_m]
+        for _ in range(20):
+            q = np.column_stack([[s.length_m for s in robot.segments], rng.uniform(-1.0, 1.0, (K, 2))])
+            poses.append(kin.lengths_from_config(q))
+        for L in poses:
+            T = rng.normal(size=robot.n_tendons)
+            n = comp.null_space_part(L, T)
+            A = comp.tension_map(L)
+            assert np.all(np.isfinite(n))
+            np.testing.assert_allclose(A @ n, 0.0, atol=1e-9 * np.abs(A).max() * np.abs(T).max() + 1e-15)
+            np.testing.assert_allclose(comp.null_space_part(L, n), n, atol=1e-10)
+    robot = _one_segment_arm()
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[robot.segments[0].length_m, 0.3, -0.2]]))
+    ctl = MTJController(robot, MTJParams(use_h=False, law="compliance", null_leak_s=0.3, error_limit_m=0.03))
+    for _ in range(3):
+        T = ctl.step(kin.tip(L), L, kin.tip(L) + 0.01, np.zeros(3), Gains(0.2, 8.0, 0.0))
+    assert np.all(np.isfinite(T))
 
 
 def _low_circle(robot, theta_rad=1.6, tip_speed_m_s=0.2, turns=1.5):

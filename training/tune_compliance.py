@@ -164,10 +164,13 @@ def entry_of(summary: dict) -> dict:
     if "fuzzy" not in summary or "fixed" not in summary:
         raise ValueError("the search is not finished (no fixed and fuzzy results in it)")
     fixed, fuzzy = summary["fixed"], summary["fuzzy"]
-    return {"fixed": [float(f"{v:.4g}") for v in fixed["gains"]],
-            "fuzzy": {"ranges": {k: [[float(f"{v:.4g}") for v in side] for side in r] for k, r in fuzzy["ranges"].items()},
-                      "e_scale_m": float(f"{fuzzy['e_scale_m']:.4g}"),
-                      "edot_scale_m_s": float(f"{fuzzy['edot_scale_m_s']:.4g}")},
+
+    def r4(v):  # four significant digits; what the log-coordinates give for a zero K_D is zero
+        return 0.0 if abs(v) < 1e-9 else float(f"{v:.4g}")
+
+    return {"fixed": [r4(v) for v in fixed["gains"]],
+            "fuzzy": {"ranges": {k: [[r4(v) for v in side] for side in r] for k, r in fuzzy["ranges"].items()},
+                      "e_scale_m": r4(fuzzy["e_scale_m"]), "edot_scale_m_s": r4(fuzzy["edot_scale_m_s"])},
             "provenance": {"command": summary["command"], "training_paths": summary["training_paths"],
                            "validation_paths": summary["validation_paths"], "twins": summary["twins"],
                            "validation_fixed_m": fixed["validation_m"], "validation_fuzzy_m": fuzzy["validation_m"],

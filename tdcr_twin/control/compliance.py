@@ -61,12 +61,17 @@ class TaskCompliance:
         Jt = self._config_jacobian(lengths_m)
         return (Jt * self.bending_compliance) @ self._M_b.T
 
-    def null_space_part(self, lengths_m, tensions_n) -> np.ndarray:
+    def null_space_part(self, lengths_m, tensions_n, rcond: float = 1e-9) -> np.ndarray:
         """The part (n_tendons,) [N] of ``tensions_n`` in the null space of ``tension_map``:
-        tensions that do not move the tip (the orthogonal projection, A^T (A A^T)^-1 A removed)."""
+        tensions that do not move the tip (the orthogonal projection onto A's row space
+        removed). A can lose rank: on the straight arm its axial row is zero, and a
+        one-segment arm has two bending angles for three tip coordinates; directions whose
+        singular value is below ``rcond`` times the largest count as null."""
         A = self.tension_map(lengths_m)
         T = np.asarray(tensions_n, dtype=float)
-        return T - A.T @ np.linalg.solve(A @ A.T, A @ T)
+        _, sv, Vt = np.linalg.svd(A, full_matrices=False)
+        rows = Vt[sv > rcond * sv[0]] if sv[0] > 0 else Vt[:0]
+        return T - rows.T @ (rows @ T)
 
     def matrix(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3, 3) Lambda [m/N]."""

@@ -52,9 +52,11 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
    moving the tip. Increments -J^T N K_I e dt added where J pointed one way lie partly in that
    null space once the arm has turned (a loop around the axis turns J by 360 degrees), where
    nothing in the error undoes them: the co-contraction grows turn by turn until a tendon is
-   at the limit (measured on loops around the axis at low heights, tip speed 0.02-0.3 m/s:
-   peak tensions 80-147 N and runs that diverge without the leak; 22-57 N and every run
-   tracked with it, ``docs/workspace_control.md`` section 6).
+   at the limit (``bench/law_ablation.py`` on 36 draws of the workspace benchmark's path
+   recipe per arm: without the leak median peak tensions of 64-87 N, up to 147 N, and 7 of
+   36 paths not tracked on ``default``; with it 34-52 N, up to 111 N, every path tracked;
+   ``docs/workspace_control.md`` section 6). A tendon at the limit is not wound up by the
+   leak either (the per-tendon anti-windup applies to it too).
 
 3. **a reference governor** (``error_limit_m``, 30 mm in the compliance baselines): once a
    tension reaches the working limit while the error is longer than that, the law acts on
@@ -68,7 +70,10 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
    through shapes near equilibrium. It is engaged by saturation, not by the error's size
    alone: a fast move (0.4 m/s) can lag by more than 30 mm without saturating, and a clip
    there would limit the tip's speed to about K_I x 30 mm/s (measured: 5 -> 40 mm RMSE on
-   such a validation path). Within reach of the reference the law is unchanged.
+   such a validation path). Within reach of the reference the law is unchanged. While it
+   is engaged, ``last["error_m"]`` and ``last["error_rate_m_s"]`` are the clipped error and
+   -v the law acted on, ``last["governing"]`` True; a gain tuner is still shown the plain
+   error by its caller.
 
 ``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables;
 ``error_limit_m`` is off there unless set.
@@ -88,6 +93,12 @@ from .slack import SlackHandler
 __all__ = ["LAWS", "Gains", "MTJParams", "MTJController"]
 
 LAWS = ("paper", "compliance")
+
+
+def _is_number(value) -> bool:
+    """A finite real number (not a bool, a string or None)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
+        and bool(np.isfinite(value))
 
 
 def _vec3(name, value, *, positive=False, nonneg=False) -> np.ndarray:
@@ -146,7 +157,8 @@ class MTJParams:
     the error longer than this [m], the error the law acts on is clipped to this length and
     the reference velocity dropped, until the error is within it again (None: off);
     null_leak_s: the time constant [s] with which the compliance law's tendon-space integral
-    loses its part that does not move the tip (module docstring; 0: off)."""
+    loses its part that does not move the tip (module docstring; 0: off; the compliance law
+    only)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -166,14 +178,17 @@ class MTJParams:
     null_leak_s: float = 0.0
 
     def __post_init__(self):
-        if not (self.null_leak_s >= 0 and np.isfinite(self.null_leak_s)):
+        if not (_is_number(self.null_leak_s) and self.null_leak_s >= 0):
             raise ValueError(f"null_leak_s must be a finite number >= 0, got {self.null_leak_s!r}")
-        if self.error_limit_m is not None and not (np.isfinite(self.error_limit_m) and self.error_limit_m > 0):
+        if self.error_limit_m is not None and not (_is_number(self.error_limit_m) and self.error_limit_m > 0):
             raise ValueError(f"error_limit_m must be a finite distance > 0 [m] or None, got {self.error_limit_m!r}")
         if self.limit_n is not None and not (np.isfinite(self.limit_n) and self.limit_n > self.floor_n):
             raise ValueError(f"limit_n must be a finite tension above floor_n ({self.floor_n} N), got {self.limit_n!r}")
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
+        if self.null_leak_s > 0 and self.law != "compliance":
+            raise ValueError("null_leak_s applies to the compliance law only (the paper law has no tendon-space "
+                             "integral)")
         if not (self.saturation_leak_s >= 0 and np.isfinite(self.saturation_leak_s)):
             raise ValueError(f"saturation_leak_s must be a finite number >= 0, got {self.saturation_leak_s!r}")
         if not 0 < self.compliance_floor <= 1:
@@ -264,7 +279,8 @@ class MTJController:
         raw_T = -J.T @ F  # eq. 6 on tendon lengths
         T = self.slack.apply(raw_T, J)
         self.saturated = bool(T.max() >= self.slack.limit_n)
-        self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T}
+        self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
+                     "governing": self.governing}
         return T
 
     def _compliance_step(self, J, lengths_m, e, edot, gains: Gains) -> np.ndarray:
@@ -274,8 +290,10 @@ class MTJController:
         dT = -J.T @ (N @ (gains.ki * e)) * p.dt_s
         dT[self._at_limit & (dT > 0)] = 0.0  # anti-windup per tendon: a tendon at the limit may only unwind
         T_I = self.tension_integral + dT
-        if p.null_leak_s > 0:  # the part of the integral that does not move the tip leaks away
-            T_I = T_I - min(1.0, p.dt_s / p.null_leak_s) * self.compliance.null_space_part(lengths_m, T_I)
+        if p.null_leak_s > 0:  # the part of the integral that does not move the tip leaks away,
+            leak = min(1.0, p.dt_s / p.null_leak_s) * self.compliance.null_space_part(lengths_m, T_I)
+            leak[self._at_limit & (leak < 0)] = 0.0  # but does not wind up a tendon at the limit
+            T_I = T_I - leak
         if self.saturated and p.saturation_leak_s > 0:  # and the whole integral leaks while any is there
             T_I = T_I * (1.0 - min(1.0, p.dt_s / p.saturation_leak_s))
         self.tension_integral = self.slack.without_common_mode(T_I)
@@ -287,5 +305,5 @@ class MTJController:
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
-                     "compliance_max_m_n": lam_max}
+                     "compliance_max_m_n": lam_max, "governing": self.governing}
         return T
