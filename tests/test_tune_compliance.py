@@ -52,7 +52,9 @@ def test_a_short_search_logs_every_evaluation_and_installs_its_result(tmp_path, 
     monkeypatch.setattr(tc, "COMPLIANCE_FILE", target)
     assert tc.main(["--install-from", str(out / "compliance_default_pcc.json")]) == 0
     entry = json.loads(target.read_text())["default"]["pcc"]
-    np.testing.assert_allclose(entry["fixed"], picked["gains"], rtol=1e-3)
+    # four significant digits, and a K_D that the log-coordinates left at 1e-18 or so installed as 0
+    np.testing.assert_allclose(entry["fixed"], picked["gains"], rtol=1e-3, atol=1e-9)
+    assert all(v == 0.0 or abs(v) >= 1e-9 for v in entry["fixed"])
     assert entry["provenance"]["training_paths"] == summary["training_paths"]
     assert "tune_compliance.py" in entry["provenance"]["command"]
 
