@@ -48,15 +48,13 @@ def spec(name: str, **params) -> ControllerSpec:
 VARIANTS = {"law": {}, "no governor": {"error_limit_m": None}, "no leak": {"null_leak_s": 0.0}}
 
 
-def holds(robot, plant: str, variant: str, n_targets: int) -> tuple[int, int, list]:
+def holds(robot, plant: str, variant: str, n_targets: int) -> str:
+    """'held/runs' over the training-stream targets, each from the straight arm and the previous one."""
     targets = benchmark_targets(robot, np.random.default_rng([TRAINING_SEED_OFFSET, 99]), n_targets)
     s = spec(variant, **VARIANTS[variant])
-    finals = []
-    for i, t in enumerate(targets):
-        for start in (None, targets[i - 1].tip_m):
-            finals.append(hold_run(robot, s, plant, start, t.tip_m)["final_error_m"])
-    finals = np.array(finals)
-    return int((finals <= 2e-3).sum()), finals.size, finals
+    held = [hold_run(robot, s, plant, start, t.tip_m)["held"]
+            for i, t in enumerate(targets) for start in (None, targets[i - 1].tip_m)]
+    return f"{sum(held)}/{len(held)}"
 
 
 def path_runs(robot, plant: str, variant: str, seeds) -> list:
@@ -120,10 +118,9 @@ def main(argv=None) -> int:
         for plant in args.plants.split(","):
             rows_by_variant = {}
             for variant in VARIANTS:
-                held, n, _ = holds(robot, plant, variant, args.targets) if variant != "no leak" else (None, None, None)
+                held_s = holds(robot, plant, variant, args.targets) if variant != "no leak" else "-"
                 rows = path_runs(robot, plant, variant, seeds) if variant != "no governor" else []
                 rows_by_variant[variant] = rows
-                held_s = f"{held}/{n}" if held is not None else "-"
                 if rows:
                     rm = np.array([r["rmse_m"] for r in rows]) * 1e3
                     pk = np.array([r["peak_n"] for r in rows])

@@ -281,16 +281,18 @@ class Kinematics:
             G = _matmul(G, Rs[k])
         return np.array(columns).T
 
-    def bending_jacobian(self, lengths_m) -> np.ndarray:
+    def bending_jacobian(self, lengths_m, config_jacobian: np.ndarray | None = None) -> np.ndarray:
         """(3, n_tendons) dX/dL through the bending of the segments only, arc lengths held.
 
         On an arm whose backbone does not stretch, the common-mode part of a segment's
         tendon lengths does not move the tip; this Jacobian leaves it out (its rows are
         orthogonal to equal length changes of one segment's tendons, for three or more
-        tendons evenly spread).
+        tendons evenly spread). ``config_jacobian``: ``bending_config_jacobian(lengths_m)``
+        when the caller has it already.
         """
+        Jt = self.bending_config_jacobian(lengths_m) if config_jacobian is None else config_jacobian
         # the bending rows of M^+ (those of theta_x, theta_y; the arc lengths' rows drop out)
-        return self.bending_config_jacobian(lengths_m) @ self._M_pinv_bending
+        return Jt @ self._M_pinv_bending
 
     def disk_frames(self, lengths_m) -> tuple[np.ndarray, np.ndarray]:
         """Positions (n_disks + 1, 3) [m] and rotations (n_disks + 1, 3, 3) of every disk.

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from .fuzzy import FuzzyGainTuner
-from .mtj import Gains, MTJParams
+from .mtj import LAWS, Gains, MTJParams
 from .tuners import FixedGains
 
 __all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS", "DEFAULT_POLICY", "LAWS",
@@ -116,7 +116,11 @@ def compliance_fuzzy(robot_name: str, plant: str) -> FuzzyGainTuner:
     if entry is None or "fuzzy" not in entry:
         raise ValueError(f"no tuned compliance-law Fuzzy-MTJ for {robot_name!r} on {plant!r} "
                          "(training/tune_compliance.py --install)")
-    f = entry["fuzzy"]
+    return _fuzzy_tuner(entry["fuzzy"])
+
+
+def _fuzzy_tuner(f: dict) -> FuzzyGainTuner:
+    """A Fuzzy-MTJ from a baselines entry: per-axis ranges of each gain and the input scales."""
     return FuzzyGainTuner(f["ranges"], e_scale_m=f["e_scale_m"], edot_scale_m_s=f["edot_scale_m_s"])
 
 
@@ -150,11 +154,9 @@ def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = 
         return FixedGains(gains if gains is not None else Gains.from_vector(_tuned(robot_name)["fixed"]))
     if gains is not None:
         raise ValueError(f"explicit gains apply to the fixed controller only, not to {name!r}")
-    f = _tuned(robot_name)["fuzzy"]
-    return FuzzyGainTuner(f["ranges"], e_scale_m=f["e_scale_m"], edot_scale_m_s=f["edot_scale_m_s"])
+    return _fuzzy_tuner(_tuned(robot_name)["fuzzy"])
 
 
-LAWS = ("compliance", "paper")  # MTJParams.law values a controller can run with
 
 
 def default_law(controller: str) -> str:

@@ -45,7 +45,9 @@ class TaskCompliance:
         self._M_b = np.delete(self.kinematics.length_matrix, np.arange(0, 3 * K, 3), axis=1)  # (n, 2 K)
         self._last = (None, None)  # (lengths, J_theta): a control step asks for both maps at one state
 
-    def _config_jacobian(self, lengths_m) -> np.ndarray:
+    def config_jacobian(self, lengths_m) -> np.ndarray:
+        """``Kinematics.bending_config_jacobian`` at ``lengths_m``, kept for the last lengths asked
+        (a control step needs it for the Jacobian, Lambda and the tension map)."""
         L = np.asarray(lengths_m, dtype=float)
         key, Jt = self._last
         if key is None or not np.array_equal(key, L):
@@ -58,7 +60,7 @@ class TaskCompliance:
         tension change dT moves the tip by -A dT. Its null space holds each segment's common
         mode and, with more bending angles than tip coordinates, the shapes that bend the
         segments against each other without moving the tip."""
-        Jt = self._config_jacobian(lengths_m)
+        Jt = self.config_jacobian(lengths_m)
         return (Jt * self.bending_compliance) @ self._M_b.T
 
     def null_space_part(self, lengths_m, tensions_n, rcond: float = 1e-9) -> np.ndarray:
@@ -75,7 +77,7 @@ class TaskCompliance:
 
     def matrix(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3, 3) Lambda [m/N]."""
-        Jt = self._config_jacobian(lengths_m)
+        Jt = self.config_jacobian(lengths_m)
         return (Jt * self.bending_compliance) @ Jt.T
 
     def normalizers(self, lengths_m, floor: float) -> tuple[float, np.ndarray]:

@@ -252,8 +252,9 @@ class MTJController:
                     raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
         if p.jacobian == "full":
             J = self.kinematics.jacobian(tendon_lengths_m)
-        else:
-            J = self.kinematics.bending_jacobian(tendon_lengths_m)
+        else:  # the compliance law needs J_theta too: one evaluation for both
+            Jt = None if self.compliance is None else self.compliance.config_jacobian(tendon_lengths_m)
+            J = self.kinematics.bending_jacobian(tendon_lengths_m, Jt)
         if self._tip_prev is not None:  # first-order filtered finite difference
             self.velocity = self.velocity + self._filter_gain * ((tip - self._tip_prev) * self._inv_dt - self.velocity)
         self._tip_prev = tip
