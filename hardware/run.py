@@ -461,8 +461,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trajectory", default="eq17", help="eq17, eq15 or FILE.csv (t,x,y,z)")
     p.add_argument("--controller", default="drl", choices=["drl", "fuzzy", "fixed"])
     p.add_argument("--law", choices=["compliance", "paper"],
-                   help="MTJ law (default: compliance for fixed and fuzzy, with the twin's tuned baselines; paper for "
-                        "drl); see tdcr-twin track --help")
+                   help="MTJ law (default: compliance for fixed and fuzzy, with the twin's tuned baselines; for "
+                        "drl the law its actor file names); see tdcr-twin track --help")
     p.add_argument("--policy", help="DRL actor file (default: the one shipped for the rig's robot)")
     p.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (default configs/rig.toml)")
     p.add_argument("--loadcell-calibration", help="per-cell calibration file (python -m hardware.calibrate loadcells)")
@@ -516,7 +516,7 @@ def main(argv=None) -> int:
     if not args.cameras or not args.camera_models:
         print("error: --cameras A,B and --camera-models A.json,B.json are needed (two cameras)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from tdcr_twin.control.baselines import default_law, make_controller
+    from tdcr_twin.control.baselines import make_controller
     from tdcr_twin.robot import load
 
     from .cascade import Cascade
@@ -525,13 +525,13 @@ def main(argv=None) -> int:
 
     robot = load(cfg.robot)
     traj = load_trajectory(args.trajectory)
-    law = default_law(args.controller) if args.law is None else args.law
     try:  # a real arm runs the gains tuned on the twin, the plant it was identified as
-        tuner, params = make_controller(args.controller, robot.name, "twin", law=law, policy=args.policy,
+        tuner, params = make_controller(args.controller, robot.name, "twin", law=args.law, policy=args.policy,
                                         dt_s=cfg.outer_period_s, limit_n=cfg.safety.soft_limit_n)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    law = params.law
     cascade = Cascade(robot, cfg, tuner, params)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

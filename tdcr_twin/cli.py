@@ -122,7 +122,7 @@ def cmd_render(args) -> int:
 
 def cmd_track(args) -> int:
     from .control import Gains
-    from .control.baselines import default_law, make_controller
+    from .control.baselines import make_controller
     from .evaluation import run_tracking
     from .statics import PCCStatics
     from .trajectories import by_name, check_reachable
@@ -133,9 +133,9 @@ def cmd_track(args) -> int:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
     gains = Gains.from_vector(args.gains) if args.gains is not None else None
-    law = default_law(args.controller) if args.law is None else args.law
-    tuner, params = make_controller(args.controller, robot.name, args.plant, law=law, gains=gains, policy=args.policy,
-                                    dt_s=args.dt, use_h=args.mtj)
+    tuner, params = make_controller(args.controller, robot.name, args.plant, law=args.law, gains=gains,
+                                    policy=args.policy, dt_s=args.dt, use_h=args.mtj)
+    law = params.law
     label = f"{args.controller} MTJ, {law} law"
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=label, params=params,
                        duration_s=args.duration, from_rest=args.from_rest,
@@ -336,8 +336,9 @@ periods""")
     tr.add_argument("--law", choices=["compliance", "paper"],
                     help="MTJ law. compliance (default for fixed and fuzzy): gains normalized by the arm's local "
                          "compliance, integral in tendon space (docs/workspace_control.md), with the baselines tuned "
-                         "for the robot and --plant; paper (default for drl, whose actors set its gains): the "
-                         "paper's eqs. 6-11 with the paper law's baselines, for the paper's tables")
+                         "for the robot and --plant; paper: the paper's eqs. 6-11 with the paper law's baselines, for "
+                         "the paper's tables. drl runs the law its actor file names (the actor shipped for the "
+                         "robot and --plant, or --policy)")
     tr.add_argument("--plant", choices=["pcc", "twin"], default="pcc")
     tr.add_argument("--trajectory", default="eq15", help=f"built-in path ({', '.join(BUILT_IN)}) or FILE.csv (t,x,y,z)")
     tr.add_argument("--duration", type=float, help="path duration [s] (default: one period)")

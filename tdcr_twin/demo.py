@@ -109,7 +109,7 @@ def comparison_plot(runs: dict, path: Path, title: str) -> Path:
 
 
 def run_demo(out: Path, *, video: bool = True) -> dict:
-    from .control.baselines import default_law, make_controller
+    from .control.baselines import make_controller
     from .evaluation import run_tracking
 
     robot = preset("default")
@@ -121,10 +121,11 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
 
     print()
     traj = eq15()
-    runs = {}
-    for name in ("fixed", "fuzzy", "drl"):  # each with its default law and the twin's baseline
+    runs, laws = {}, {}
+    for name in ("fixed", "fuzzy", "drl"):  # each with its default law and the twin's baseline or actor
         tuner, params = make_controller(name, robot.name, "twin")
-        runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=f"{name} MTJ, {default_law(name)} law",
+        laws[name] = params.law
+        runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=f"{name} MTJ, {params.law} law",
                                   params=params, video=video)
     dt_s = params.dt_s
     table = ["| controller | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | max error [mm] | "
@@ -137,7 +138,7 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
         r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
         print(f"{name:<10} {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm {r['norm']:>6.1f}mm "
               f"{m['max_error_m'] * 1e3:>6.1f}mm {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<6.1f}")
-        table.append(f"| {name} ({default_law(name)} law) | {r['x']:.2f} | {r['y']:.2f} | {r['z']:.2f} | "
+        table.append(f"| {name} ({laws[name]} law) | {r['x']:.2f} | {r['y']:.2f} | {r['z']:.2f} | "
                      f"{r['norm']:.2f} | "
                      f"{m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |")
     (out / "results.md").write_text(

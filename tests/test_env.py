@@ -158,3 +158,99 @@ def test_mixed_plant_draws_both_plants_by_seed():
     assert set(plants) == {"twin", "pcc"}
     assert plants == [env.reset(seed=s)[1]["plant"] for s in range(12)]
     env.step(np.zeros(9, np.float32))
+
+
+# --- the residual formulation (log-scale factors on a baseline, training paths) -------------------------
+from tdcr_twin.control.baselines import compliance_gains  # noqa: E402
+from tdcr_twin.control.drl import DRLGainTuner, gains_from_residual  # noqa: E402
+from tdcr_twin.control.tuners import agent_state  # noqa: E402
+
+
+def test_log_residual_is_the_baseline_at_zero_and_spans_its_decades():
+    base = np.array([0.2, 0.2, 0.3, 10, 10, 12, 0.0, 0.05, 0.1])
+    off = np.r_[np.zeros(6), np.full(3, 0.01)]
+    assert np.allclose(gains_from_residual(np.zeros(9), base, 2.0, off).as_vector(), base, rtol=0, atol=1e-15)
+    up, down = (gains_from_residual(np.full(9, s), base, 2.0, off).as_vector() for s in (1.0, -1.0))
+    assert np.allclose(up[:6], 10 * base[:6]) and np.allclose(down[:6], base[:6] / 10)
+    assert np.allclose(up[6:], 10 * (base[6:] + 0.01) - 0.01)  # K_D on the log scale of K_D + offset
+    assert down[6] == 0.0 and down[8] == pytest.approx(0.011 - 0.01)  # a zero K_D can only grow; never negative
+    levels = np.linspace(-1, 1, 11)
+    kp = [gains_from_residual(np.full(9, a), base, 1.5, off).kp[0] for a in levels]
+    assert np.all(np.diff(np.log(kp)) == pytest.approx(np.log(10) * 0.75 * 0.2))  # equal steps in log
+
+
+@pytest.fixture(scope="module")
+def residual_env():
+    return MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled",
+                            reference="training", n_paths=2, episode_s=2.0, max_level_step=0.1)
+
+
+def test_residual_env_starts_at_the_plants_compliance_baseline(residual_env):
+    assert np.allclose(residual_env.gains_from_action(np.zeros(9)).as_vector(),
+                       compliance_gains("default", "pcc").as_vector())
+    assert residual_env.ordering == "off" and residual_env.params.law == "compliance"
+    assert residual_env.observation_space.shape == (21,)  # 12 of eq. 13 and the 9 applied levels
+
+
+def test_training_reference_starts_on_its_path_and_ends_after_episode_s(residual_env):
+    obs, info = residual_env.reset(seed=3)
+    assert info["path"].startswith("train-") and info["duration_s"] == pytest.approx(2.0)
+    t0 = info["start_s"]
+    start = residual_env.traj.position([t0])[0]
+    assert np.linalg.norm(residual_env.plant.true_tip_m - start) < 1e-3  # the pre-roll reached the path
+    steps, done = 0, False
+    while not done:
+        obs, r, term, trunc, step_info = residual_env.step(np.zeros(9))
+        steps += 1
+        done = term or trunc
+    assert trunc and not term and steps == 40
+    assert np.allclose(step_info["reference_m"], residual_env.traj.position([t0 + 2.0])[0])
+
+
+def test_tension_inputs_get_a_usable_range():
+    paper = MTJGainTuningEnv("default", "pcc")
+    scaled = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled")
+    assert paper._obs_scale[6] * 10.0 < 0.07  # 10 N reads 0.07 of the paper's observation
+    assert scaled._obs_scale[6] * 10.0 == pytest.approx(1.0) and scaled.observation_space.high[6] == pytest.approx(14.7)
+    rate = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual",
+                            observation="scaled+error_rate")
+    assert rate.observation_space.shape == (15,)
+
+
+def test_level_rate_bound_and_the_exported_tuner_give_the_envs_gains(residual_env):
+    """An actor run by DRLGainTuner on the raw agent state must set, step by step, the gains
+    the environment applied for the same actor on its observation; the applied levels move at
+    most max_level_step a period."""
+    rng = np.random.default_rng(1)
+    weights = [(rng.normal(size=(16, 21)) * 0.5, rng.normal(size=16) * 0.1), (rng.normal(size=(9, 16)), rng.normal(size=9))]
+    tuner = DRLGainTuner(weights, residual_env.actor_config())
+    tuner.reset()
+    obs, _ = residual_env.reset(seed=5)
+    env = residual_env
+    previous = np.zeros(9)
+    for _ in range(15):
+        state = agent_state(env.m.tip_m, env._next_reference() - env.m.tip_m, env.m.tensions_n)
+        g_tuner = tuner.gains(state).as_vector()
+        x = obs.astype(float)
+        a = np.tanh(weights[1][0] @ np.maximum(weights[0][0] @ x + weights[0][1], 0) + weights[1][1])
+        obs, _, term, trunc, info = env.step(a)
+        assert np.allclose(info["gains"], g_tuner, rtol=1e-5)
+        assert np.max(np.abs(env.level - previous)) <= 0.1 + 1e-12
+        previous = env.level.copy()
+        if term or trunc:
+            break
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"law": "compliance"}, "log_residual"),
+    ({"action_map": "levels", "max_level_step": 0.1}, "'log_residual' only"),
+    ({"action_map": "log_residual", "max_level_step": 0.0}, "max_level_step"),
+    ({"action_map": "log_residual", "gain_decades": -1.0}, "gain_decades"),
+    ({"observation": "raw"}, "observation must be one of"),
+    ({"reference": "eq15"}, "reference must be one of"),
+    ({"episode_s": 0.0}, "episode_s"),
+    ({"action_map": "log_residual", "gain_ranges": {"kp": (1, 2), "ki": (1, 2), "kd": (0, 1)}}, "levels"),
+])
+def test_bad_residual_arguments_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MTJGainTuningEnv("default", "pcc", **kwargs)

@@ -194,12 +194,14 @@ class DirectDDPG:
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.gamma, self.tau = float(cfg["gamma"]), float(cfg["tau"])
+        self.action_l2 = float(cfg.get("action_l2", 0.0))
         # The fused (one kernel) Adam: 0.11 ms for both steps against 0.49 ms for the default loop.
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg["lr_actor"], fused=True)
         self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg["lr_critic"], fused=True)
         self._online = list(self.actor.parameters()) + list(self.critic.parameters())
         self._target = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
         self._critic_params = list(self.critic.parameters())
+        self._actor_params = list(self.actor.parameters())
 
     def _squash(self, x: torch.Tensor) -> torch.Tensor:
         """TanhModule's map to the action bounds."""
@@ -215,20 +217,28 @@ class DirectDDPG:
         loss_value = (self.critic(s, a) - y).pow(2).mean()
         for p in self._critic_params:
             p.requires_grad_(False)
-        loss_actor = -self.critic(s, self._squash(self.actor(s))).mean()
+        mu = self._squash(self.actor(s))
+        loss_actor = -self.critic(s, mu).mean()
+        if self.action_l2:  # a pull towards the action 0 (the baseline gains of a residual map)
+            loss_actor = loss_actor + self.action_l2 * mu.pow(2).sum(-1).mean()
         for p in self._critic_params:
             p.requires_grad_(True)
         return loss_actor, loss_value
 
-    def update(self, batch) -> None:
+    def update(self, batch, actor: bool = True) -> None:
+        """One update; ``actor=False``: the critic's only (the actor and its target held)."""
         loss_actor, loss_value = self.losses(batch)
         self.opt_actor.zero_grad()
         self.opt_critic.zero_grad()
-        (loss_actor + loss_value).backward()
-        self.opt_actor.step()
+        (loss_actor + loss_value if actor else loss_value).backward()
+        if actor:
+            self.opt_actor.step()
         self.opt_critic.step()
         with torch.no_grad():
-            torch._foreach_lerp_(self._target, self._online, self.tau)
+            if actor:
+                torch._foreach_lerp_(self._target, self._online, self.tau)
+            else:
+                torch._foreach_lerp_(self._target[len(self._actor_params):], self._critic_params, self.tau)
 
     def state_dict(self) -> dict:
         return {"actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
@@ -244,11 +254,15 @@ class TorchRLDDPG:
     """The same update through TorchRL's DDPGLoss and SoftUpdate (``ddpg.update="torchrl"``)."""
 
     def __init__(self, actor, critic, cfg: dict):
+        if cfg.get("action_l2", 0.0):
+            raise ValueError("ddpg.action_l2 needs ddpg.update='direct'")
         self.loss, self.target = make_loss(actor, critic, cfg)
         self.opt_actor = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=cfg["lr_actor"])
         self.opt_critic = torch.optim.Adam(self.loss.value_network_params.flatten_keys().values(), lr=cfg["lr_critic"])
 
-    def update(self, batch) -> None:
+    def update(self, batch, actor: bool = True) -> None:
+        if not actor:
+            raise ValueError("ddpg.actor_delay_frames needs ddpg.update='direct'")
         td = self.loss(batch)
         self.opt_actor.zero_grad()
         self.opt_critic.zero_grad()

@@ -57,6 +57,8 @@ Hyperparameters (the paper's table is not available; each value's source):
 | ddpg.batch_size | 64 | Lillicrap et al. 2015 |
 | ddpg.buffer_size | 100000 | all of a 30-minute run fits |
 | ddpg.updates_per_frame | 1 | one update per environment step, as in the issue's throughput target |
+| ddpg.action_l2 | 0 | weight of the mean squared action mu(s) in the actor's loss: a pull towards the action 0, the baseline of a residual map |
+| ddpg.actor_delay_frames | 0 | frames in which only the critic learns (``configs/ddpg_compliance.json``: 5000): an actor moved by an untrained critic leaves the baseline's stable region at once |
 | ddpg.update | direct | `training.factories.DirectDDPG`: TorchRL's DDPGLoss maths written on the modules (tested equal), 3x faster; `torchrl` runs DDPGLoss itself |
 | exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
 | collector.init_random_frames | 2000 | fill the buffer before the first update (about 25 episodes) |
@@ -91,16 +93,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 BACKENDS = ("auto", "local", "multiprocess", "ray")
+VALIDATION = "validation"  # eval.trajectory: the validation paths of the training path generator
 
 DEFAULT_CONFIG = {
     "seed": 0,
     "env": {"robot": "default", "plant": "twin", "randomize": True, "n_moves": 2},
     "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
-             "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct"},
+             "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct", "actor_delay_frames": 0,
+             "action_l2": 0.0},
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
     "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1,
                   "backend": "auto", "ray_address": None, "ray_cpus_per_worker": 1},
-    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15"},
+    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15", "paths": 6},
     "checkpoint": {"every_episodes": 50},
     "threads": 1,
 }
@@ -179,10 +183,11 @@ def robot_problem(name: str) -> str | None:
 
 
 def trajectory_problem(name: str) -> str | None:
-    """None if ``name`` is a built-in path (eq15, eq17) or a valid CSV of t,x,y,z, else why not."""
+    """None if ``name`` is ``validation``, a built-in path (eq15, eq17) or a valid CSV of
+    t,x,y,z, else why not."""
     from tdcr_twin.trajectories import by_name
 
-    return _problem(lambda: by_name(name))
+    return None if name == VALIDATION else _problem(lambda: by_name(name))
 
 
 def ranges_problem(ranges: dict) -> str | None:
@@ -202,7 +207,8 @@ SCHEMA = {
             "ranges": Key(dict, optional=True, check=ranges_problem)},  # null: configs/randomization.toml
     "ddpg": {"gamma": Key(float, "(0, 1)"), "tau": Key(float, "(0, 1]"), "lr_actor": Key(float, "> 0"),
              "lr_critic": Key(float, "> 0"), "batch_size": Key(int, ">= 1"), "buffer_size": Key(int, ">= 1"),
-             "updates_per_frame": Key(float, "> 0"), "update": Key(str, choices=("direct", "torchrl"))},
+             "updates_per_frame": Key(float, "> 0"), "update": Key(str, choices=("direct", "torchrl")),
+             "actor_delay_frames": Key(int, ">= 0"), "action_l2": Key(float, ">= 0")},
     "exploration": {"kind": Key(str, choices=("gaussian", "ou")), "sigma_init": Key(float, ">= 0"),
                     "sigma_end": Key(float, ">= 0"), "annealing_fraction": Key(float, "[0, 1]")},
     "collector": {"total_frames": Key(int, ">= 1"), "frames_per_batch": Key(int, ">= 1"),
@@ -210,7 +216,7 @@ SCHEMA = {
                   "backend": Key(str, choices=BACKENDS), "ray_address": Key(str, optional=True),
                   "ray_cpus_per_worker": Key(float, ">= 0")},
     "eval": {"every_episodes": Key(int, ">= 1"), "duration_s": Key(float, "> 0", optional=True),
-             "trajectory": Key(str, check=trajectory_problem)},
+             "trajectory": Key(str, check=trajectory_problem), "paths": Key(int, ">= 1")},
     "checkpoint": {"every_episodes": Key(int, ">= 1")},
     "threads": Key(int, ">= 1"),
 }
@@ -457,22 +463,62 @@ def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
     return save_actor(path, weights, {**env_config, **provenance})
 
 
+def actor_params(tuner):
+    """The MTJ parameters an exported actor's gains are for: its config's law as the baselines
+    run it."""
+    from tdcr_twin.control.baselines import baseline_params, compliance_params
+
+    return compliance_params() if tuner.law == "compliance" else baseline_params()
+
+
+def actor_plant(tuner, robot):
+    """The nominal plant of an exported actor: the PCC plant for one trained on it, else the twin."""
+    from tdcr_twin.plants import PCCPlant, TwinPlant
+
+    dt = actor_params(tuner).dt_s
+    return PCCPlant(robot, dt_s=dt) if tuner.config.get("plant") == "pcc" else TwinPlant(robot, dt_s=dt)
+
+
 def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory: str = "eq15") -> dict:
-    """Deterministic tracking of ``trajectory`` (eq15, eq17 or a CSV file of t,x,y,z) on the
-    nominal twin with the exported actor (the NumPy path that the demo and the hardware run)."""
+    """Deterministic tracking of ``trajectory`` (eq15, eq17 or a CSV file of t,x,y,z) with the
+    exported actor (the NumPy path that the demo and the hardware run), on the nominal twin, or
+    on the PCC plant for an actor trained there."""
     from tdcr_twin.control import MTJController
-    from tdcr_twin.control.baselines import baseline_params
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.evaluation import track
-    from tdcr_twin.plants import TwinPlant
     from tdcr_twin.robot import load
     from tdcr_twin.trajectories import by_name
 
     robot = load(robot_name)
     traj = by_name(trajectory)
-    res = track(MTJController(robot, baseline_params()), DRLGainTuner.load(actor_file), TwinPlant(robot), traj,
-                duration_s=duration_s)
+    tuner = DRLGainTuner.load(actor_file)
+    res = track(MTJController(robot, actor_params(tuner)), tuner, actor_plant(tuner, robot), traj, duration_s=duration_s)
     return res.metrics
+
+
+_VALIDATION_SETS: dict = {}
+
+
+def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: int) -> dict:
+    """The exported actor's mean RMSE over the validation paths of the training path generator
+    (``benchmark.training_paths`` with ``seed``; the environment trains on ``seed - 1``'s) on
+    its plant: the PCC plant, or the nominal twin and one randomized twin of ``seed``
+    (``tune_compliance.PlantSet``), a failed run costing ``tune_compliance.FAILURE_COST_M``:
+    the compliance baselines' validation cost, so the two compare."""
+    from tdcr_twin.benchmark import training_paths
+    from tdcr_twin.control.drl import DRLGainTuner
+    from tdcr_twin.robot import load
+    from training.tune_compliance import PlantSet, run_cost
+
+    robot = load(robot_name)
+    tuner = DRLGainTuner.load(actor_file)
+    key = (robot_name, n_paths, seed)
+    if key not in _VALIDATION_SETS:
+        _VALIDATION_SETS[key] = training_paths(robot, __import__("numpy").random.default_rng(seed), n_paths)
+    plants = PlantSet(robot, "pcc" if tuner.config.get("plant") == "pcc" else "twin", 1, seed)
+    params = actor_params(tuner)
+    costs = [run_cost(robot, params, tuner, p, traj) for traj in _VALIDATION_SETS[key] for p in plants.plants(params.dt_s)]
+    return {"mean_m": sum(costs) / len(costs), "max_m": max(costs), "runs": len(costs)}
 
 
 RAY_MISSING = ("Ray is not installed; it is an optional extra of tdcr-twin: pip install -e '.[ray]' "
@@ -793,8 +839,14 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
     def evaluate():
         path = export_actor(actor, env_config, out / "actor_last.npz",
                             {"seed": seed, "episodes": state["episodes"], "frames": state["frames"]})
-        m = evaluate_path(path, cfg["env"]["robot"], cfg["eval"]["duration_s"], cfg["eval"].get("trajectory", "eq15"))
-        r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
+        if cfg["eval"]["trajectory"] == VALIDATION:  # the mean over the validation paths; no per-axis values
+            v = evaluate_validation(path, cfg["env"]["robot"], cfg["eval"]["paths"],
+                                    int(cfg["env"].get("paths_seed", 0)) + 1)
+            r = {"norm": v["mean_m"] * 1e3, "x": float("nan"), "y": float("nan"), "z": float("nan")}
+            m = {"max_error_m": v["max_m"]}
+        else:
+            m = evaluate_path(path, cfg["env"]["robot"], cfg["eval"]["duration_s"], cfg["eval"]["trajectory"])
+            r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
         ev.writerow([state["episodes"], state["frames"], r["norm"], r["x"], r["y"], r["z"], m["max_error_m"] * 1e3])
         eval_f.flush()
         tb.log_scalar("eval/rmse_mm", r["norm"], step=state["frames"])
@@ -857,8 +909,9 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
                     tb.log_scalar("train/steps", steps, step=state["frames"])
             log_f.flush()
             if state["frames"] > int(cc["init_random_frames"]) and len(rb) >= dc["batch_size"]:
+                actor_too = state["frames"] > int(dc["actor_delay_frames"])  # the critic learns first
                 for _ in range(int(dc["updates_per_frame"] * n)):
-                    updater.update(rb.sample())
+                    updater.update(rb.sample(), actor=actor_too)
                     state["updates"] += 1
             if backend != "local":
                 # Every batch, updates or not: the annealed noise changes too. (Process workers on
@@ -900,6 +953,11 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
     summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
                "wall_s": round(state["wall_s"], 1), "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),
                "eval_rmse_mm_last": final, "eval_rmse_mm_best": state["best_rmse_mm"]}
+    if cfg["eval"]["trajectory"] == VALIDATION and (out / "actor_best.npz").exists():
+        # reports only: the paper's paths with the actor chosen on the validation paths
+        summary["report_only_rmse_mm"] = {
+            name: round(evaluate_path(out / "actor_best.npz", cfg["env"]["robot"], None, name)["rmse_m"]["norm"] * 1e3, 3)
+            for name in ("eq15", "eq17")}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))
     return 0

@@ -70,10 +70,13 @@ POLICIES = Path(__file__).resolve().parents[1] / "policies"
 DEFAULT_POLICY = POLICIES / "drl_mtj_default.npz"
 
 
-def shipped_policy(robot_name: str) -> Path:
-    """The shipped actor of ``robot_name``, or the default arm's if it has none."""
-    own = POLICIES / f"drl_mtj_{robot_name}.npz"
-    return own if own.exists() else DEFAULT_POLICY
+def shipped_policy(robot_name: str, plant: str | None = None) -> Path:
+    """The shipped actor of ``robot_name`` for ``plant`` (``drl_mtj_ROBOT_PLANT.npz``, trained
+    on that plant), else the arm's (``drl_mtj_ROBOT.npz``), else the default arm's."""
+    for name in ([f"drl_mtj_{robot_name}_{plant}.npz"] if plant else []) + [f"drl_mtj_{robot_name}.npz"]:
+        if (POLICIES / name).exists():
+            return POLICIES / name
+    return DEFAULT_POLICY
 
 
 def baseline_params(**overrides) -> MTJParams:
@@ -161,8 +164,9 @@ def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = 
 
 def default_law(controller: str) -> str:
     """The law a controller runs with unless told otherwise: the compliance law for the fixed
-    and fuzzy baselines (tuned per plant on the training path generator), the paper's for
-    the DRL actors (trained with it)."""
+    and fuzzy baselines (tuned per plant on the training path generator); for the DRL actors
+    the law in the actor's file ("paper" for the first ones: ``make_controller`` reads it, and
+    the MTJParams it returns say it)."""
     return "paper" if controller == "drl" else "compliance"
 
 
@@ -172,19 +176,23 @@ def make_controller(controller: str, robot_name: str, plant: str, *, law: str | 
     robot runs the twin's). ``law`` None: ``default_law(controller)``. With ``law="paper"``
     the fixed and fuzzy controllers are the paper law's baselines (``BASELINES``, one per arm,
     kept for comparison and for the paper's tables); with ``law="compliance"`` they are that
-    law's per-plant baselines. The DRL actors set the paper law's gains, so they refuse the
-    compliance law. ``param_overrides`` go to the MTJParams (dt_s, use_h, ...)."""
+    law's per-plant baselines. A DRL actor (``policy``, default ``shipped_policy(robot_name,
+    plant)``) runs the law its file names and refuses another. ``param_overrides`` go to the MTJParams (dt_s, use_h, ...)."""
     if plant not in ("pcc", "twin"):
         raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
-    law = default_law(controller) if law is None else law
-    if law not in LAWS:
+    if law is not None and law not in LAWS:
         raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; available: {list(CONTROLLERS)}")
+    if controller == "drl":  # the actor's file says which law its gains are for
+        tuner = make_tuner("drl", robot_name, gains=gains, policy=shipped_policy(robot_name, plant) if policy is None
+                           else policy)
+        if law is not None and law != tuner.law:
+            raise ValueError(f"the DRL actor sets the {tuner.law} law's gains; it cannot run the {law} law")
+        return tuner, (baseline_params if tuner.law == "paper" else compliance_params)(**param_overrides)
+    law = default_law(controller) if law is None else law
     if law == "paper":
         return make_tuner(controller, robot_name, gains=gains, policy=policy), baseline_params(**param_overrides)
-    if controller == "drl":
-        raise ValueError("the DRL actors set the paper law's gains (units of eqs. 6-11); run them with the paper law")
     if policy is not None:
         raise ValueError(f"a policy file applies to the drl controller only, not to {controller!r}")
     if controller == "fixed":

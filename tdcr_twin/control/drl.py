@@ -6,6 +6,14 @@ environment's mapping, observation scaling -> actor -> action levels -> gains:
 
     tuner = DRLGainTuner.load("policies/drl_mtj_default.npz")
     gains = tuner.gains(agent_state(tip, error, tensions), error_rate)
+
+Two action maps (config ``action_map``): ``"levels"`` (the first actors': each level picks a
+gain within (low, high), ``gains_from_levels``) and ``"log_residual"`` (a factor on a baseline,
+``gains_from_residual``: the action 0 is the baseline, +-1 is ``gain_decades`` / 2 decades
+above or below it). The config's ``law`` ("paper" unless it says otherwise) is the MTJ law
+the gains are for, ``inputs`` ("state", or "state+error_rate") what the actor reads; with a
+``max_level_step`` the applied levels follow the actor's output at that rate and are its last
+nine inputs (the tuner keeps them; ``reset`` sets them to 0).
 """
 
 from __future__ import annotations
@@ -17,9 +25,11 @@ import numpy as np
 
 from .mtj import Gains
 
-__all__ = ["DRLGainTuner", "FORMAT", "gains_from_levels", "save_actor"]
+__all__ = ["ACTION_MAPS", "DRLGainTuner", "FORMAT", "INPUTS", "gains_from_levels", "gains_from_residual", "save_actor"]
 
 FORMAT = "tdcr-twin-actor-1"
+ACTION_MAPS = ("levels", "log_residual")
+INPUTS = ("state", "state+error_rate")
 
 
 def gains_from_levels(levels, low, high, log) -> Gains:
@@ -30,6 +40,16 @@ def gains_from_levels(levels, low, high, log) -> Gains:
     lin = low + u * (high - low)
     lo, hi = np.where(log, low, 1.0), np.where(log, high, 1.0)
     return Gains.from_vector(np.where(log, lo * (hi / lo) ** u, lin))
+
+
+def gains_from_residual(levels, base, decades: float, offset) -> Gains:
+    """Action levels (9,) in [-1, 1] -> gains (base + offset) 10 ** (decades / 2 level) - offset,
+    at least 0: a log-scale residual around ``base`` spanning ``decades`` decades. ``offset``
+    (9,) lets a zero baseline gain (a K_D of 0) move on the same log scale: the level 0 is
+    exactly ``base``, -1 reaches 0 where ``(base + offset) 10 ** (-decades / 2) < offset``."""
+    a = np.clip(np.asarray(levels, dtype=float), -1.0, 1.0)
+    base, offset = np.asarray(base, dtype=float), np.asarray(offset, dtype=float)
+    return Gains.from_vector(np.maximum((base + offset) * 10.0 ** (0.5 * decades * a) - offset, 0.0))
 
 
 def save_actor(path, weights: list[tuple[np.ndarray, np.ndarray]], config: dict) -> Path:
@@ -46,20 +66,36 @@ def save_actor(path, weights: list[tuple[np.ndarray, np.ndarray]], config: dict)
 
 
 class DRLGainTuner:
-    """Gains from the exported actor: obs = clip(state * obs_scale), a = tanh(MLP(obs)),
-    gains = low * (high / low) ** ((a + 1) / 2) where log-scaled, else linear in a."""
+    """Gains from the exported actor: obs = clip(inputs * obs_scale), a = tanh(MLP(obs)),
+    gains from a by the config's action map (``gains_from_levels`` or ``gains_from_residual``)."""
 
     def __init__(self, weights, config: dict):
         self.weights = [(np.asarray(W, float), np.asarray(b, float)) for W, b in weights]
         self.config = config
+        self.law = config.get("law", "paper")
+        self.action_map = config.get("action_map", "levels")
+        self.inputs = config.get("inputs", "state")
+        if self.action_map not in ACTION_MAPS or self.inputs not in INPUTS:
+            raise ValueError(f"actor file: unknown action_map {self.action_map!r} or inputs {self.inputs!r}")
         self.obs_scale = np.asarray(config["obs_scale"], float)
         self.obs_clip = np.asarray(config["obs_clip"], float)
-        self.low, self.high = np.asarray(config["gain_low"], float), np.asarray(config["gain_high"], float)
-        self.log = np.asarray(config["gain_log"], bool)
+        if self.action_map == "levels":
+            self.low, self.high = np.asarray(config["gain_low"], float), np.asarray(config["gain_high"], float)
+            self.log = np.asarray(config["gain_log"], bool)
+            n_gains = self.low.shape
+        else:
+            self.base, self.offset = np.asarray(config["gain_base"], float), np.asarray(config["gain_offset"], float)
+            self.decades = float(config["gain_decades"])
+            n_gains = self.base.shape
+        self.max_level_step = config.get("max_level_step")
+        if self.max_level_step is not None and self.action_map != "log_residual":
+            raise ValueError("actor file: max_level_step needs action_map 'log_residual'")
+        self.level = np.zeros(9)
         n_in = self.weights[0][0].shape[1]
-        if self.obs_scale.shape != (n_in,) or self.low.shape != (9,) or self.weights[-1][0].shape[0] != 9:
-            raise ValueError(f"actor file does not fit: {n_in} inputs, obs_scale {self.obs_scale.shape}, "
-                             f"{self.weights[-1][0].shape[0]} outputs")
+        n_state = n_in - (3 if self.inputs == "state+error_rate" else 0) - (9 if self.max_level_step is not None else 0)
+        if self.obs_scale.shape != (n_in,) or n_gains != (9,) or self.weights[-1][0].shape[0] != 9 or n_state != 12:
+            raise ValueError(f"actor file does not fit: {n_in} inputs ({self.inputs}), obs_scale "
+                             f"{self.obs_scale.shape}, {self.weights[-1][0].shape[0]} outputs")
 
     @classmethod
     def load(cls, path) -> "DRLGainTuner":
@@ -76,11 +112,19 @@ class DRLGainTuner:
         return cls(weights, config)
 
     def reset(self) -> None:
-        pass
+        self.level = np.zeros(9)
 
-    def action(self, state) -> np.ndarray:
-        """Action levels (9,) in [-1, 1] for an agent state (eq. 13, unscaled)."""
-        x = np.asarray(state, float) * self.obs_scale
+    def action(self, state, error_rate_m_s=None) -> np.ndarray:
+        """Action levels (9,) in [-1, 1] for an agent state (eq. 13, unscaled) and, for an actor
+        with ``inputs="state+error_rate"``, the error rate [m/s]."""
+        x = np.asarray(state, float)
+        if self.inputs == "state+error_rate":
+            if error_rate_m_s is None:
+                raise ValueError("this actor reads the error rate too: pass error_rate_m_s")
+            x = np.concatenate([x, np.asarray(error_rate_m_s, float)])
+        if self.max_level_step is not None:
+            x = np.concatenate([x, self.level])
+        x = x * self.obs_scale
         if not np.all(np.isfinite(x)):
             raise ValueError(f"agent state must be finite, got {state}")
         x = np.clip(x, self.obs_clip[:, 0], self.obs_clip[:, 1])
@@ -90,4 +134,10 @@ class DRLGainTuner:
         return np.tanh(W @ x + b)
 
     def gains(self, state, error_rate_m_s=None) -> Gains:
-        return gains_from_levels(self.action(state), self.low, self.high, self.log)
+        a = self.action(state, error_rate_m_s)
+        if self.action_map == "levels":
+            return gains_from_levels(a, self.low, self.high, self.log)
+        if self.max_level_step is not None:  # as the environment: the applied levels follow a at a bounded rate
+            self.level = self.level + np.clip(a - self.level, -self.max_level_step, self.max_level_step)
+            a = self.level
+        return gains_from_residual(a, self.base, self.decades, self.offset)

@@ -6,8 +6,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..control.baselines import BASELINES, baseline_params
-from ..control.drl import gains_from_levels
+from ..control.baselines import BASELINES, baseline_params, compliance_gains, compliance_params
+from ..control.drl import gains_from_levels, gains_from_residual
 from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
 from ..plants import PCCPlant, TwinPlant
@@ -15,9 +15,24 @@ from ..robot import Robot, load
 from ..trajectories import random_moves, with_ripple
 from ..twin import RandomizationRanges
 
-__all__ = ["MTJGainTuningEnv", "default_gain_ranges", "ordering_violations"]
+__all__ = ["MTJGainTuningEnv", "OBSERVATIONS", "REFERENCES", "default_gain_ranges", "ordering_violations",
+           "training_pool"]
 
 GAIN_KINDS = ("kp", "ki", "kd")
+OBSERVATIONS = ("paper", "scaled", "scaled+error_rate")
+REFERENCES = ("moves", "training")
+_POOLS: dict = {}
+
+
+def training_pool(robot: Robot, n: int, seed: int) -> list:
+    """``benchmark.training_paths(robot, default_rng(seed), n, attempts=30)``, made once per process (about
+    3.5 s a path) and shared by every environment of that robot, ``n`` and ``seed``."""
+    from ..benchmark import training_paths
+
+    key = (robot.name, robot.total_length_m, robot.n_tendons, int(n), int(seed))
+    if key not in _POOLS:
+        _POOLS[key] = training_paths(robot, np.random.default_rng(seed), n, attempts=30)
+    return _POOLS[key]
 
 
 def default_gain_ranges(robot_name: str, span: float = 2.0) -> dict:
@@ -53,7 +68,18 @@ class MTJGainTuningEnv(gym.Env):
     Default ranges: ``default_gain_ranges`` (centred on the robot's tuned fixed gains: the
     action 0 is the fixed baseline's K_P and K_I, and its K_D where that is at least 0.05).
 
-    **Observation** (12,), float32 (eq. 13, scaled):
+    With ``action_map="log_residual"`` the level a is a factor on the baseline gain g instead:
+    (g + o) 10 ** (``gain_decades`` / 2 a) - o, at least 0 (``control.drl.gains_from_residual``;
+    o = ``kd_offset_s`` for K_D, 0 for K_P and K_I, so that a zero K_D moves on a log scale
+    too): a = 0 is the baseline, the default 2 decades span /10 to x10. The baseline is that of
+    ``law``: the paper law's tuned fixed gains, or the compliance law's for the plant
+    (``control.baselines.compliance_gains``; the twin's for ``plant="mixed"``). With
+    ``max_level_step`` s the action is a target: the applied levels move towards it by at most
+    s a period (from 0 at the start of the episode), and are appended to the observation (9,),
+    so that exploration noise cannot throw the gains across their range from one period to the
+    next.
+
+    **Observation** (12,), float32 (eq. 13, scaled; ``observation="paper"``):
 
     | index | quantity | scaling |
     |---|---|---|
@@ -61,9 +87,18 @@ class MTJGainTuningEnv(gym.Env):
     | 3-5 | error e = reference of the next period - tip [m] | / ``error_unit_m``, clipped to [-10, 10] |
     | 6-11 | tendon tensions T1..T6 [N] applied in the last period | / working limit, in [0, 1] |
 
+    The working limit (147 N) puts the tensions of a tracking run (1-40 N) at 0.007-0.3:
+    ``observation="scaled"`` divides them by ``tension_unit_n`` (10 N) instead, clipped to
+    [0, limit / unit]; ``"scaled+error_rate"`` appends the error rate (3,) (reference velocity
+    minus the controller's tip velocity estimate, the fuzzy tuner's second input) /
+    ``error_rate_unit_m_s`` (0.1 m/s), clipped to [-10, 10]: (15,).
+
     **Reward** (eq. 12): r = -(SSE / error_unit_m^2 + ``order_weight`` * f_G), SSE the squared
-    tip error [m^2] after the period, f_G the violated orderings K_P <= K_I, K_P <= K_D,
-    K_I <= K_D per axis. ``ordering="levels"`` (default) compares the action levels (the
+    tip error [m^2] after the period (``reward="abs"``: the error norm / error_unit_m instead of
+    its square, so that a run's millimetres are not drowned by the cost of the rare failure:
+    with the square a 1 mm error costs 1/10,000 of a termination's 20 steps at a 0.1 m bound), f_G the violated orderings K_P <= K_I, K_P <= K_D,
+    K_I <= K_D per axis. ``ordering="levels"`` (default with ``action_map="levels"``; ``"off"`` is the default with
+    ``"log_residual"``) compares the action levels (the
     gains' positions within their ranges: raw gains of this arm differ by three orders of
     magnitude, K_I ~ 100 and K_D ~ 0.1, so the paper's ordering of raw gains would forbid
     every useful gain set), ``"raw"`` the gains themselves, ``"off"`` drops the term. On a
@@ -74,7 +109,7 @@ class MTJGainTuningEnv(gym.Env):
     pay). ``info`` holds
     every term: ``reward_tracking + reward_order + reward_termination == reward``.
 
-    **Episode** (section 3.2): at reset the plant starts straight, random initial tensions in
+    **Episode** (``reference="moves"``, section 3.2): at reset the plant starts straight, random initial tensions in
     [floor, ``initial_tension_max_n``] are held for 0.5 s, the controller then holds the tip
     reached for 0.5 s with the action-0 gains (as the evaluation's pre-roll), and the reference is
     ``trajectories.random_moves`` from the tip reached: ``n_moves`` minimum-jerk moves of
@@ -83,6 +118,13 @@ class MTJGainTuningEnv(gym.Env):
     working limit for ``saturation_steps`` periods, or a non-finite number appears (policy or
     plant; a NaN action raises ``ValueError`` instead, the caller's bug). **Truncated** when
     the reference path ends.
+
+    With ``reference="training"`` the reference is one of ``n_paths`` paths of the training
+    path generator (``training_pool``: ``benchmark.training_paths`` with ``paths_seed``; moves
+    through workspace targets with and without ripples, loops on the workspace shell), drawn
+    per episode, from a random start time when it is longer than ``episode_s`` (None: whole
+    paths), reached in a pre-roll with the action-0 gains (until within 1 mm, at most
+    ``preroll_s``) after the initial tensions' 0.5 s.
 
     **Domain randomization** (``randomize=True``, twin only): at every reset tendon friction
     and joint damping (and stiffness and disk mass, as ``ranges`` says; narrow them to a
@@ -100,23 +142,59 @@ class MTJGainTuningEnv(gym.Env):
     ``ripple_m`` ((0, 0): off) and ``ripple_rad_s`` ((5, 20)): a sinusoidal ripple of drawn
     amplitude and rate along a random horizontal direction added to the moves (fast content
     like eq. 15's, ``trajectories.with_ripple``), ``mtj_params`` (the
-    baselines'), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
+    baselines' of ``law``), ``law`` "paper" | "compliance", ``action_map`` "levels" |
+    "log_residual" (the compliance law needs the latter), ``gain_decades`` (2), ``kd_offset_s``
+    (0.01), ``observation``, ``tension_unit_n``, ``error_rate_unit_m_s``, ``reference``,
+    ``n_paths`` (16), ``paths_seed`` (0), ``episode_s``, ``preroll_s`` (10), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, robot: str | Robot = "default", plant: str = "twin", *, randomize: bool = True,
                  ranges: RandomizationRanges | None = None, gain_ranges: dict | None = None, log_scale: bool = True,
-                 ordering: str = "levels", order_weight: float = 10.0, error_unit_m: float = 0.01,
+                 ordering: str | None = None, order_weight: float = 10.0, error_unit_m: float = 0.01,
                  error_bound_m: float = 0.1, saturation_steps: int = 20, n_moves: int = 2,
                  move_s: tuple[float, float] = (1.0, 2.0), initial_tension_max_n: float = 5.0,
                  noise_range_m: tuple[float, float] = (0.0, 0.0), delay_range_steps: tuple[int, int] = (0, 0),
                  termination_steps: int = 20, gain_span: float = 2.0, mtj_params: MTJParams | None = None,
                  ripple_m: tuple[float, float] = (0.0, 0.0), ripple_rad_s: tuple[float, float] = (5.0, 20.0),
+                 law: str = "paper", action_map: str = "levels", gain_decades: float = 2.0, kd_offset_s: float = 0.01,
+                 observation: str = "paper", tension_unit_n: float = 10.0, error_rate_unit_m_s: float = 0.1,
+                 reference: str = "moves", n_paths: int = 16, paths_seed: int = 0, episode_s: float | None = None,
+                 preroll_s: float = 10.0, max_level_step: float | None = None, reward: str = "sse",
                  render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
+        choices = (("law", law, ("paper", "compliance")), ("action_map", action_map, ("levels", "log_residual")),
+                   ("observation", observation, OBSERVATIONS), ("reference", reference, REFERENCES),
+                   ("reward", reward, ("sse", "abs")))
+        for name, value, allowed in choices:
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+        if law == "compliance" and action_map != "log_residual":
+            raise ValueError("the compliance law's gains have no level ranges: use action_map='log_residual'")
+        for name, v in (("gain_decades", gain_decades), ("kd_offset_s", kd_offset_s), ("tension_unit_n", tension_unit_n),
+                        ("error_rate_unit_m_s", error_rate_unit_m_s), ("preroll_s", preroll_s)):
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(n_paths, int) and n_paths >= 1) or not isinstance(paths_seed, int):
+            raise ValueError(f"n_paths must be an integer >= 1 and paths_seed an integer, got {n_paths!r}, {paths_seed!r}")
+        if episode_s is not None and not (np.isfinite(episode_s) and episode_s > 0):
+            raise ValueError(f"episode_s must be None or a number > 0, got {episode_s!r}")
+        if max_level_step is not None:
+            if action_map != "log_residual":
+                raise ValueError("max_level_step applies to action_map='log_residual' only")
+            if not (isinstance(max_level_step, (int, float)) and 0 < max_level_step <= 2):
+                raise ValueError(f"max_level_step must be None or a number in (0, 2], got {max_level_step!r}")
+        self.max_level_step = None if max_level_step is None else float(max_level_step)
+        self.level = np.zeros(9)
+        self.law, self.action_map, self.gain_decades = law, action_map, float(gain_decades)
+        self.reward_kind = reward
+        self.observation_kind, self.reference_kind = observation, reference
+        self.n_paths, self.paths_seed, self.episode_s, self.preroll_s = n_paths, paths_seed, episode_s, float(preroll_s)
         if plant not in ("twin", "pcc", "mixed"):
             raise ValueError(f"plant must be 'twin', 'pcc' or 'mixed', got {plant!r}")
+        if ordering is None:  # the paper's term for the level map; a residual has no ordering to keep
+            ordering = "levels" if action_map == "levels" else "off"
         if ordering not in ("levels", "raw", "off"):
             raise ValueError(f"ordering must be 'levels', 'raw' or 'off', got {ordering!r}")
         if render_mode not in (None, "rgb_array"):
@@ -149,17 +227,39 @@ class MTJGainTuningEnv(gym.Env):
         self.saturation_steps, self.n_moves, self.move_s = saturation_steps, n_moves, tuple(move_s)
         self.initial_tension_max_n = float(initial_tension_max_n)
         self.noise_range_m, self.delay_range_steps = tuple(noise_range_m), tuple(delay_range_steps)
-        self.params = baseline_params() if mtj_params is None else mtj_params
+        if mtj_params is None:
+            mtj_params = baseline_params() if law == "paper" else compliance_params()
+        if mtj_params.law != law:
+            raise ValueError(f"mtj_params run the {mtj_params.law!r} law, the environment's law is {law!r}")
+        self.params = mtj_params
         self.render_mode = render_mode
-        self._set_gain_ranges(default_gain_ranges(self.robot.name, gain_span) if gain_ranges is None else gain_ranges)
+        if action_map == "levels":
+            self._set_gain_ranges(default_gain_ranges(self.robot.name, gain_span) if gain_ranges is None else gain_ranges)
+        else:
+            if gain_ranges is not None:
+                raise ValueError("gain_ranges apply to action_map='levels' only")
+            if law == "paper":
+                base = np.asarray(BASELINES.get(self.robot.name, BASELINES["default"])["fixed"], dtype=float)
+            else:
+                base = compliance_gains(self.robot.name, "pcc" if plant == "pcc" else "twin").as_vector()
+            self.gain_base = base
+            self.gain_offset = np.r_[np.zeros(6), np.full(3, float(kd_offset_s))]
 
         n = self.robot.n_tendons
         self.action_space = spaces.Box(-1.0, 1.0, shape=(9,), dtype=np.float32)
         # Observation = clip(agent state * scale): the one definition, also exported with the actor.
+        limit = self.robot.tendons.working_limit_n
+        t_unit = limit if observation == "paper" else float(tension_unit_n)
         self._obs_scale = np.concatenate([np.full(3, 1 / self.robot.total_length_m), np.full(3, 1 / self.error_unit_m),
-                                          np.full(n, 1 / self.robot.tendons.working_limit_n)])
+                                          np.full(n, 1 / t_unit)])
         self._obs_clip = (np.concatenate([np.full(3, -1.0), np.full(3, -10.0), np.zeros(n)]),
-                          np.concatenate([np.full(3, 1.0), np.full(3, 10.0), np.ones(n)]))
+                          np.concatenate([np.full(3, 1.0), np.full(3, 10.0), np.full(n, limit / t_unit)]))
+        if observation == "scaled+error_rate":
+            self._obs_scale = np.r_[self._obs_scale, np.full(3, 1 / float(error_rate_unit_m_s))]
+            self._obs_clip = (np.r_[self._obs_clip[0], np.full(3, -10.0)], np.r_[self._obs_clip[1], np.full(3, 10.0)])
+        if self.max_level_step is not None:  # the applied levels are part of the state
+            self._obs_scale = np.r_[self._obs_scale, np.ones(9)]
+            self._obs_clip = (np.r_[self._obs_clip[0], -np.ones(9)], np.r_[self._obs_clip[1], np.ones(9)])
         self.observation_space = spaces.Box(*(c.astype(np.float32) for c in self._obs_clip), dtype=np.float32)
         self.controller = MTJController(self.robot, self.params)
         self._twin = None
@@ -193,19 +293,37 @@ class MTJGainTuningEnv(gym.Env):
             raise ValueError(f"action must have 9 entries, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a}")
+        if self.action_map == "log_residual":
+            return gains_from_residual(a, self.gain_base, self.gain_decades, self.gain_offset)
         return gains_from_levels(a, self.gain_low, self.gain_high, self._log)
 
     def actor_config(self) -> dict:
         """What ``control.drl.DRLGainTuner`` needs to turn an agent state into this
         environment's observation and an action into gains."""
-        return {"obs_scale": self._obs_scale.tolist(), "obs_clip": np.column_stack(self._obs_clip).tolist(),
-                "gain_low": self.gain_low.tolist(), "gain_high": self.gain_high.tolist(),
-                "gain_log": self._log.tolist(), "robot": self.robot.name, "dt_s": self.params.dt_s}
+        cfg = {"obs_scale": self._obs_scale.tolist(), "obs_clip": np.column_stack(self._obs_clip).tolist(),
+               "robot": self.robot.name, "dt_s": self.params.dt_s, "law": self.law, "action_map": self.action_map,
+               "inputs": "state+error_rate" if self.observation_kind == "scaled+error_rate" else "state",
+               "plant": self.plant_name}
+        if self.action_map == "levels":
+            cfg.update(gain_low=self.gain_low.tolist(), gain_high=self.gain_high.tolist(), gain_log=self._log.tolist())
+        else:
+            cfg.update(gain_base=self.gain_base.tolist(), gain_offset=self.gain_offset.tolist(),
+                       gain_decades=self.gain_decades, max_level_step=self.max_level_step)
+        return cfg
 
     # --- episode ----------------------------------------------------------------------------
     def _observation(self, m, error) -> np.ndarray:
-        obs = agent_state(m.tip_m, error, m.tensions_n) * self._obs_scale
-        return np.clip(obs, *self._obs_clip).astype(np.float32)
+        obs = agent_state(m.tip_m, error, m.tensions_n)
+        if self.observation_kind == "scaled+error_rate":
+            ref_vel = self.traj.sample([self._time(min(self.k + 1, self.n_steps))])[1][0]
+            obs = np.r_[obs, ref_vel - self.controller.velocity]
+        if self.max_level_step is not None:
+            obs = np.r_[obs, self.level]
+        return np.clip(obs * self._obs_scale, *self._obs_clip).astype(np.float32)
+
+    def _time(self, k: int) -> float:
+        """Path time of control period ``k`` of the episode."""
+        return self.t0 + k * self.params.dt_s
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -232,24 +350,44 @@ class MTJGainTuningEnv(gym.Env):
         for _ in range(int(round(0.5 / self.params.dt_s))):
             m = self.plant.apply(T0)
         # Warm-up as the evaluation's pre-roll: 0.5 s of the controller, with the baseline gains,
-        # holding the tip reached, so the first step does not start from an empty integral.
+        # holding the tip reached (or, with the training paths, reaching the path's start), so the
+        # first step does not start from an empty integral.
         self.controller.reset()
-        hold, base = m.tip_m.copy(), self.gains_from_action(np.zeros(9))
-        for _ in range(int(round(0.5 / self.params.dt_s))):
-            m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, hold, np.zeros(3), base))
-        move = float(rng.uniform(*self.move_s))
-        self.traj = random_moves(self.robot, rng, self.n_moves, move_s=move, start_m=self.plant.true_tip_m)
+        base = self.gains_from_action(np.zeros(9))
+        dt = self.params.dt_s
+        self.t0, move, path_name = 0.0, 0.0, ""
+        if self.reference_kind == "training":
+            pool = training_pool(self.robot, self.n_paths, self.paths_seed)
+            self.traj = pool[int(rng.integers(len(pool)))]
+            path_name = self.traj.name
+            span = self.traj.duration_s if self.episode_s is None else min(self.episode_s, self.traj.duration_s)
+            self.t0 = float(np.round(rng.uniform(0.0, self.traj.duration_s - span) / dt) * dt)
+            start = self.traj.position([self.t0])[0]
+            for _ in range(int(round(self.preroll_s / dt))):
+                m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, start, np.zeros(3), base))
+                if np.linalg.norm(self.plant.true_tip_m - start) < 1e-3:
+                    break
+            self.n_steps = int(round(span / dt))
+        else:
+            hold = m.tip_m.copy()
+            for _ in range(int(round(0.5 / dt))):
+                m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, hold, np.zeros(3), base))
+            move = float(rng.uniform(*self.move_s))
+            self.traj = random_moves(self.robot, rng, self.n_moves, move_s=move, start_m=self.plant.true_tip_m)
         ripple = (0.0, 0.0)
-        if self.ripple_m[1] > 0:
+        if self.reference_kind == "moves" and self.ripple_m[1] > 0:
             ripple = (float(rng.uniform(*self.ripple_m)), float(rng.uniform(*self.ripple_rad_s)))
             theta = rng.uniform(-np.pi, np.pi)
             self.traj = with_ripple(self.traj, ripple[0], ripple[1], [np.cos(theta), np.sin(theta), 0.0])
-        self.n_steps = int(round(self.traj.duration_s / self.params.dt_s))
+        if self.reference_kind == "moves":
+            self.n_steps = int(round(self.traj.duration_s / dt))
         self.k, self.saturated_for, self.m = 0, 0, m
-        self.reference = self.traj.position([0.0])[0]
+        self.level = np.zeros(9)
+        self.reference = self.traj.position([self.t0])[0]
         error = self._next_reference() - m.tip_m
         info = {"plant": plant, "randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
-                "initial_tensions_n": T0, "duration_s": self.traj.duration_s, "ripple": ripple}
+                "initial_tensions_n": T0, "duration_s": self.n_steps * dt, "ripple": ripple, "path": path_name,
+                "start_s": self.t0}
         if self._renderer is not None:
             self._renderer.trace.clear()
         return self._observation(m, error), info
@@ -257,15 +395,20 @@ class MTJGainTuningEnv(gym.Env):
     def _next_reference(self) -> np.ndarray:
         """The reference of the next control period: the error the next gains act on (as
         ``evaluation.track`` gives its tuners)."""
-        return self.traj.position([min(self.k + 1, self.n_steps) * self.params.dt_s])[0]
+        return self.traj.position([self._time(min(self.k + 1, self.n_steps))])[0]
 
     def step(self, action):
         if self.plant is None:
             raise RuntimeError("call reset() before step()")
-        gains = self.gains_from_action(action)
+        if self.max_level_step is None:
+            gains = self.gains_from_action(action)
+        else:  # the applied levels follow the action at a bounded rate
+            self.gains_from_action(action)  # checks shape and finiteness
+            target = np.clip(np.asarray(action, dtype=float).reshape(-1), -1, 1)
+            self.level = self.level + np.clip(target - self.level, -self.max_level_step, self.max_level_step)
+            gains = self.gains_from_action(self.level)
         self.k += 1
-        t = self.k * self.params.dt_s
-        ref, ref_vel = self.traj.sample([t])
+        ref, ref_vel = self.traj.sample([self._time(self.k)])
         ref, ref_vel = ref[0], ref_vel[0]
         m = self.m
         T = self.controller.step(m.tip_m, m.tendon_lengths_m, ref, ref_vel, gains)
@@ -300,8 +443,12 @@ class MTJGainTuningEnv(gym.Env):
             reason = f"a tension at the working limit for {self.saturated_for} periods"
         terminated = bool(reason)
         truncated = (not terminated) and self.k >= self.n_steps
-        bound_cost = (self.error_bound_m / self.error_unit_m) ** 2
-        r_track = -(min(sse, self.error_bound_m**2) / self.error_unit_m**2) if finite else -bound_cost
+        if self.reward_kind == "sse":
+            bound_cost = (self.error_bound_m / self.error_unit_m) ** 2
+            r_track = -(min(sse, self.error_bound_m**2) / self.error_unit_m**2) if finite else -bound_cost
+        else:
+            bound_cost = self.error_bound_m / self.error_unit_m
+            r_track = -(min(np.sqrt(sse), self.error_bound_m) / self.error_unit_m) if finite else -bound_cost
         r_order = -self.order_weight * f_g
         r_term = -bound_cost * min(max(0, self.n_steps - self.k), self.termination_steps) if terminated else 0.0
         reward = r_track + r_order + r_term

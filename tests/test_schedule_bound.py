@@ -1,0 +1,45 @@
+"""The direct policy search that bounds DRL-MTJ (training/schedule_bound.py): the network's
+parameter layout, its start at the baseline, and a tiny search end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from tdcr_twin.control.baselines import compliance_gains
+from tdcr_twin.control.drl import DRLGainTuner
+from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+from training.schedule_bound import ActorShape, main
+
+
+def test_flat_parameters_round_trip_into_the_actors_layers():
+    shape = ActorShape(12)
+    assert [w.shape for w, _ in shape.weights(np.zeros(shape.size))] == [(36, 12), (36, 36), (36, 36), (9, 36)]
+    x = np.arange(shape.size, dtype=float)
+    back = np.concatenate([np.r_[W.ravel(), b] for W, b in shape.weights(x)])
+    assert np.array_equal(back, x)
+    with pytest.raises(ValueError, match="parameters"):
+        shape.weights(np.zeros(shape.size - 1))
+
+
+def test_the_search_starts_at_the_plants_baseline_gains():
+    env = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled")
+    shape = ActorShape(12)
+    x0 = shape.initial(np.random.default_rng(0))
+    tuner = DRLGainTuner(shape.weights(x0), env.actor_config())
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        state = np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 0.01, 3), rng.uniform(1, 40, 6)]
+        assert np.allclose(tuner.gains(state).as_vector(), compliance_gains("default", "pcc").as_vector())
+
+
+def test_tiny_search_writes_its_record_and_actor(tmp_path, capsys):
+    assert main(["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--evals", "4", "--popsize", "4",
+                 "--window-s", "2", "--val-every", "1", "--fixed-only", "--out", str(tmp_path)]) == 0
+    rec = json.loads((tmp_path / "bound_default_pcc_fixed.json").read_text())
+    assert rec["evals"] == 4 and len(rec["generations"]) == 1
+    assert rec["baseline"]["start_validation_m"] == pytest.approx(rec["baseline"]["validation_m"])
+    assert rec["best"]["validation_m"] == rec["generations"][0]["validation_m"]
+    tuner = DRLGainTuner.load(tmp_path / "bound_default_pcc_fixed.npz")
+    assert tuner.law == "compliance" and tuner.config["plant"] == "pcc"
+    assert "val gain" in capsys.readouterr().out

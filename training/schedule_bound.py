@@ -1,0 +1,212 @@
+"""What a state-feedback gain schedule of the DRL-MTJ's form can reach: CMA-ES over the
+actor network's weights, scored as the fixed baselines were tuned (issue 16, deliverable 3).
+
+    .venv/bin/python training/schedule_bound.py --robot default --plant pcc [--evals 300] [--resume]
+
+A diagnostic, not the product: it says how much better than the fixed baseline a schedule
+s -> gains of this formulation can do on the training distribution, and so how much of that
+DDPG leaves on the table. The formulation is the gain-tuning environment's
+(``MTJGainTuningEnv(law="compliance", action_map="log_residual", observation=...)``): the
+actor is the paper's network (``training.factories.HIDDEN`` x 3 ReLU, tanh out) in NumPy, run
+by ``control.drl.DRLGainTuner`` as any shipped actor; its action is a log-scale residual
+around the plant's compliance baseline, so the all-zero output layer the search starts from
+is the baseline itself.
+
+Search: ``cma`` (sep-CMA-ES, diagonal covariance: the network has about 3,500 weights) from
+the PyTorch default initialization of the hidden layers (seeded) and a zero output layer,
+step ``--sigma``, ``--popsize`` candidates a generation. Cost of a candidate: the mean RMSE
+over the training paths (``benchmark.training_paths`` with ``--seed``: the baselines'
+training paths, cut to their first ``--window-s`` seconds) and plants (``tune_compliance.PlantSet``:
+the PCC plant, or the nominal twin and one randomized twin), a failed run costing
+``tune_compliance.FAILURE_COST_M``. Validation, never searched on: ``--val-paths`` whole paths
+of seed ``seed + 1`` on the plants of that seed (the baselines' validation set), for the
+baseline and for the best candidate of every ``--val-every`` generations; the candidate with
+the best validation cost is the result. ``--fixed-only`` searches the output layer's biases
+alone (full covariance): a constant action, i.e. the best fixed gains under the same cost and
+map, which separates what scheduling buys from what retuning the baseline without its gain
+margin (``tune_compliance``) buys.
+
+Writes ``--out``/bound_ROBOT_PLANT.json (every generation: costs, sigma, validation; resumable
+from its ``.pkl`` with ``--resume``) and ``bound_ROBOT_PLANT.npz`` (the best actor, a
+``DRLGainTuner`` file), and prints a table with wall time and peak memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pickle
+import resource
+import sys
+import time
+from pathlib import Path
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from tdcr_twin.benchmark import training_paths  # noqa: E402
+from tdcr_twin.control import FixedGains  # noqa: E402
+from tdcr_twin.control.baselines import compliance_gains, compliance_params  # noqa: E402
+from tdcr_twin.control.drl import DRLGainTuner, save_actor  # noqa: E402
+from tdcr_twin.envs.gain_tuning import OBSERVATIONS, MTJGainTuningEnv  # noqa: E402
+from tdcr_twin.robot import load  # noqa: E402
+from tdcr_twin.trajectories import Trajectory  # noqa: E402
+from training.tune_compliance import PlantSet, run_cost  # noqa: E402
+
+HIDDEN = 36  # training.factories.HIDDEN, without importing torch here
+LAYERS = 3
+
+
+def window(traj: Trajectory, seconds: float | None) -> Trajectory:
+    """The first ``seconds`` of ``traj`` (all of it if shorter or None)."""
+    if seconds is None or seconds >= traj.duration_s:
+        return traj
+    return Trajectory(traj.name, float(seconds), traj.position, traj.velocity)
+
+
+class ActorShape:
+    """The actor's layers as one flat parameter vector: [(W (out, in), b (out,)), ...]."""
+
+    def __init__(self, n_in: int, n_out: int = 9, hidden: int = HIDDEN, layers: int = LAYERS):
+        sizes = [n_in] + [hidden] * layers + [n_out]
+        self.shapes = list(zip(sizes[1:], sizes[:-1]))
+        self.size = sum(o * i + o for o, i in self.shapes)
+
+    def initial(self, rng: np.random.Generator) -> np.ndarray:
+        """PyTorch's default Linear initialization (U(+-1/sqrt(fan_in))) for the hidden
+        layers; the output layer zero, i.e. the baseline gains everywhere."""
+        parts = []
+        for k, (o, i) in enumerate(self.shapes):
+            bound = 0.0 if k == len(self.shapes) - 1 else 1.0 / np.sqrt(i)
+            parts += [rng.uniform(-bound, bound, o * i), rng.uniform(-bound, bound, o)]
+        return np.concatenate(parts)
+
+    def weights(self, x) -> list[tuple[np.ndarray, np.ndarray]]:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.size,):
+            raise ValueError(f"expected {self.size} parameters, got shape {x.shape}")
+        out, k = [], 0
+        for o, i in self.shapes:
+            W = x[k:k + o * i].reshape(o, i)
+            k += o * i
+            out.append((W, x[k:k + o]))
+            k += o
+        return out
+
+
+def main(argv=None) -> int:
+    import cma
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
+    ap.add_argument("--plant", choices=("pcc", "twin"), required=True)
+    ap.add_argument("--observation", choices=OBSERVATIONS, default="scaled", help="the environment's observation")
+    ap.add_argument("--max-level-step", type=float, help="the environment's max_level_step (default: none)")
+    ap.add_argument("--fixed-only", action="store_true",
+                    help="search the output layer's 9 biases only: the best fixed gains of the same cost and map")
+    ap.add_argument("--seed", type=int, default=0, help="training paths, twins and initialization (validation: seed + 1)")
+    ap.add_argument("--paths", type=int, default=6, help="training paths")
+    ap.add_argument("--window-s", type=float, default=10.0, help="training paths cut to this length [s] (0: whole)")
+    ap.add_argument("--val-paths", type=int, default=6, help="validation paths (whole)")
+    ap.add_argument("--evals", type=int, default=300, help="candidate evaluations (budget)")
+    ap.add_argument("--popsize", type=int, default=10)
+    ap.add_argument("--sigma", type=float, default=0.05, help="initial CMA-ES step on the weights")
+    ap.add_argument("--val-every", type=int, default=3, help="validate the best candidate every N generations")
+    ap.add_argument("--out", default="training/results/bound")
+    ap.add_argument("--resume", action="store_true", help="continue the search saved in --out")
+    args = ap.parse_args(argv)
+    for name in ("paths", "val_paths", "evals", "popsize", "val_every"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    if not (args.sigma > 0 and args.window_s >= 0):
+        ap.error("--sigma must be > 0 and --window-s >= 0")
+    t_start = time.perf_counter()
+    robot = load(args.robot)
+    params = compliance_params()
+    env = MTJGainTuningEnv(robot, "pcc", law="compliance", action_map="log_residual", observation=args.observation,
+                           max_level_step=args.max_level_step)
+    actor_config = {**env.actor_config(), "plant": args.plant,
+                    "gain_base": compliance_gains(robot.name, args.plant).as_vector().tolist()}
+    shape = ActorShape(len(actor_config["obs_scale"]))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"bound_{robot.name}_{args.plant}{'_fixed' if args.fixed_only else ''}"
+    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
+    train = [window(p, args.window_s or None) for p in training_paths(robot, np.random.default_rng(args.seed), args.paths)]
+    val = training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths)
+    plants, val_plants = PlantSet(robot, args.plant, 1, args.seed), PlantSet(robot, args.plant, 1, args.seed + 1)
+
+    x0 = shape.initial(np.random.default_rng(args.seed))
+
+    def full(z):  # the searched coordinates -> all the network's parameters
+        return np.r_[x0[:-9], z] if args.fixed_only else z
+
+    def tuner(z):
+        return DRLGainTuner(shape.weights(full(z)), actor_config)
+
+    def cost(make, paths, plant_set) -> float:
+        return float(np.mean([run_cost(robot, params, make(), p, traj) for traj in paths for p in plant_set.plants(params.dt_s)]))
+
+    if args.resume and stem.with_suffix(".pkl").exists():
+        state = pickle.loads(stem.with_suffix(".pkl").read_bytes())
+        es, record = state["es"], state["record"]
+        print(f"resumed after {record['evals']} evaluations", file=sys.stderr)
+    else:
+        z0 = x0[-9:] if args.fixed_only else x0
+        es = cma.CMAEvolutionStrategy(z0, args.sigma, {"popsize": args.popsize, "CMA_diagonal": not args.fixed_only,
+                                                       "seed": args.seed + 1, "verbose": -9})
+        base_train = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), train, plants)
+        base_val = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), val, val_plants)
+        zero_val = cost(lambda: tuner(z0), val, val_plants)  # the start must be the baseline
+        record = {"command": "python training/schedule_bound.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+                  "robot": robot.name, "plant": args.plant, "observation": args.observation, "parameters": shape.size,
+                  "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],
+                  "baseline": {"training_m": base_train, "validation_m": base_val, "start_validation_m": zero_val},
+                  "generations": [], "evals": 0, "best": None}
+        print(f"baseline: training {base_train * 1e3:.2f} mm, validation {base_val * 1e3:.2f} mm "
+              f"(start of the search: {zero_val * 1e3:.2f} mm); {shape.size} parameters", file=sys.stderr, flush=True)
+
+    def save():
+        tmp = stem.with_suffix(".tmp")
+        tmp.write_text(json.dumps(record, indent=1))
+        tmp.replace(stem.with_suffix(".json"))
+        stem.with_suffix(".pkl").write_bytes(pickle.dumps({"es": es, "record": record}))
+
+    while record["evals"] < args.evals:
+        xs = es.ask()
+        fs = [cost(lambda x=x: tuner(x), train, plants) for x in xs]
+        es.tell(xs, fs)
+        record["evals"] += len(xs)
+        gen = {"generation": len(record["generations"]) + 1, "evals": record["evals"], "best_m": min(fs),
+               "median_m": float(np.median(fs)), "sigma": float(es.sigma), "t_s": time.perf_counter() - t_start}
+        if gen["generation"] % args.val_every == 0 or record["evals"] >= args.evals:
+            x_best = xs[int(np.argmin(fs))]
+            gen["validation_m"] = cost(lambda: tuner(x_best), val, val_plants)
+            if record["best"] is None or gen["validation_m"] < record["best"]["validation_m"]:
+                record["best"] = {"generation": gen["generation"], "training_m": min(fs),
+                                  "validation_m": gen["validation_m"]}
+                save_actor(stem.with_suffix(".npz"), shape.weights(full(x_best)),
+                           {**actor_config, "provenance": record["command"], "search": "sep-CMA-ES"})
+        record["generations"].append(gen)
+        save()
+        print(f"gen {gen['generation']:3d}  evals {record['evals']:4d}  best {gen['best_m'] * 1e3:6.2f} mm  median "
+              f"{gen['median_m'] * 1e3:6.2f} mm  sigma {gen['sigma']:.3f}"
+              + (f"  validation {gen['validation_m'] * 1e3:6.2f} mm" if "validation_m" in gen else "")
+              + f"  {gen['t_s']:6.0f} s", file=sys.stderr, flush=True)
+    b, best = record["baseline"], record["best"]
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    wall = time.perf_counter() - t_start
+    gain = 100 * (1 - best["validation_m"] / b["validation_m"])
+    print(f"{'arm':<8} {'plant':<5} {'evals':>5}  {'baseline train/val':>19}  {'schedule train/val':>19}  "
+          f"{'val gain':>8}  {'wall':>6}  {'peak':>7}")
+    print(f"{robot.name:<8} {args.plant:<5} {record['evals']:5d}  {b['training_m'] * 1e3:7.2f} / {b['validation_m'] * 1e3:5.2f} mm"
+          f"  {best['training_m'] * 1e3:7.2f} / {best['validation_m'] * 1e3:5.2f} mm  {gain:7.1f}%  {wall:5.0f}s  {peak:5.0f}MiB")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
