@@ -151,3 +151,22 @@ def test_make_controller_picks_the_law_and_the_plants_baseline():
         make_controller("fixed", "default", "robot")
     with pytest.raises(ValueError, match="explicit gains apply to the fixed controller only"):
         make_controller("fuzzy", "default", "pcc", gains=Gains([1] * 3, [1] * 3, [0] * 3))
+
+
+def test_a_drl_actor_runs_the_law_its_file_names_and_the_plants_file_is_picked(tmp_path, monkeypatch):
+    from tdcr_twin.control import baselines
+    from tdcr_twin.control.drl import save_actor
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    env = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled")
+    weights = [(np.zeros((4, 12)), np.zeros(4)), (np.zeros((9, 4)), np.zeros(9))]
+    path = save_actor(tmp_path / "drl_mtj_default_pcc.npz", weights, env.actor_config())
+    tuner, params = make_controller("drl", "default", "pcc", policy=path)
+    assert params.law == "compliance" and params.error_limit_m is not None
+    np.testing.assert_allclose(tuner.gains(np.r_[np.zeros(5), 0.9, np.ones(6)]).as_vector(),
+                               baselines.compliance_gains("default", "pcc").as_vector())
+    with pytest.raises(ValueError, match="sets the compliance law's gains"):
+        make_controller("drl", "default", "pcc", policy=path, law="paper")
+    monkeypatch.setattr(baselines, "POLICIES", tmp_path)
+    assert baselines.shipped_policy("default", "pcc") == path
+    assert baselines.shipped_policy("default", "twin") == baselines.DEFAULT_POLICY  # no twin file there

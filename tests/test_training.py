@@ -117,3 +117,43 @@ def test_two_worker_processes_collect_and_count_every_episode(tmp_path):
     assert summary["frames"] == 600 and summary["episodes"] == len(rows) >= 4
     steps = sum(int(r["steps"]) for r in rows)
     assert steps <= 600 and steps >= 600 - 2 * 100  # at most one unfinished episode per worker
+
+
+def test_twin_critics_target_is_the_smaller_and_the_options_round_trip():
+    """ddpg.twin_q: the TD target uses min(Q1', Q2') of the two target critics; the action pull
+    adds action_l2 mean |mu|^2 to the actor's loss; the critic-only update (actor_delay_frames)
+    leaves the actor and its target alone; state_dict carries the second critic."""
+    from training.factories import DirectDDPG, make_replay_buffer
+
+    torch.manual_seed(4)
+    env = make_env({"plant": "pcc"}, seed=0)
+    actor, critic = make_networks(env)
+    cfg = {"gamma": 0.9, "tau": 0.05, "lr_actor": 1e-3, "lr_critic": 1e-3, "twin_q": True}
+    up = DirectDDPG(actor, critic, cfg)
+    rb = make_replay_buffer(1000, 32)
+    rb.extend(env.rollout(100, break_when_any_done=False))
+    batch = rb.sample()
+    with torch.no_grad():
+        s2 = batch["next", "observation"]
+        a2 = up._squash(up.actor_target(s2))
+        q_min = torch.minimum(up.critic_target(s2, a2), up.critic2_target(s2, a2))
+        y = batch["next", "reward"] + 0.9 * (~batch["next", "terminated"]).float() * q_min
+        s, a = batch["observation"], batch["action"]
+        expected = (up.critic(s, a) - y).pow(2).mean() + (up.critic2(s, a) - y).pow(2).mean()
+    _, lv = up.losses(batch)
+    assert float(lv) == pytest.approx(float(expected), rel=1e-6)
+    before = [p.clone() for p in up.actor.parameters()] + [p.clone() for p in up.actor_target.parameters()]
+    critic_before = [p.clone() for p in up.critic2.parameters()]
+    up.update(batch, actor=False)
+    after = list(up.actor.parameters()) + list(up.actor_target.parameters())
+    assert all(torch.equal(x, y) for x, y in zip(before, after))
+    assert not all(torch.equal(x, y) for x, y in zip(critic_before, up.critic2.parameters()))
+    other = DirectDDPG(*make_networks(env), cfg)
+    other.load_state_dict(up.state_dict())
+    assert all(torch.equal(x, y) for x, y in zip(up.critic2_target.parameters(), other.critic2_target.parameters()))
+    pulled = DirectDDPG(actor, critic, {**cfg, "action_l2": 2.0, "twin_q": False})
+    la0, _ = DirectDDPG(actor, critic, {**cfg, "twin_q": False}).losses(batch)
+    la2, _ = pulled.losses(batch)
+    with torch.no_grad():
+        mu = pulled._squash(pulled.actor(batch["observation"]))
+    assert float(la2 - la0) == pytest.approx(float(2.0 * mu.pow(2).sum(-1).mean()), rel=1e-5)

@@ -195,13 +195,22 @@ class DirectDDPG:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.gamma, self.tau = float(cfg["gamma"]), float(cfg["tau"])
         self.action_l2 = float(cfg.get("action_l2", 0.0))
-        # The fused (one kernel) Adam: 0.11 ms for both steps against 0.49 ms for the default loop.
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=cfg["lr_actor"], fused=True)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=cfg["lr_critic"], fused=True)
-        self._online = list(self.actor.parameters()) + list(self.critic.parameters())
-        self._target = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
-        self._critic_params = list(self.critic.parameters())
+        # Options of Fujimoto et al. 2018 (TD3) against the critic's overestimation: a second
+        # critic, the target the smaller of the two target critics; noise on the target action.
+        self.twin_q, self.target_noise = bool(cfg.get("twin_q", False)), float(cfg.get("target_noise", 0.0))
+        critics, targets = [self.critic], [self.critic_target]
+        if self.twin_q:
+            self.critic2 = CriticNet(self.critic.state[0].in_features, self.critic.action[0].in_features)
+            self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False)
+            critics.append(self.critic2)
+            targets.append(self.critic2_target)
+        self._critic_params = [p for c in critics for p in c.parameters()]
         self._actor_params = list(self.actor.parameters())
+        # The fused (one kernel) Adam: 0.11 ms for both steps against 0.49 ms for the default loop.
+        self.opt_actor = torch.optim.Adam(self._actor_params, lr=cfg["lr_actor"], fused=True)
+        self.opt_critic = torch.optim.Adam(self._critic_params, lr=cfg["lr_critic"], fused=True)
+        self._online = self._actor_params + self._critic_params
+        self._target = list(self.actor_target.parameters()) + [p for c in targets for p in c.parameters()]
 
     def _squash(self, x: torch.Tensor) -> torch.Tensor:
         """TanhModule's map to the action bounds."""
@@ -212,9 +221,17 @@ class DirectDDPG:
         nxt = batch["next"]
         with torch.no_grad():
             s2 = nxt["observation"]
-            q2 = self.critic_target(s2, self._squash(self.actor_target(s2)))
+            a2 = self._squash(self.actor_target(s2))
+            if self.target_noise:
+                eps = (torch.randn_like(a2) * self.target_noise).clamp(-2 * self.target_noise, 2 * self.target_noise)
+                a2 = torch.maximum(torch.minimum(a2 + eps, self._high), self._low)
+            q2 = self.critic_target(s2, a2)
+            if self.twin_q:
+                q2 = torch.minimum(q2, self.critic2_target(s2, a2))
             y = nxt["reward"] + self.gamma * (~nxt["terminated"]).float() * q2
         loss_value = (self.critic(s, a) - y).pow(2).mean()
+        if self.twin_q:
+            loss_value = loss_value + (self.critic2(s, a) - y).pow(2).mean()
         for p in self._critic_params:
             p.requires_grad_(False)
         mu = self._squash(self.actor(s))
@@ -240,13 +257,15 @@ class DirectDDPG:
             else:
                 torch._foreach_lerp_(self._target[len(self._actor_params):], self._critic_params, self.tau)
 
+    def _parts(self) -> tuple[str, ...]:
+        twin = ("critic2", "critic2_target") if self.twin_q else ()
+        return ("actor", "critic", "actor_target", "critic_target", "opt_actor", "opt_critic") + twin
+
     def state_dict(self) -> dict:
-        return {"actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
-                "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-                "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict()}
+        return {k: getattr(self, k).state_dict() for k in self._parts()}
 
     def load_state_dict(self, state: dict) -> None:
-        for k in ("actor", "critic", "actor_target", "critic_target", "opt_actor", "opt_critic"):
+        for k in self._parts():
             getattr(self, k).load_state_dict(state[k])
 
 
@@ -254,8 +273,8 @@ class TorchRLDDPG:
     """The same update through TorchRL's DDPGLoss and SoftUpdate (``ddpg.update="torchrl"``)."""
 
     def __init__(self, actor, critic, cfg: dict):
-        if cfg.get("action_l2", 0.0):
-            raise ValueError("ddpg.action_l2 needs ddpg.update='direct'")
+        if cfg.get("action_l2", 0.0) or cfg.get("twin_q", False) or cfg.get("target_noise", 0.0):
+            raise ValueError("ddpg.action_l2, twin_q and target_noise need ddpg.update='direct'")
         self.loss, self.target = make_loss(actor, critic, cfg)
         self.opt_actor = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=cfg["lr_actor"])
         self.opt_critic = torch.optim.Adam(self.loss.value_network_params.flatten_keys().values(), lr=cfg["lr_critic"])

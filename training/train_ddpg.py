@@ -58,6 +58,7 @@ Hyperparameters (the paper's table is not available; each value's source):
 | ddpg.buffer_size | 100000 | all of a 30-minute run fits |
 | ddpg.updates_per_frame | 1 | one update per environment step, as in the issue's throughput target |
 | ddpg.action_l2 | 0 | weight of the mean squared action mu(s) in the actor's loss: a pull towards the action 0, the baseline of a residual map |
+| ddpg.twin_q / target_noise | false / 0 | TD3's (Fujimoto et al. 2018) clipped double Q and target-action noise, against the critic's overestimation (the first actors' critic estimated Q(s0, a0) 2-4 times too high) |
 | ddpg.actor_delay_frames | 0 | frames in which only the critic learns (``configs/ddpg_compliance.json``: 5000): an actor moved by an untrained critic leaves the baseline's stable region at once |
 | ddpg.update | direct | `training.factories.DirectDDPG`: TorchRL's DDPGLoss maths written on the modules (tested equal), 3x faster; `torchrl` runs DDPGLoss itself |
 | exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
@@ -100,7 +101,7 @@ DEFAULT_CONFIG = {
     "env": {"robot": "default", "plant": "twin", "randomize": True, "n_moves": 2},
     "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
              "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct", "actor_delay_frames": 0,
-             "action_l2": 0.0},
+             "action_l2": 0.0, "twin_q": False, "target_noise": 0.0},
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
     "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1,
                   "backend": "auto", "ray_address": None, "ray_cpus_per_worker": 1},
@@ -208,7 +209,8 @@ SCHEMA = {
     "ddpg": {"gamma": Key(float, "(0, 1)"), "tau": Key(float, "(0, 1]"), "lr_actor": Key(float, "> 0"),
              "lr_critic": Key(float, "> 0"), "batch_size": Key(int, ">= 1"), "buffer_size": Key(int, ">= 1"),
              "updates_per_frame": Key(float, "> 0"), "update": Key(str, choices=("direct", "torchrl")),
-             "actor_delay_frames": Key(int, ">= 0"), "action_l2": Key(float, ">= 0")},
+             "actor_delay_frames": Key(int, ">= 0"), "action_l2": Key(float, ">= 0"),
+             "twin_q": Key(bool), "target_noise": Key(float, ">= 0")},
     "exploration": {"kind": Key(str, choices=("gaussian", "ou")), "sigma_init": Key(float, ">= 0"),
                     "sigma_end": Key(float, ">= 0"), "annealing_fraction": Key(float, "[0, 1]")},
     "collector": {"total_frames": Key(int, ">= 1"), "frames_per_batch": Key(int, ">= 1"),
