@@ -11,7 +11,11 @@
    random frames) in frames per second: ours (training.factories, the loop of
    train_ddpg.py) and Stable-Baselines3's DDPG with the same networks and batch size, if
    it is installed (``pip install -e '.[bench]'``).
-3. The same loop on the gain-tuning environment (twin plant).
+3. The same loop on the gain-tuning environment of ``configs/ddpg_compliance.json`` (twin
+   plant, four training paths), side by side: ours with the environment in this process
+   (``collector.backend="local"``), ours with it in a worker process that keeps collecting
+   while this one updates (``"async"``: the two cores overlap), and Stable-Baselines3's DDPG.
+   Target (issue 16): async at least 1.5 times SB3.
 
 Thread counts are set explicitly: torch uses one thread, and so do the BLAS libraries.
 """
@@ -78,7 +82,39 @@ def loop_frames_per_second(env, frames: int, kind: str = "direct", random_frames
     return (seen - start) / (time.perf_counter() - t0)
 
 
-def sb3_frames_per_second(frames: int, random_frames: int = 1000) -> float | None:
+def async_frames_per_second(env_kwargs: dict, frames: int, random_frames: int = 1000) -> float:
+    """The loop of ``loop_frames_per_second`` with the environment in a worker process that
+    keeps collecting while this process updates (train_ddpg.py's ``collector.backend="async"``)."""
+    import functools
+
+    from training.factories import LearnerMultiAsyncCollector, WorkerCollector, make_env
+
+    env = make_env(env_kwargs, seed=0)
+    actor, updater = build(env, "direct")
+    explore, noise = make_exploration(actor, env, {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05,
+                                                   "annealing_frames": frames})
+    rb = make_replay_buffer(100_000, 64)
+    collector = LearnerMultiAsyncCollector([functools.partial(make_env, env_kwargs)], explore, frames_per_batch=100,
+                                           total_frames=frames + random_frames, init_random_frames=random_frames,
+                                           collector_class=WorkerCollector)
+    seen, t0 = 0, None
+    for batch in collector:
+        rb.extend(batch.reshape(-1))
+        seen += batch.numel()
+        noise.step(batch.numel())
+        if seen > random_frames:
+            if t0 is None:
+                t0, start = time.perf_counter(), seen
+            for _ in range(batch.numel()):
+                updater.update(rb.sample())
+            collector.update_policy_weights_()
+    collector.shutdown()
+    return (seen - start) / (time.perf_counter() - t0)
+
+
+def sb3_frames_per_second(frames: int, random_frames: int = 1000, env=None) -> float | None:
+    """SB3's DDPG with the paper's actor and a critic of the same width, batch 64, one update
+    per step, on ``env`` (a Gymnasium env; Pendulum-v1 if None)."""
     try:
         import gymnasium as gym
         import numpy as np
@@ -86,9 +122,10 @@ def sb3_frames_per_second(frames: int, random_frames: int = 1000) -> float | Non
         from stable_baselines3.common.noise import NormalActionNoise
     except ImportError:
         return None
-    env = gym.make("Pendulum-v1")
+    env = gym.make("Pendulum-v1") if env is None else env
+    n_act = env.action_space.shape[0]
     model = DDPG("MlpPolicy", env, batch_size=64, learning_starts=random_frames, train_freq=1, gradient_steps=1,
-                 action_noise=NormalActionNoise(np.zeros(1), 0.3 * np.ones(1)),
+                 action_noise=NormalActionNoise(np.zeros(n_act), 0.3 * np.ones(n_act)),
                  policy_kwargs={"net_arch": {"pi": [36, 36, 36], "qf": [36, 36, 36, 36]}}, device="cpu", seed=0)
     model.learn(random_frames)
     t0 = time.perf_counter()
@@ -119,7 +156,24 @@ def main():
     print(f"  ours (direct update), Pendulum-v1:           {loop_frames_per_second(pendulum(), args.frames, 'direct'):7.0f}")
     sb3 = sb3_frames_per_second(args.frames)
     print("  Stable-Baselines3 DDPG, Pendulum-v1:         " + (f"{sb3:7.0f}" if sb3 else "not installed (pip install -e '.[bench]')"))
-    print(f"  ours (direct update), gain-tuning env, twin: {loop_frames_per_second(tuning, args.frames, 'direct'):7.0f}")
+    import json
+
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    cfg = json.loads((Path(__file__).resolve().parents[1] / "configs" / "ddpg_compliance.json").read_text())
+    kwargs = {**cfg["env"], "plant": "twin", "n_paths": 4}
+    print(f"The gain-tuning environment of configs/ddpg_compliance.json (twin plant, {kwargs['n_paths']} paths), "
+          "one update per step, frames per second (side by side):")
+    local = loop_frames_per_second(make_env(kwargs, seed=0), args.frames, "direct")
+    overlapped = async_frames_per_second(kwargs, args.frames)
+    sb3 = sb3_frames_per_second(args.frames, env=MTJGainTuningEnv(**kwargs))
+    print(f"  ours, environment in this process (local):     {local:7.0f}")
+    print(f"  ours, environment in a worker process (async): {overlapped:7.0f}")
+    if sb3:
+        print(f"  Stable-Baselines3 DDPG:                        {sb3:7.0f}")
+        print(f"  async / SB3: {overlapped / sb3:.2f}x   local / SB3: {local / sb3:.2f}x   (target: async >= 1.5x)")
+    else:
+        print("  Stable-Baselines3 DDPG: not installed (pip install -e '.[bench]')")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
 

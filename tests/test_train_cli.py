@@ -49,7 +49,7 @@ def test_non_number_total_frames_is_refused_in_one_line_without_a_run_folder(tmp
     ("collector.frames_per_batch=0", "expected an integer >= 1"),
     ("collector.init_random_frames=-1", "expected an integer >= 0"),
     ("collector.workers=0", "expected an integer >= 1"),
-    ("collector.backend=gpu", "expected one of 'auto', 'local', 'multiprocess', 'ray', got 'gpu'"),
+    ("collector.backend=gpu", "expected one of 'auto', 'local', 'multiprocess', 'async', 'ray', got 'gpu'"),
     ("collector.ray_cpus_per_worker=-1", "expected a number >= 0"),
     ("ddpg.gamma=1", "expected a number in (0, 1), got 1"),
     ("ddpg.gamma=0", "expected a number in (0, 1), got 0"),
@@ -84,7 +84,7 @@ def test_every_bad_set_value_is_refused_with_what_is_allowed(tmp_path, capsys, i
 
 
 @pytest.mark.parametrize("item, says", [
-    ("ddpg.gama=0.9", "unknown key 'gama' (keys: batch_size, buffer_size, gamma,"),
+    ("ddpg.gama=0.9", "unknown key 'gama' (keys: action_l2, actor_delay_frames, batch_size, buffer_size, gamma,"),
     ("ddpgs.gamma=0.9", "no config group 'ddpgs'"),
     ("ddpg=1", "'ddpg' is a group of keys"),
     ("ddpg.gamma", "--set needs group.key=value, got 'ddpg.gamma'"),

@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, TransformedEnv
 from torchrl.modules import MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, TanhModule, ValueOperator
@@ -69,16 +69,9 @@ def worker_thread_vars() -> dict[str, str]:
     return {var: str(WorkerCollector.threads) for var in THREAD_VARS}
 
 
-class LearnerMultiSyncCollector(MultiSyncCollector):
-    """TorchRL's ``MultiSyncCollector`` that leaves this (the learner's) process's torch thread
-    count alone. TorchRL's sets it to ``torch.get_num_threads() - workers`` (at least 1) when it
-    starts its processes and adds the workers back (up to the count at import) at shutdown;
-    Ray's collector changes nothing. A learner that ran at 2 threads behind Ray actors then
-    runs at 1 behind worker processes; its matrix products split differently over 1 and 2
-    threads, round differently in the last bit, and the same batches give weights that
-    differ by about 1e-7 after 20 updates (measured: 45 of 480 observations of the next batch
-    differed by up to 6e-8 between the backends). The learner keeps the count it was given
-    (``threads`` of train_ddpg.py's config), so both backends learn bit for bit the same."""
+class _LearnerThreads:
+    """Keeps this (the learner's) process's torch thread count through a TorchRL multi-process
+    collector's start and shutdown (see ``LearnerMultiSyncCollector``)."""
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("num_threads", torch.get_num_threads())
@@ -90,6 +83,23 @@ class LearnerMultiSyncCollector(MultiSyncCollector):
             return super().shutdown(*args, **kwargs)
         finally:
             torch.set_num_threads(threads)
+
+
+class LearnerMultiSyncCollector(_LearnerThreads, MultiSyncCollector):
+    """TorchRL's ``MultiSyncCollector`` that leaves this (the learner's) process's torch thread
+    count alone. TorchRL's sets it to ``torch.get_num_threads() - workers`` (at least 1) when it
+    starts its processes and adds the workers back (up to the count at import) at shutdown;
+    Ray's collector changes nothing. A learner that ran at 2 threads behind Ray actors then
+    runs at 1 behind worker processes; its matrix products split differently over 1 and 2
+    threads, round differently in the last bit, and the same batches give weights that
+    differ by about 1e-7 after 20 updates (measured: 45 of 480 observations of the next batch
+    differed by up to 6e-8 between the backends). The learner keeps the count it was given
+    (``threads`` of train_ddpg.py's config), so both backends learn bit for bit the same."""
+
+
+class LearnerMultiAsyncCollector(_LearnerThreads, MultiAsyncCollector):
+    """TorchRL's ``MultiAsyncCollector`` (workers keep collecting while the learner updates:
+    ``collector.backend="async"``) with the learner's thread count kept as above."""
 
 
 def make_actor(env) -> TensorDictSequential:

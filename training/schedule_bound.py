@@ -24,7 +24,8 @@ baseline and for the best candidate of every ``--val-every`` generations; the ca
 the best validation cost is the result. ``--fixed-only`` searches the output layer's biases
 alone (full covariance): a constant action, i.e. the best fixed gains under the same cost and
 map, which separates what scheduling buys from what retuning the baseline without its gain
-margin (``tune_compliance``) buys.
+margin (``tune_compliance``) buys; ``--start-from`` that result then searches a schedule
+around those gains.
 
 Writes ``--out``/bound_ROBOT_PLANT.json (every generation: costs, sigma, validation; resumable
 from its ``.pkl`` with ``--resume``) and ``bound_ROBOT_PLANT.npz`` (the best actor, a
@@ -98,6 +99,35 @@ class ActorShape:
         return out
 
 
+def plot(record: dict, path: Path) -> Path:
+    """The search's training cost (best and median of each generation) and validation cost
+    (every ``--val-every`` generations) against the baseline's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g = record["generations"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    evals = [r["evals"] for r in g]
+    ax.plot(evals, [r["best_m"] * 1e3 for r in g], label="training, best of generation")
+    ax.plot(evals, [r["median_m"] * 1e3 for r in g], alpha=0.5, label="training, median of generation")
+    v = [r for r in g if "validation_m" in r]
+    ax.plot([r["evals"] for r in v], [r["validation_m"] * 1e3 for r in v], "o-", label="validation (whole paths)")
+    ax.axhline(record["baseline"]["training_m"] * 1e3, color="C0", ls="--", lw=1, label="baseline, training")
+    ax.axhline(record["baseline"]["validation_m"] * 1e3, color="C2", ls="--", lw=1, label="baseline, validation")
+    ax.set_yscale("log")
+    ax.set_xlabel("candidate evaluations")
+    ax.set_ylabel("mean RMSE [mm]")
+    ax.set_title(f"{record['robot']} on {record['plant']}: CMA-ES over {record['parameters']} actor parameters"
+                 + (" (output biases only)" if record.get("fixed_only") else ""), fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def main(argv=None) -> int:
     import cma
 
@@ -106,6 +136,8 @@ def main(argv=None) -> int:
     ap.add_argument("--plant", choices=("pcc", "twin"), required=True)
     ap.add_argument("--observation", choices=OBSERVATIONS, default="scaled", help="the environment's observation")
     ap.add_argument("--max-level-step", type=float, help="the environment's max_level_step (default: none)")
+    ap.add_argument("--start-from", metavar="NPZ",
+                    help="start with the output biases of this search result (e.g. a --fixed-only one)")
     ap.add_argument("--fixed-only", action="store_true",
                     help="search the output layer's 9 biases only: the best fixed gains of the same cost and map")
     ap.add_argument("--seed", type=int, default=0, help="training paths, twins and initialization (validation: seed + 1)")
@@ -134,13 +166,19 @@ def main(argv=None) -> int:
     shape = ActorShape(len(actor_config["obs_scale"]))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"bound_{robot.name}_{args.plant}{'_fixed' if args.fixed_only else ''}"
+    suffix = "_fixed" if args.fixed_only else ("_from_fixed" if args.start_from else "")
+    stem = out / f"bound_{robot.name}_{args.plant}{suffix}"
     print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
     train = [window(p, args.window_s or None) for p in training_paths(robot, np.random.default_rng(args.seed), args.paths)]
     val = training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths)
     plants, val_plants = PlantSet(robot, args.plant, 1, args.seed), PlantSet(robot, args.plant, 1, args.seed + 1)
 
     x0 = shape.initial(np.random.default_rng(args.seed))
+    if args.start_from:  # the constant action of an earlier result: a schedule around the best fixed gains
+        try:
+            x0[-9:] = DRLGainTuner.load(args.start_from).weights[-1][1]
+        except (ValueError, OSError) as exc:
+            ap.error(f"--start-from: {exc}")
 
     def full(z):  # the searched coordinates -> all the network's parameters
         return np.r_[x0[:-9], z] if args.fixed_only else z
@@ -161,9 +199,11 @@ def main(argv=None) -> int:
                                                        "seed": args.seed + 1, "verbose": -9})
         base_train = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), train, plants)
         base_val = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), val, val_plants)
-        zero_val = cost(lambda: tuner(z0), val, val_plants)  # the start must be the baseline
+        zero_val = cost(lambda: tuner(z0), val, val_plants)  # the baseline's, unless --start-from
         record = {"command": "python training/schedule_bound.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-                  "robot": robot.name, "plant": args.plant, "observation": args.observation, "parameters": shape.size,
+                  "robot": robot.name, "plant": args.plant, "observation": args.observation,
+                  "parameters": 9 if args.fixed_only else shape.size, "fixed_only": args.fixed_only,
+                  "start_from": args.start_from,
                   "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],
                   "baseline": {"training_m": base_train, "validation_m": base_val, "start_validation_m": zero_val},
                   "generations": [], "evals": 0, "best": None}
@@ -198,6 +238,7 @@ def main(argv=None) -> int:
               + (f"  validation {gen['validation_m'] * 1e3:6.2f} mm" if "validation_m" in gen else "")
               + f"  {gen['t_s']:6.0f} s", file=sys.stderr, flush=True)
     b, best = record["baseline"], record["best"]
+    plot(record, stem.with_suffix(".png"))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     wall = time.perf_counter() - t_start
     gain = 100 * (1 - best["validation_m"] / b["validation_m"])

@@ -12,7 +12,10 @@ process), ``multiprocess`` (``--workers`` TorchRL ``MultiSyncCollector`` process
 machine), ``ray`` (``--workers`` Ray actors through TorchRL's ``RayCollector``, i.e.
 ``Collector(..., backend="ray")``; a local Ray instance, or the cluster at ``--ray-address``;
 needs the optional extra: ``pip install -e '.[ray]'``); ``auto`` (default): local for one
-worker, multiprocess for more. Every backend is synchronous: each batch holds
+worker, multiprocess for more; ``async`` (one TorchRL ``MultiAsyncCollector`` worker process
+that keeps collecting while this process updates: collection and learning overlap on the
+two cores, the policy in the worker is the learner's as of its last weight push, a batch
+behind at most, and runs are not bit-for-bit reproducible). The others are synchronous: each batch holds
 ``frames_per_batch / workers`` frames of every worker, the replay buffer and the updates stay
 in this process, and the policy weights (with the exploration noise's annealed sigma) are
 pushed to the workers after every batch. Worker ``i`` gets the environment and
@@ -23,8 +26,12 @@ and the learner at ``threads`` (``LearnerMultiSyncCollector``); other thread cou
 
 Writes into ``--out``: ``config.json``, ``log.csv`` and TensorBoard events (per episode:
 return, steps, average discounted return and the critic's estimate at the start state),
-``eval.csv`` (deterministic eq. 15, or ``eval.trajectory``, on the nominal twin every
-``eval.every_episodes``),
+``eval.csv`` (deterministic eq. 15, or ``eval.trajectory``, on the nominal twin, or on the
+PCC plant for an actor trained there, every ``eval.every_episodes``; ``eval.trajectory=
+"validation"``: the mean RMSE over ``eval.paths`` validation paths of the training path
+generator, seed ``env.paths_seed + 1``, scored as the compliance baselines were
+(``evaluate_validation``), the selection of ``actor_best.npz`` then never sees eq. 15 or 17,
+which ``summary.json`` reports at the end as ``report_only_rmse_mm``),
 ``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
 ``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
 for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
@@ -93,7 +100,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-BACKENDS = ("auto", "local", "multiprocess", "ray")
+BACKENDS = ("auto", "local", "multiprocess", "async", "ray")
 VALIDATION = "validation"  # eval.trajectory: the validation paths of the training path generator
 
 DEFAULT_CONFIG = {
@@ -577,6 +584,8 @@ def resolve_backend(cc: dict) -> tuple[str, int]:
         backend = "local" if workers == 1 else "multiprocess"
     if cc.get("ray_address") and backend != "ray":
         raise SystemExit(f"--ray-address is for --collector ray (the collector is {backend})")
+    if backend == "async" and workers != 1:
+        raise SystemExit(f"--collector async runs one worker process beside the learner, not {workers}")
     if backend == "local" and workers != 1:
         raise SystemExit(f"--collector local runs one environment in this process; for {workers} workers "
                          "use --collector multiprocess or ray")
@@ -608,7 +617,8 @@ def make_collector(cfg: dict, policy, *, total_frames: int, random_frames: int, 
     from torchrl.collectors import Collector
     from torchrl.envs.utils import ExplorationType
 
-    from training.factories import LearnerMultiSyncCollector, WorkerCollector, make_env, worker_thread_vars
+    from training.factories import (LearnerMultiAsyncCollector, LearnerMultiSyncCollector, WorkerCollector, make_env,
+                                    worker_thread_vars)
 
     cc = cfg["collector"]
     backend, workers = resolve_backend(cc)
@@ -618,15 +628,16 @@ def make_collector(cfg: dict, policy, *, total_frames: int, random_frames: int, 
         env = make_env(cfg["env"], seed=seed) if env is None else env
         return Collector(env, policy, init_random_frames=random_frames, **common)
     env_fns = [functools.partial(make_env, cfg["env"]) for _ in range(workers)]
-    if backend == "multiprocess":
+    if backend in ("multiprocess", "async"):
         # Each process worker counts init_random_frames over its own frames: give it its share.
         # The workers start (in the constructor) with the thread variables a Ray actor gets, not
         # this process's: NumPy's BLAS pool in them is sized by these and never resized.
         saved = {var: os.environ.get(var) for var in worker_thread_vars()}
         os.environ.update(worker_thread_vars())
+        cls = LearnerMultiSyncCollector if backend == "multiprocess" else LearnerMultiAsyncCollector
         try:
-            collector = LearnerMultiSyncCollector(env_fns, policy, init_random_frames=random_frames // workers,
-                                                  collector_class=WorkerCollector, **common)
+            collector = cls(env_fns, policy, init_random_frames=random_frames // workers,
+                            collector_class=WorkerCollector, **common)
         finally:
             for var, value in saved.items():
                 if value is None:
@@ -871,9 +882,9 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
         if remaining > 0:
             started_ray = connect_ray(cc.get("ray_address"), min_cpus=workers) if backend == "ray" else False
             # Worker processes start with Ctrl-C ignored: it reaches the learner only, which stops them.
-            if backend == "multiprocess":
+            if backend in ("multiprocess", "async"):
                 print(f"starting {workers} worker processes (Ctrl-C is ignored until they run)", file=sys.stderr)
-            with ctrl_c_ignored() if backend == "multiprocess" else contextlib.nullcontext():
+            with ctrl_c_ignored() if backend in ("multiprocess", "async") else contextlib.nullcontext():
                 collector = make_collector(cfg, explore, total_frames=remaining, random_frames=random_frames,
                                            seed=seed + 1000 * (state["episodes"] + 1), env=env)
             t0 = time.perf_counter() - state["wall_s"]  # training time: from here
