@@ -88,9 +88,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arms", default="default,long", help="comma-separated built-in arms (default: default,long)")
     ap.add_argument("--plants", default="pcc,twin", help="comma-separated plants: pcc, twin (default: both)")
-    ap.add_argument("--controllers", default=",".join(CONTROLLER_SPECS),
+    defaults = ",".join(c for c in CONTROLLER_SPECS if c != "drl-compliance")  # that one needs a shipped actor per plant
+    ap.add_argument("--controllers", default=defaults,
                     help=f"comma-separated controllers of tdcr_twin.benchmark.CONTROLLER_SPECS "
-                         f"(default: {','.join(CONTROLLER_SPECS)})")
+                         f"(default: {defaults}; drl-compliance: the actor shipped for the plant)")
     ap.add_argument("--n-targets", type=int, default=24, help="targets per arm (default: 24)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the targets and paths (default: 0)")
     ap.add_argument("--no-paths", action="store_true", help="hold runs only")

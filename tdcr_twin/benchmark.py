@@ -310,17 +310,33 @@ def _compliance(name: str) -> ControllerSpec:
                           compliance_params())
 
 
+def _drl_compliance() -> ControllerSpec:
+    """The actor shipped for the robot and plant (``control.baselines.shipped_policy``), which
+    must set the compliance law's gains."""
+    from .control.baselines import compliance_params, make_controller
+
+    def factory(robot, plant_name):
+        tuner, params = make_controller("drl", robot.name, plant_name)
+        if params.law != "compliance":
+            raise ValueError(f"no compliance-law DRL actor is shipped for {robot.name!r} on the {plant_name} plant "
+                             "(training/ship_policy.py --name drl_mtj_ROBOT_PLANT)")
+        return tuner
+
+    return ControllerSpec("drl-compliance", factory, compliance_params())
+
+
 # The built-in controllers: the paper's law with its fixed, fuzzy and DRL tuners (the paper
 # law's baselines and the shipped actors; named "fixed" and "fuzzy" here, as in the
 # benchmark's first results, where `tdcr-twin track` calls them --law paper), and the
-# compliance-normalized law with its fixed and fuzzy baselines per plant. Add entries to
-# compare more.
+# compliance-normalized law with its fixed and fuzzy baselines per plant and the DRL actor
+# shipped for the plant (issue 16). Add entries to compare more.
 CONTROLLER_SPECS: dict[str, ControllerSpec] = {
     "fixed": _paper("fixed"),
     "fuzzy": _paper("fuzzy"),
     "drl": _paper("drl"),
     "fixed-compliance": _compliance("fixed"),
     "fuzzy-compliance": _compliance("fuzzy"),
+    "drl-compliance": _drl_compliance(),
 }
 
 

@@ -168,6 +168,7 @@ def test_track_with_the_shipped_drl_policy_and_a_bad_policy_file(tmp_path):
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout.strip().splitlines()[-1])
     assert data["controller"] == "drl" and data["tensions_within_limits"]
+    assert data["law"] == "compliance"  # the actor shipped for the PCC plant (drl_mtj_default_pcc.npz) names it
     gains = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)[:, -9:]
     assert np.all(gains > 0.0 - 1e-12)  # within the actor file's ranges (K_D from 0)
     bad = tmp_path / "bad.npz"

@@ -39,7 +39,9 @@ def test_tiny_search_writes_its_record_and_actor(tmp_path, capsys):
     rec = json.loads((tmp_path / "bound_default_pcc_fixed.json").read_text())
     assert rec["evals"] == 4 and len(rec["generations"]) == 1
     assert rec["baseline"]["start_validation_m"] == pytest.approx(rec["baseline"]["validation_m"])
-    assert rec["best"]["validation_m"] == rec["generations"][0]["validation_m"]
+    assert rec["baseline"]["start_training_m"] == pytest.approx(rec["baseline"]["training_m"])
+    # the result is the better of the start and the validated candidates: never worse than the baseline
+    assert rec["best"]["validation_m"] == min(rec["baseline"]["validation_m"], rec["generations"][0]["validation_m"])
     tuner = DRLGainTuner.load(tmp_path / "bound_default_pcc_fixed.npz")
     assert tuner.law == "compliance" and tuner.config["plant"] == "pcc"
     assert "val gain" in capsys.readouterr().out

@@ -21,7 +21,7 @@ the PCC plant, or the nominal twin and one randomized twin), a failed run costin
 ``tune_compliance.FAILURE_COST_M``. Validation, never searched on: ``--val-paths`` whole paths
 of seed ``seed + 1`` on the plants of that seed (the baselines' validation set), for the
 baseline and for the best candidate of every ``--val-every`` generations; the candidate with
-the best validation cost is the result. ``--fixed-only`` searches the output layer's biases
+the best validation cost, the start included, is the result. ``--fixed-only`` searches the output layer's biases
 alone (full covariance): a constant action, i.e. the best fixed gains under the same cost and
 map, which separates what scheduling buys from what retuning the baseline without its gain
 margin (``tune_compliance``) buys; ``--start-from`` that result then searches a schedule
@@ -199,14 +199,19 @@ def main(argv=None) -> int:
                                                        "seed": args.seed + 1, "verbose": -9})
         base_train = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), train, plants)
         base_val = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), val, val_plants)
-        zero_val = cost(lambda: tuner(z0), val, val_plants)  # the baseline's, unless --start-from
+        zero_train = cost(lambda: tuner(z0), train, plants)  # the baseline's, unless --start-from
+        zero_val = cost(lambda: tuner(z0), val, val_plants)
         record = {"command": "python training/schedule_bound.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                   "robot": robot.name, "plant": args.plant, "observation": args.observation,
                   "parameters": 9 if args.fixed_only else shape.size, "fixed_only": args.fixed_only,
                   "start_from": args.start_from,
                   "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],
-                  "baseline": {"training_m": base_train, "validation_m": base_val, "start_validation_m": zero_val},
-                  "generations": [], "evals": 0, "best": None}
+                  "baseline": {"training_m": base_train, "validation_m": base_val, "start_training_m": zero_train,
+                               "start_validation_m": zero_val},
+                  "generations": [], "evals": 0,
+                  "best": {"generation": 0, "training_m": zero_train, "validation_m": zero_val}}  # the start is a candidate
+        save_actor(stem.with_suffix(".npz"), shape.weights(full(z0)),
+                   {**actor_config, "provenance": record["command"], "search": "start"})
         print(f"baseline: training {base_train * 1e3:.2f} mm, validation {base_val * 1e3:.2f} mm "
               f"(start of the search: {zero_val * 1e3:.2f} mm); {shape.size} parameters", file=sys.stderr, flush=True)
 
@@ -226,7 +231,7 @@ def main(argv=None) -> int:
         if gen["generation"] % args.val_every == 0 or record["evals"] >= args.evals:
             x_best = xs[int(np.argmin(fs))]
             gen["validation_m"] = cost(lambda: tuner(x_best), val, val_plants)
-            if record["best"] is None or gen["validation_m"] < record["best"]["validation_m"]:
+            if gen["validation_m"] < record["best"]["validation_m"]:
                 record["best"] = {"generation": gen["generation"], "training_m": min(fs),
                                   "validation_m": gen["validation_m"]}
                 save_actor(stem.with_suffix(".npz"), shape.weights(full(x_best)),

@@ -1,6 +1,10 @@
-"""Ship a run's best actor as the default DRL-MTJ policy of a robot.
+"""Ship a run's best actor as the default DRL-MTJ policy of a robot (and plant).
 
     .venv/bin/python training/ship_policy.py runs/ddpg [--name drl_mtj_default]
+    .venv/bin/python training/ship_policy.py runs/ddpg_pcc --name drl_mtj_default_pcc   # the PCC plant's
+
+``control.baselines.shipped_policy(robot, plant)`` takes ``drl_mtj_ROBOT_PLANT.npz`` for that
+plant where it exists, else ``drl_mtj_ROBOT.npz``.
 
 Copies ``actor_best.npz`` to ``tdcr_twin/policies/NAME.npz`` and ``training.png`` to
 ``NAME_training.png``, and writes ``NAME.md``: the command and seed, the config, the
@@ -29,11 +33,19 @@ def main():
     summary = json.loads((run / "summary.json").read_text())
     command = (run / "command.txt").read_text().strip() if (run / "command.txt").exists() else "(not recorded)"
     evals = (run / "eval.csv").read_text().strip()
+    trajectory = cfg["eval"].get("trajectory", "eq15")
+    plant = cfg["env"].get("plant", "twin")
+    if trajectory == "validation":
+        what = (f"mean RMSE over the {cfg['eval'].get('paths', 6)} validation paths of the training path generator "
+                f"(seed {cfg['env'].get('paths_seed', 0) + 1}) on the {plant} plant"
+                + (" (nominal and one randomized twin)" if plant != "pcc" else ""))
+    else:
+        what = f"{trajectory} RMSE on the nominal {'PCC plant' if plant == 'pcc' else 'twin'}"
     (dest / f"{args.name}.md").write_text(
-        f"# `{args.name}.npz`\n\nThe best actor (lowest {cfg['eval'].get('trajectory', 'eq15')} RMSE on the nominal "
-        f"twin of `{cfg['env'].get('robot', 'default')}` among the evaluations during training) of:\n\n```\n{command}\n```\n\nseed {cfg['seed']}; summary: `{json.dumps(summary)}`.\n\n"
-        f"![training curves]({args.name}_training.png)\n\nConfig:\n\n```json\n{json.dumps(cfg, indent=2)}\n```\n\n"
-        f"Evaluations ({cfg['eval'].get('trajectory', 'eq15')}, nominal twin, deterministic actor; mm):\n\n```\n{evals}\n```\n")
+        f"# `{args.name}.npz`\n\nThe best actor (lowest {what} among the evaluations during training) of "
+        f"`{cfg['env'].get('robot', 'default')}`:\n\n```\n{command}\n```\n\nseed {cfg['seed']}; summary: "
+        f"`{json.dumps(summary)}`.\n\n![training curves]({args.name}_training.png)\n\nConfig:\n\n```json\n"
+        f"{json.dumps(cfg, indent=2)}\n```\n\nEvaluations ({what}, deterministic actor; mm):\n\n```\n{evals}\n```\n")
     print(f"wrote {dest / (args.name + '.npz')}, its curves and {dest / (args.name + '.md')}")
 
 

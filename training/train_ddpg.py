@@ -692,14 +692,21 @@ def plot_training(out: Path) -> Path | None:
         a.grid(alpha=0.3)
     ax[0].legend()
     ax[2].legend()
+    try:  # what the run trained on and was evaluated on, for the labels
+        cfg = json.loads((out / "config.json").read_text())
+    except (OSError, ValueError):
+        cfg = {}
+    plant = {"pcc": "the PCC plant", "mixed": "the twin and the PCC plant"}.get(cfg.get("env", {}).get("plant"), "the twin")
+    trajectory = cfg.get("eval", {}).get("trajectory", "eq15")
+    label = "validation paths, mean RMSE" if trajectory == VALIDATION else f"{trajectory} RMSE"
     evals = out / "eval.csv"
     if evals.exists():
         er = list(csv.DictReader(open(evals)))
         if er:
             twin = ax[0].twinx()
-            twin.plot([int(r["episode"]) for r in er], [float(r["rmse_mm"]) for r in er], "k.-", label="eq. 15 RMSE")
-            twin.set_ylabel("eq. 15 RMSE on the twin [mm]")
-    fig.suptitle("DDPG gain tuning on the twin (paper Figure 7)")
+            twin.plot([int(r["episode"]) for r in er], [float(r["rmse_mm"]) for r in er], "k.-", label=label)
+            twin.set_ylabel(f"{label} [mm]")
+    fig.suptitle(f"DDPG gain tuning of {cfg.get('env', {}).get('robot', 'default')} on {plant} (paper Figure 7)")
     fig.savefig(out / "training.png", dpi=100)
     plt.close(fig)
     return out / "training.png"
