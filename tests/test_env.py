@@ -254,3 +254,21 @@ def test_level_rate_bound_and_the_exported_tuner_give_the_envs_gains(residual_en
 def test_bad_residual_arguments_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         MTJGainTuningEnv("default", "pcc", **kwargs)
+
+
+def test_outside_the_training_envelope_the_tuner_sets_the_baseline(residual_env):
+    cfg = residual_env.actor_config()
+    assert cfg["envelope"] == {"tension_max_n": 60.0, "error_max_m": residual_env.error_bound_m}
+    rng = np.random.default_rng(2)
+    weights = [(rng.normal(size=(8, 21)), rng.normal(size=8)), (rng.normal(size=(9, 8)), np.full(9, 2.0))]
+    cfg = {**cfg, "max_level_step": None, "obs_scale": cfg["obs_scale"][:12], "obs_clip": cfg["obs_clip"][:12]}
+    weights[0] = (weights[0][0][:, :12], weights[0][1])
+    tuner = DRLGainTuner(weights, cfg)
+    base = compliance_gains("default", "pcc").as_vector()
+    inside = np.r_[0.0, 0.0, 0.9, 0.001, 0.0, 0.0, np.full(6, 20.0)]
+    assert not np.allclose(tuner.gains(inside).as_vector(), base) and tuner.outside == 0
+    for state in (np.r_[inside[:6], 61.0, inside[7:]], np.r_[inside[:3], 0.08, 0.08, 0.0, inside[6:]]):
+        assert np.allclose(tuner.gains(state).as_vector(), base)  # a tension beyond 60 N, an error of 113 mm (> 0.1 m)
+    assert tuner.outside == 2
+    tuner.reset()
+    assert tuner.outside == 0

@@ -45,3 +45,14 @@ def test_tiny_search_writes_its_record_and_actor(tmp_path, capsys):
     tuner = DRLGainTuner.load(tmp_path / "bound_default_pcc_fixed.npz")
     assert tuner.law == "compliance" and tuner.config["plant"] == "pcc"
     assert "val gain" in capsys.readouterr().out
+
+
+def test_summary_counts_the_start_as_a_candidate(tmp_path):
+    from training.schedule_bound import summary
+
+    rec = {"robot": "default", "plant": "pcc", "evals": 20, "fixed_only": True, "start_from": None,
+           "baseline": {"validation_m": 0.002, "start_validation_m": 0.002},
+           "generations": [{"t_s": 12.0}], "best": {"validation_m": 0.003}}  # no candidate beat the start
+    (tmp_path / "bound_default_pcc_fixed.json").write_text(json.dumps(rec))
+    line = summary(tmp_path)[2]
+    assert "output biases" in line and "| 2.00 mm | 2.00 mm | 2.00 mm | +0 % |" in line

@@ -2,6 +2,7 @@
 actor network's weights, scored as the fixed baselines were tuned (issue 16, deliverable 3).
 
     .venv/bin/python training/schedule_bound.py --robot default --plant pcc [--evals 300] [--resume]
+    .venv/bin/python training/schedule_bound.py --summary [training/results/bound]   # the results' table
 
 A diagnostic, not the product: it says how much better than the fixed baseline a schedule
 s -> gains of this formulation can do on the training distribution, and so how much of that
@@ -128,8 +129,35 @@ def plot(record: dict, path: Path) -> Path:
     return path
 
 
+def summary(folder: Path) -> list[str]:
+    """A table line per search result in ``folder`` (markdown): arm, plant, search, evaluations,
+    wall time, the baseline's and the best validation cost (the start counts as a candidate)."""
+    lines = ["| arm | plant | search | evaluations | wall | baseline | start | best | change |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for f in sorted(folder.glob("bound_*.json")):
+        r = json.loads(f.read_text())
+        b, g = r["baseline"], r["generations"]
+        best = min(r["best"]["validation_m"], b["start_validation_m"])
+        if r.get("start_from"):
+            kind = f"schedule around {Path(r['start_from']).stem}"
+        elif r.get("fixed_only") or f.stem.endswith("_fixed"):  # (the first records had no fixed_only key)
+            kind = "output biases (fixed gains)"
+        else:
+            kind = "schedule (whole actor)"
+        lines.append(f"| {r['robot']} | {r['plant']} | {kind} | {r['evals']} | {g[-1]['t_s'] if g else 0:.0f} s | "
+                     f"{b['validation_m'] * 1e3:.2f} mm | {b['start_validation_m'] * 1e3:.2f} mm | {best * 1e3:.2f} mm | "
+                     f"{100 * (best / b['validation_m'] - 1):+.0f} % |")
+    return lines
+
+
 def main(argv=None) -> int:
     import cma
+
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["--summary"]:  # the table of the results in a folder
+        print("\n".join(summary(Path(argv[1] if len(argv) > 1 else "training/results/bound"))))
+        return 0
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
@@ -201,7 +229,7 @@ def main(argv=None) -> int:
         base_val = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), val, val_plants)
         zero_train = cost(lambda: tuner(z0), train, plants)  # the baseline's, unless --start-from
         zero_val = cost(lambda: tuner(z0), val, val_plants)
-        record = {"command": "python training/schedule_bound.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+        record = {"command": "python training/schedule_bound.py " + " ".join(argv),
                   "robot": robot.name, "plant": args.plant, "observation": args.observation,
                   "parameters": 9 if args.fixed_only else shape.size, "fixed_only": args.fixed_only,
                   "start_from": args.start_from,

@@ -14,9 +14,30 @@ training summary and the evaluations along the way.
 import argparse
 import json
 import shutil
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def add_envelope(run: Path, actor_file: Path) -> None:
+    """Give an actor exported before actor files carried their training envelope the one its
+    environment has now (``MTJGainTuningEnv.actor_config``)."""
+    import numpy as np
+
+    from tdcr_twin.control.drl import DRLGainTuner, save_actor
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    tuner = DRLGainTuner.load(actor_file)
+    if "envelope" in tuner.config:
+        return
+    env_cfg = json.loads((run / "config.json").read_text())["env"]
+    envelope = MTJGainTuningEnv(**env_cfg).actor_config().get("envelope")
+    if envelope is not None:
+        weights = [(np.asarray(W, np.float32), np.asarray(b, np.float32)) for W, b in tuner.weights]
+        config = {k: v for k, v in tuner.config.items() if k not in ("format", "layers")}
+        save_actor(actor_file, weights, {**config, "envelope": envelope})
 
 
 def main():
@@ -28,6 +49,7 @@ def main():
     dest = ROOT / "tdcr_twin" / "policies"
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(run / "actor_best.npz", dest / f"{args.name}.npz")
+    add_envelope(run, dest / f"{args.name}.npz")
     shutil.copyfile(run / "training.png", dest / f"{args.name}_training.png")
     cfg = json.loads((run / "config.json").read_text())
     summary = json.loads((run / "summary.json").read_text())

@@ -13,7 +13,11 @@ gain within (low, high), ``gains_from_levels``) and ``"log_residual"`` (a factor
 above or below it). The config's ``law`` ("paper" unless it says otherwise) is the MTJ law
 the gains are for, ``inputs`` ("state", or "state+error_rate") what the actor reads; with a
 ``max_level_step`` the applied levels follow the actor's output at that rate and are its last
-nine inputs (the tuner keeps them; ``reset`` sets them to 0).
+nine inputs (the tuner keeps them; ``reset`` sets them to 0). An ``envelope`` (tension and
+error bounds of the states it trained in) makes the tuner set the action 0 (for a residual
+map: the baseline gains) outside it: a learned schedule extrapolates to states it never saw
+(a shipped actor drove two target-to-target moves of the workspace benchmark, which start
+far from the target and saturate tensions, into divergence that the baseline holds).
 """
 
 from __future__ import annotations
@@ -87,6 +91,8 @@ class DRLGainTuner:
             self.base, self.offset = np.asarray(config["gain_base"], float), np.asarray(config["gain_offset"], float)
             self.decades = float(config["gain_decades"])
             n_gains = self.base.shape
+        self.envelope = config.get("envelope")
+        self.outside = 0  # steps with the baseline gains: the state outside the training envelope
         self.max_level_step = config.get("max_level_step")
         if self.max_level_step is not None and self.action_map != "log_residual":
             raise ValueError("actor file: max_level_step needs action_map 'log_residual'")
@@ -113,6 +119,17 @@ class DRLGainTuner:
 
     def reset(self) -> None:
         self.level = np.zeros(9)
+        self.outside = 0
+
+    def in_envelope(self, state) -> bool:
+        """Whether an agent state (eq. 13) lies in the envelope the actor was trained in (no
+        envelope: always): every tension at most ``tension_max_n``, the error at most
+        ``error_max_m``."""
+        if not self.envelope:
+            return True
+        s = np.asarray(state, float)
+        return bool(np.max(s[6:]) <= self.envelope["tension_max_n"]
+                    and np.linalg.norm(s[3:6]) <= self.envelope["error_max_m"])
 
     def action(self, state, error_rate_m_s=None) -> np.ndarray:
         """Action levels (9,) in [-1, 1] for an agent state (eq. 13, unscaled) and, for an actor
@@ -135,6 +152,9 @@ class DRLGainTuner:
 
     def gains(self, state, error_rate_m_s=None) -> Gains:
         a = self.action(state, error_rate_m_s)
+        if not self.in_envelope(state):  # a state it never trained in: the baseline (the action 0)
+            a = np.zeros(9)
+            self.outside += 1
         if self.action_map == "levels":
             return gains_from_levels(a, self.low, self.high, self.log)
         if self.max_level_step is not None:  # as the environment: the applied levels follow a at a bounded rate

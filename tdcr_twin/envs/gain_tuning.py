@@ -79,6 +79,11 @@ class MTJGainTuningEnv(gym.Env):
     so that exploration noise cannot throw the gains across their range from one period to the
     next.
 
+    ``actor_config`` (what an exported actor carries) holds, with the training paths, the
+    envelope of the states the agent trains in: tensions up to ``benchmark.MAX_PATH_TENSION_N``
+    (every training path is reachable within it) and errors up to ``error_bound_m``
+    (episodes end beyond). ``DRLGainTuner`` sets the baseline gains outside it.
+
     **Observation** (12,), float32 (eq. 13, scaled; ``observation="paper"``):
 
     | index | quantity | scaling |
@@ -304,6 +309,10 @@ class MTJGainTuningEnv(gym.Env):
                "robot": self.robot.name, "dt_s": self.params.dt_s, "law": self.law, "action_map": self.action_map,
                "inputs": "state+error_rate" if self.observation_kind == "scaled+error_rate" else "state",
                "plant": self.plant_name}
+        if self.reference_kind == "training":  # the states it trains in: the paths' tensions, errors within the bound
+            from ..benchmark import MAX_PATH_TENSION_N
+
+            cfg["envelope"] = {"tension_max_n": MAX_PATH_TENSION_N, "error_max_m": self.error_bound_m}
         if self.action_map == "levels":
             cfg.update(gain_low=self.gain_low.tolist(), gain_high=self.gain_high.tolist(), gain_log=self._log.tolist())
         else:
