@@ -157,3 +157,26 @@ def test_twin_critics_target_is_the_smaller_and_the_options_round_trip():
     with torch.no_grad():
         mu = pulled._squash(pulled.actor(batch["observation"]))
     assert float(la2 - la0) == pytest.approx(float(2.0 * mu.pow(2).sum(-1).mean()), rel=1e-5)
+
+
+def test_validation_evaluation_scores_an_actor_as_the_baselines_were_scored(tmp_path):
+    """eval.trajectory=validation: an actor whose action is 0 everywhere is the plant's
+    compliance baseline, so its validation cost must be tune_compliance's cost of those gains
+    on the same validation path and plant."""
+    from tdcr_twin.benchmark import training_paths
+    from tdcr_twin.control import FixedGains
+    from tdcr_twin.control.baselines import compliance_gains, compliance_params
+    from tdcr_twin.control.drl import save_actor
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+    from tdcr_twin.robot import load
+    from training.train_ddpg import evaluate_validation
+    from training.tune_compliance import PlantSet, set_cost
+
+    env = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled")
+    path = save_actor(tmp_path / "a.npz", [(np.ones((4, 12)), np.zeros(4)), (np.zeros((9, 4)), np.zeros(9))],
+                      env.actor_config())
+    got = evaluate_validation(path, "default", 1, 1)
+    robot = load("default")
+    want = set_cost(robot, compliance_params(), lambda k: FixedGains(compliance_gains("default", "pcc")),
+                    PlantSet(robot, "pcc", 1, 1), training_paths(robot, np.random.default_rng(1), 1))
+    assert got["runs"] == 1 and got["mean_m"] == pytest.approx(want, rel=1e-9)

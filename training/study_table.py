@@ -23,6 +23,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
+ABSENT = "(default)"
+
+
 def flat(cfg: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in cfg.items():
@@ -34,11 +37,18 @@ def flat(cfg: dict, prefix: str = "") -> dict:
 
 
 def run_row(run: Path, reference: dict) -> dict | None:
-    try:
-        cfg = flat(json.loads((run / "config.json").read_text()))
-    except (OSError, ValueError):
+    from training.train_ddpg import DEFAULT_CONFIG, merge_config
+
+    try:  # as the run's config would read today: over the training script's defaults
+        cfg = flat(merge_config(json.loads(json.dumps(DEFAULT_CONFIG)), json.loads((run / "config.json").read_text()),
+                                str(run)))
+    except (OSError, ValueError, SystemExit):
         return None
-    changed = {k: v for k, v in cfg.items() if k in reference and reference[k] != v and k != "seed"}
+    def value(c, k):  # an env key left out, or null, is the environment's default
+        return ABSENT if c.get(k) is None else c[k]
+
+    keys = sorted(set(cfg) | set(reference), key=list({**reference, **cfg}).index)
+    changed = {k: value(cfg, k) for k in keys if k != "seed" and value(cfg, k) != value(reference, k)}
     evals, episodes = [], []
     if (run / "eval.csv").exists():
         with open(run / "eval.csv") as f:
@@ -74,7 +84,7 @@ def main(argv=None) -> int:
         return 2
     print(f"{'run':<16} {'frames':>7} {'wall':>6} {'eval first/best/last [mm]':>26} {'best at':>8} {'Q/MC':>5}  changed")
     for r in rows:
-        changed = ", ".join(f"{k}={json.dumps(v)}" for k, v in r["changed"].items()) or "-"
+        changed = ", ".join(f"{k}={v if v == ABSENT else json.dumps(v)}" for k, v in r["changed"].items()) or "-"
         print(f"{r['run']:<16} {r['frames']:>7} {r['wall_s']:>5.0f}s {r['first']:>8.2f} {r['best']:>8.2f} {r['last']:>8.2f} "
               f"{r['best_frames']:>8} {r['q_ratio']:>5.2f}  {changed}")
     return 0

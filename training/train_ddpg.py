@@ -510,10 +510,13 @@ _VALIDATION_SETS: dict = {}
 
 def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: int) -> dict:
     """The exported actor's mean RMSE over the validation paths of the training path generator
-    (``benchmark.training_paths`` with ``seed``; the environment trains on ``seed - 1``'s) on
+    (``benchmark.training_paths`` with ``seed``, redrawn up to 30 times as the environment's
+    pool is, so that more than six can be drawn; the environment trains on ``seed - 1``'s) on
     its plant: the PCC plant, or the nominal twin and one randomized twin of ``seed``
     (``tune_compliance.PlantSet``), a failed run costing ``tune_compliance.FAILURE_COST_M``:
     the compliance baselines' validation cost, so the two compare."""
+    import numpy as np
+
     from tdcr_twin.benchmark import training_paths
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.robot import load
@@ -523,7 +526,7 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     tuner = DRLGainTuner.load(actor_file)
     key = (robot_name, n_paths, seed)
     if key not in _VALIDATION_SETS:
-        _VALIDATION_SETS[key] = training_paths(robot, __import__("numpy").random.default_rng(seed), n_paths)
+        _VALIDATION_SETS[key] = training_paths(robot, np.random.default_rng(seed), n_paths, attempts=30)
     plants = PlantSet(robot, "pcc" if tuner.config.get("plant") == "pcc" else "twin", 1, seed)
     params = actor_params(tuner)
     costs = [run_cost(robot, params, tuner, p, traj) for traj in _VALIDATION_SETS[key] for p in plants.plants(params.dt_s)]
