@@ -237,5 +237,6 @@ def test_track_with_the_compliance_law_holds_a_deep_bend_the_paper_law_loses(tmp
     assert law.returncode == 0, law.stderr
     line = json.loads(law.stdout.splitlines()[-1])
     assert line["law"] == "compliance" and line["rmse_m"]["norm"] < 0.01
-    bad = run(*common, "--law", "compliance", "--controller", "drl", "--out", str(tmp_path / "bad"))
-    assert bad.returncode == 2 and "paper law" in bad.stderr
+    # the DRL actor shipped for the PCC plant sets the compliance law's gains: the paper law is refused
+    bad = run(*common, "--law", "paper", "--controller", "drl", "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and "sets the compliance law's gains" in bad.stderr
