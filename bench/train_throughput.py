@@ -60,14 +60,15 @@ def updates_per_second(env, n: int, kind: str) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def loop_frames_per_second(env, frames: int, kind: str = "direct", random_frames: int = 1000,
-                           updates: bool = True) -> float:
+def _timed_loop(env, make_collector, frames: int, kind: str, random_frames: int, updates: bool,
+                push_weights: bool) -> float:
+    """Frames per second of collection plus one update per frame after ``random_frames``;
+    ``make_collector(policy, total_frames)`` builds the collector."""
     actor, updater = build(env, kind)
     explore, noise = make_exploration(actor, env, {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05,
                                                    "annealing_frames": frames})
     rb = make_replay_buffer(100_000, 64)
-    collector = Collector(env, explore, frames_per_batch=100, total_frames=frames + random_frames,
-                          init_random_frames=random_frames)
+    collector = make_collector(explore, frames + random_frames)
     seen, t0 = 0, None
     for batch in collector:
         rb.extend(batch.reshape(-1))
@@ -78,8 +79,18 @@ def loop_frames_per_second(env, frames: int, kind: str = "direct", random_frames
                 t0, start = time.perf_counter(), seen
             for _ in range(batch.numel() if updates else 0):
                 updater.update(rb.sample())
+            if push_weights:
+                collector.update_policy_weights_()
     collector.shutdown()
     return (seen - start) / (time.perf_counter() - t0)
+
+
+def loop_frames_per_second(env, frames: int, kind: str = "direct", random_frames: int = 1000,
+                           updates: bool = True) -> float:
+    def make(policy, total):
+        return Collector(env, policy, frames_per_batch=100, total_frames=total, init_random_frames=random_frames)
+
+    return _timed_loop(env, make, frames, kind, random_frames, updates, push_weights=False)
 
 
 def async_frames_per_second(env_kwargs: dict, frames: int, random_frames: int = 1000) -> float:
@@ -89,27 +100,12 @@ def async_frames_per_second(env_kwargs: dict, frames: int, random_frames: int = 
 
     from training.factories import LearnerMultiAsyncCollector, WorkerCollector, make_env
 
-    env = make_env(env_kwargs, seed=0)
-    actor, updater = build(env, "direct")
-    explore, noise = make_exploration(actor, env, {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05,
-                                                   "annealing_frames": frames})
-    rb = make_replay_buffer(100_000, 64)
-    collector = LearnerMultiAsyncCollector([functools.partial(make_env, env_kwargs)], explore, frames_per_batch=100,
-                                           total_frames=frames + random_frames, init_random_frames=random_frames,
-                                           collector_class=WorkerCollector)
-    seen, t0 = 0, None
-    for batch in collector:
-        rb.extend(batch.reshape(-1))
-        seen += batch.numel()
-        noise.step(batch.numel())
-        if seen > random_frames:
-            if t0 is None:
-                t0, start = time.perf_counter(), seen
-            for _ in range(batch.numel()):
-                updater.update(rb.sample())
-            collector.update_policy_weights_()
-    collector.shutdown()
-    return (seen - start) / (time.perf_counter() - t0)
+    def make(policy, total):
+        return LearnerMultiAsyncCollector([functools.partial(make_env, env_kwargs)], policy, frames_per_batch=100,
+                                          total_frames=total, init_random_frames=random_frames,
+                                          collector_class=WorkerCollector)
+
+    return _timed_loop(make_env(env_kwargs, seed=0), make, frames, "direct", random_frames, True, push_weights=True)
 
 
 def sb3_frames_per_second(frames: int, random_frames: int = 1000, env=None) -> float | None:

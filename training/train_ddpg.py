@@ -524,12 +524,14 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
 
     robot = load(robot_name)
     tuner = DRLGainTuner.load(actor_file)
-    key = (robot_name, n_paths, seed)
-    if key not in _VALIDATION_SETS:
-        _VALIDATION_SETS[key] = training_paths(robot, np.random.default_rng(seed), n_paths, attempts=30)
-    plants = PlantSet(robot, "pcc" if tuner.config.get("plant") == "pcc" else "twin", 1, seed)
+    plant = "pcc" if tuner.config.get("plant") == "pcc" else "twin"
+    key = (robot_name, n_paths, seed, plant)
+    if key not in _VALIDATION_SETS:  # paths and twins made once per run, not at every evaluation
+        _VALIDATION_SETS[key] = (training_paths(robot, np.random.default_rng(seed), n_paths, attempts=30),
+                                 PlantSet(robot, plant, 1, seed))
+    paths, plants = _VALIDATION_SETS[key]
     params = actor_params(tuner)
-    costs = [run_cost(robot, params, tuner, p, traj) for traj in _VALIDATION_SETS[key] for p in plants.plants(params.dt_s)]
+    costs = [run_cost(robot, params, tuner, p, traj) for traj in paths for p in plants.plants(params.dt_s)]
     return {"mean_m": sum(costs) / len(costs), "max_m": max(costs), "runs": len(costs)}
 
 
