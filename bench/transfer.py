@@ -2,7 +2,11 @@
 (on `long`), on the PCC plant, the nominal twin and 20 seeded twins whose tendon friction and
 joint damping are drawn outside the training ranges. Fixed and fuzzy with the compliance law
 (the PCC column with the PCC plant's baselines, the twin columns with the twin's) and with
-the paper's law (``-paper``, its baselines); DRL-MTJ with the paper's law, as trained.
+the paper's law (``-paper``, its baselines); DRL-MTJ with the actor shipped for each
+column's plant (``control.baselines.shipped_policy``: the PCC column takes
+``drl_mtj_ROBOT_pcc.npz`` where there is one, the twin columns the arm's twin actor), each
+with the law its file names (the ``drl`` row's ``law`` column says which, PCC / twin).
+``--policy-default`` / ``--policy-long`` run one file on every column instead.
 
     .venv/bin/python bench/transfer.py [--twins 20] [--policy-default FILE] [--policy-long FILE]
 
@@ -26,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from tdcr_twin.control import MTJController  # noqa: E402
-from tdcr_twin.control.baselines import DEFAULT_POLICY, POLICIES, make_controller  # noqa: E402
+from tdcr_twin.control.baselines import make_controller  # noqa: E402
 from tdcr_twin.evaluation import held_out_draws, track  # noqa: E402
 from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import preset  # noqa: E402
@@ -48,15 +52,17 @@ def rmse(robot, controller, plant, traj) -> float:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--twins", type=int, default=20)
-    ap.add_argument("--policy-default", default=str(DEFAULT_POLICY))
-    ap.add_argument("--policy-long", default=str(POLICIES / "drl_mtj_long.npz"))
+    ap.add_argument("--policy-default", help="one actor file for every column on `default` (default: per plant)")
+    ap.add_argument("--policy-long", help="one actor file for every column on `long` (default: per plant)")
     args = ap.parse_args()
     t_start = time.perf_counter()
     print(f"{'path':<5} {'robot':<8} {'controller':<12} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
-          f"{'held-out worst':>15} {'DRL < fuzzy':>12}")
+          f"{'held-out worst':>15} {'DRL < fuzzy':>12}  {'law (PCC / twin)'}")
     for traj, rname, policy in ((eq15(), "default", args.policy_default), (eq17(), "long", args.policy_long)):
         robot = preset(rname)
-        names = ["fixed", "fuzzy", "fixed-paper", "fuzzy-paper"] + (["drl"] if Path(policy).exists() else [])
+        if policy is not None and not Path(policy).exists():
+            ap.error(f"no actor file {policy}")
+        names = ["fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl"]
         twin = Twin(robot)
         draws = held_out_draws(robot.n_tendons, args.twins)
         results = {}
@@ -64,6 +70,7 @@ def main():
             def tuner(plant, name=name):
                 base, _, law = name.partition("-")
                 return make_controller(base, rname, plant, law=law or None, policy=policy if name == "drl" else None)
+            laws = f"{tuner('pcc')[1].law} / {tuner('twin')[1].law}"
             pcc = rmse(robot, tuner("pcc"), PCCPlant(robot), traj)
             twin.nominal()
             nominal = rmse(robot, tuner("twin"), TwinPlant(twin), traj)
@@ -72,16 +79,14 @@ def main():
                 twin.set_parameters(**d)
                 held.append(rmse(robot, tuner("twin"), TwinPlant(twin), traj))
             twin.nominal()
-            results[name] = (pcc, nominal, np.array(held))
+            results[name] = (pcc, nominal, np.array(held), laws)
         for name in names:
-            pcc, nominal, held = results[name]
+            pcc, nominal, held, laws = results[name]
             wins = ""
             if name == "drl":
                 wins = f"{int(np.sum(held < results['fuzzy'][2]))} of {len(held)}"
             print(f"{traj.name:<5} {rname:<8} {name:<12} {pcc:>6.1f}mm {nominal:>6.1f}mm {held.mean():>12.1f}mm "
-                  f"{held.max():>13.1f}mm {wins:>12}")
-        if "drl" not in names:
-            print(f"{traj.name:<5} {rname:<8} {'drl':<12} (no policy file {policy})")
+                  f"{held.max():>13.1f}mm {wins:>12}  {laws}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"wall time {time.perf_counter() - t_start:.1f} s, peak memory {peak:.0f} MiB")
 

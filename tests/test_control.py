@@ -174,6 +174,25 @@ def test_fuzzy_gains_stay_in_range_and_change_monotonically_with_the_error():
         FuzzyGainTuner({"kp": (0, 1)})
 
 
+def test_scaled_gains_multiply_every_gain_of_a_state_dependent_tuner_and_pass_reset_on():
+    from tdcr_twin.control import ScaledGains
+    from tdcr_twin.control.fuzzy import FuzzyGainTuner
+
+    inner = FuzzyGainTuner({"kp": (1.0, 5.0), "ki": (2.0, 30.0), "kd": (0.05, 1.0)}, e_scale_m=0.02, edot_scale_m_s=0.1)
+    tuner = ScaledGains(inner, 1.5)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        state, rate = np.r_[rng.normal(size=3), rng.normal(0, 0.05, 3), rng.uniform(0, 50, 6)], rng.normal(0, 0.2, 3)
+        np.testing.assert_allclose(tuner.gains(state, rate).as_vector(), 1.5 * inner.gains(state, rate).as_vector())
+    calls = []
+    inner.reset = lambda: calls.append(1)
+    tuner.reset()
+    assert calls == [1]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="gain factor"):
+            ScaledGains(inner, bad)
+
+
 def test_mtj_term_is_the_weighted_previous_task_force():
     """Eq. 9-11: h(t) = K F(t - dt), k_i = exp(-(|e_i|/e_max,i + |edot_i|/edot_max,i))."""
     robot = preset("default")

@@ -56,3 +56,18 @@ def test_summary_counts_the_start_as_a_candidate(tmp_path):
     (tmp_path / "bound_default_pcc_fixed.json").write_text(json.dumps(rec))
     line = summary(tmp_path)[2]
     assert "output biases" in line and "| 2.00 mm | 2.00 mm | 2.00 mm | +0 % |" in line
+
+
+def test_margin_search_selects_on_the_baselines_margin_cost_and_keeps_the_nominal_one(tmp_path):
+    from training.schedule_bound import summary
+
+    assert main(["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--evals", "2", "--popsize", "2",
+                 "--window-s", "2", "--val-every", "1", "--fixed-only", "--margin", "--out", str(tmp_path)]) == 0
+    rec = json.loads((tmp_path / "bound_default_pcc_fixed_margin.json").read_text())
+    b = rec["baseline"]
+    assert rec["margin"] and b["start_validation_m"] == pytest.approx(b["validation_m"])
+    # the margin cost is the worse of the nominal cost and the x1.5 one: never below the nominal
+    assert b["validation_m"] >= b["validation_nominal_m"] > 0
+    assert rec["best"]["validation_m"] >= rec["best"]["validation_nominal_m"]
+    line = summary(tmp_path)[2]
+    assert "with gain margin" in line and f"{b['validation_nominal_m'] * 1e3:.2f} -> " in line

@@ -26,7 +26,11 @@ the best validation cost, the start included, is the result. ``--fixed-only`` se
 alone (full covariance): a constant action, i.e. the best fixed gains under the same cost and
 map, which separates what scheduling buys from what retuning the baseline without its gain
 margin (``tune_compliance``) buys; ``--start-from`` that result then searches a schedule
-around those gains.
+around those gains. ``--margin`` scores every candidate (training and validation) by
+``tune_compliance.candidate_cost``, the baselines' own cost: the worse of the mean RMSE and
+the mean over the first two paths on the first plant with every gain x1.5 (``ScaledGains``),
+so a schedule must keep the baselines' gain margin; the record then holds the nominal
+validation cost beside it.
 
 Writes ``--out``/bound_ROBOT_PLANT.json (every generation: costs, sigma, validation; resumable
 from its ``.pkl`` with ``--resume``) and ``bound_ROBOT_PLANT.npz`` (the best actor, a
@@ -51,13 +55,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from tdcr_twin.benchmark import training_paths  # noqa: E402
-from tdcr_twin.control import FixedGains  # noqa: E402
+from tdcr_twin.control import FixedGains, ScaledGains  # noqa: E402
 from tdcr_twin.control.baselines import compliance_gains, compliance_params  # noqa: E402
 from tdcr_twin.control.drl import DRLGainTuner, save_actor  # noqa: E402
 from tdcr_twin.envs.gain_tuning import OBSERVATIONS, MTJGainTuningEnv  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.trajectories import Trajectory  # noqa: E402
-from training.tune_compliance import PlantSet, run_cost  # noqa: E402
+from training.tune_compliance import PlantSet, candidate_cost, run_cost, set_cost  # noqa: E402
 
 HIDDEN = 36  # training.factories.HIDDEN, without importing torch here
 LAYERS = 3
@@ -131,22 +135,33 @@ def plot(record: dict, path: Path) -> Path:
 
 def summary(folder: Path) -> list[str]:
     """A table line per search result in ``folder`` (markdown): arm, plant, search, evaluations,
-    wall time, the baseline's and the best validation cost (the start counts as a candidate)."""
-    lines = ["| arm | plant | search | evaluations | wall | baseline | start | best | change |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    wall time, the baseline's and the best validation cost (the start counts as a candidate) and
+    the change; for a ``--margin`` search these are margin costs, and the last column is the
+    nominal validation cost of the baseline and of the result."""
+    lines = ["| arm | plant | search | evaluations | wall | baseline | start | best | change | nominal: baseline -> best |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for f in sorted(folder.glob("bound_*.json")):
         r = json.loads(f.read_text())
         b, g = r["baseline"], r["generations"]
-        best = min(r["best"]["validation_m"], b["start_validation_m"])
+        from_start = b["start_validation_m"] <= r["best"]["validation_m"]
+        best = b["start_validation_m"] if from_start else r["best"]["validation_m"]
         if r.get("start_from"):
             kind = f"schedule around {Path(r['start_from']).stem}"
         elif r.get("fixed_only") or f.stem.endswith("_fixed"):  # (the first records had no fixed_only key)
             kind = "output biases (fixed gains)"
         else:
             kind = "schedule (whole actor)"
+        if r.get("observation", "scaled") != "scaled":
+            kind += f", {r['observation']} observation"
+        if r.get("margin"):
+            kind += ", with gain margin"
+            base_nom = b["validation_nominal_m"]
+            best_nom = b["start_validation_nominal_m"] if from_start else r["best"]["validation_nominal_m"]
+        else:
+            base_nom, best_nom = b["validation_m"], best
         lines.append(f"| {r['robot']} | {r['plant']} | {kind} | {r['evals']} | {g[-1]['t_s'] if g else 0:.0f} s | "
                      f"{b['validation_m'] * 1e3:.2f} mm | {b['start_validation_m'] * 1e3:.2f} mm | {best * 1e3:.2f} mm | "
-                     f"{100 * (best / b['validation_m'] - 1):+.0f} % |")
+                     f"{100 * (best / b['validation_m'] - 1):+.0f} % | {base_nom * 1e3:.2f} -> {best_nom * 1e3:.2f} mm |")
     return lines
 
 
@@ -168,6 +183,8 @@ def main(argv=None) -> int:
                     help="start with the output biases of this search result (e.g. a --fixed-only one)")
     ap.add_argument("--fixed-only", action="store_true",
                     help="search the output layer's 9 biases only: the best fixed gains of the same cost and map")
+    ap.add_argument("--margin", action="store_true",
+                    help="score with the baselines' gain margin (the worse of nominal and every gain x1.5)")
     ap.add_argument("--seed", type=int, default=0, help="training paths, twins and initialization (validation: seed + 1)")
     ap.add_argument("--paths", type=int, default=6, help="training paths")
     ap.add_argument("--window-s", type=float, default=10.0, help="training paths cut to this length [s] (0: whole)")
@@ -194,7 +211,9 @@ def main(argv=None) -> int:
     shape = ActorShape(len(actor_config["obs_scale"]))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    suffix = "_fixed" if args.fixed_only else ("_from_fixed" if args.start_from else "")
+    suffix = ("_fixed" if args.fixed_only else ("_from_fixed" if args.start_from else "")) + ("_margin" if args.margin else "")
+    if args.observation != "scaled":
+        suffix += "_" + args.observation.replace("+", "_")
     stem = out / f"bound_{robot.name}_{args.plant}{suffix}"
     print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
     train = [window(p, args.window_s or None) for p in training_paths(robot, np.random.default_rng(args.seed), args.paths)]
@@ -215,7 +234,14 @@ def main(argv=None) -> int:
         return DRLGainTuner(shape.weights(full(z)), actor_config)
 
     def cost(make, paths, plant_set) -> float:
+        """The search's cost of the tuner ``make()`` builds: the mean RMSE over paths x plants,
+        or with ``--margin`` the baselines' margin cost."""
+        if args.margin:
+            return candidate_cost(robot, params, lambda k: ScaledGains(make(), k) if k != 1 else make(), plant_set, paths)
         return float(np.mean([run_cost(robot, params, make(), p, traj) for traj in paths for p in plant_set.plants(params.dt_s)]))
+
+    def nominal(make, paths, plant_set) -> float:  # the validation cost the table reports
+        return set_cost(robot, params, lambda k: make(), plant_set, paths)
 
     if args.resume and stem.with_suffix(".pkl").exists():
         state = pickle.loads(stem.with_suffix(".pkl").read_bytes())
@@ -229,15 +255,21 @@ def main(argv=None) -> int:
         base_val = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), val, val_plants)
         zero_train = cost(lambda: tuner(z0), train, plants)  # the baseline's, unless --start-from
         zero_val = cost(lambda: tuner(z0), val, val_plants)
+        margin = {}
+        if args.margin:  # the search selects on the margin cost; the table reports the nominal one
+            margin = {"validation_nominal_m": nominal(lambda: FixedGains(compliance_gains(robot.name, args.plant)),
+                                                      val, val_plants),
+                      "start_validation_nominal_m": nominal(lambda: tuner(z0), val, val_plants)}
         record = {"command": "python training/schedule_bound.py " + " ".join(argv),
                   "robot": robot.name, "plant": args.plant, "observation": args.observation,
                   "parameters": 9 if args.fixed_only else shape.size, "fixed_only": args.fixed_only,
-                  "start_from": args.start_from,
+                  "start_from": args.start_from, "margin": args.margin,
                   "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],
                   "baseline": {"training_m": base_train, "validation_m": base_val, "start_training_m": zero_train,
-                               "start_validation_m": zero_val},
+                               "start_validation_m": zero_val, **margin},
                   "generations": [], "evals": 0,
-                  "best": {"generation": 0, "training_m": zero_train, "validation_m": zero_val}}  # the start is a candidate
+                  "best": {"generation": 0, "training_m": zero_train, "validation_m": zero_val,  # the start is a candidate
+                           **({"validation_nominal_m": margin["start_validation_nominal_m"]} if margin else {})}}
         save_actor(stem.with_suffix(".npz"), shape.weights(full(z0)),
                    {**actor_config, "provenance": record["command"], "search": "start"})
         print(f"baseline: training {base_train * 1e3:.2f} mm, validation {base_val * 1e3:.2f} mm "
@@ -262,6 +294,8 @@ def main(argv=None) -> int:
             if gen["validation_m"] < record["best"]["validation_m"]:
                 record["best"] = {"generation": gen["generation"], "training_m": min(fs),
                                   "validation_m": gen["validation_m"]}
+                if args.margin:
+                    record["best"]["validation_nominal_m"] = nominal(lambda: tuner(x_best), val, val_plants)
                 save_actor(stem.with_suffix(".npz"), shape.weights(full(x_best)),
                            {**actor_config, "provenance": record["command"], "search": "sep-CMA-ES"})
         record["generations"].append(gen)

@@ -8,7 +8,7 @@ from .fuzzy import FuzzyGainTuner
 from .inner import TensionPI, TensionPIParams
 from .mtj import Gains, MTJController, MTJParams
 from .slack import SLACK_STRATEGIES, SlackHandler
-from .tuners import FixedGains, GainTuner
+from .tuners import FixedGains, GainTuner, ScaledGains
 
-__all__ = ["FixedGains", "FuzzyGainTuner", "GainTuner", "Gains", "MTJController", "MTJParams", "SLACK_STRATEGIES", "SlackHandler",
+__all__ = ["FixedGains", "FuzzyGainTuner", "GainTuner", "Gains", "MTJController", "MTJParams", "SLACK_STRATEGIES", "ScaledGains", "SlackHandler",
            "TensionPI", "TensionPIParams"]

@@ -10,7 +10,7 @@ import numpy as np
 
 from .mtj import Gains
 
-__all__ = ["GainTuner", "FixedGains", "agent_state"]
+__all__ = ["GainTuner", "FixedGains", "ScaledGains", "agent_state"]
 
 
 def agent_state(tip_m, error_m, tensions_n) -> np.ndarray:
@@ -37,3 +37,20 @@ class FixedGains:
 
     def gains(self, state, error_rate_m_s) -> Gains:
         return self._gains
+
+
+class ScaledGains:
+    """Another tuner's gains, every one times ``factor``: the same controller on a plant
+    ``factor`` times more compliant (the gain margin the baselines are tuned with)."""
+
+    def __init__(self, tuner: GainTuner, factor: float):
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"gain factor must be finite and > 0, got {factor}")
+        self.tuner, self.factor = tuner, float(factor)
+
+    def reset(self) -> None:
+        self.tuner.reset()
+
+    def gains(self, state, error_rate_m_s=None) -> Gains:
+        g = self.tuner.gains(state, error_rate_m_s)
+        return Gains(g.kp * self.factor, g.ki * self.factor, g.kd * self.factor)
