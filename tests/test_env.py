@@ -272,3 +272,21 @@ def test_outside_the_training_envelope_the_tuner_sets_the_baseline(residual_env)
     assert tuner.outside == 2
     tuner.reset()
     assert tuner.outside == 0
+
+
+def test_gain_scale_multiplies_the_applied_gains_by_a_seeded_draw_inside_its_range():
+    env = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled",
+                           reference="training", n_paths=2, episode_s=0.5, gain_scale=(1.0, 1.5))
+    base = compliance_gains("default", "pcc").as_vector()
+    scales = []
+    for seed in range(6):
+        _, info = env.reset(seed=seed)
+        k = info["gain_scale"]
+        assert 1.0 <= k <= 1.5
+        _, _, _, _, step = env.step(np.zeros(9))
+        assert np.allclose(step["gains"], k * base)  # the agent's action 0 is the baseline on a k-times plant
+        scales.append(k)
+    assert len(set(scales)) == 6
+    assert env.reset(seed=4)[1]["gain_scale"] == scales[4]
+    with pytest.raises(ValueError, match="gain_scale"):
+        MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", gain_scale=(1.5, 1.0))

@@ -180,3 +180,13 @@ def test_validation_evaluation_scores_an_actor_as_the_baselines_were_scored(tmp_
     want = set_cost(robot, compliance_params(), lambda k: FixedGains(compliance_gains("default", "pcc")),
                     PlantSet(robot, "pcc", 1, 1), training_paths(robot, np.random.default_rng(1), 1))
     assert got["runs"] == 1 and got["mean_m"] == pytest.approx(want, rel=1e-9)
+    # with the margin: the baselines' candidate cost of the same gains (the worse of nominal and x1.5)
+    from tdcr_twin.control import ScaledGains
+    from training.tune_compliance import candidate_cost
+
+    fixed = FixedGains(compliance_gains("default", "pcc"))
+    got = evaluate_validation(path, "default", 1, 1, margin=True)
+    want_margin = candidate_cost(robot, compliance_params(), lambda k: ScaledGains(fixed, k), PlantSet(robot, "pcc", 1, 1),
+                                 training_paths(robot, np.random.default_rng(1), 1))
+    assert got["mean_m"] == pytest.approx(want_margin, rel=1e-9) and got["nominal_m"] == pytest.approx(want, rel=1e-9)
+    assert got["mean_m"] == max(got["nominal_m"], got["margin_m"])

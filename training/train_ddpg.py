@@ -31,7 +31,8 @@ PCC plant for an actor trained there, every ``eval.every_episodes``; ``eval.traj
 "validation"``: the mean RMSE over ``eval.paths`` validation paths of the training path
 generator, seed ``env.paths_seed + 1``, scored as the compliance baselines were
 (``evaluate_validation``), the selection of ``actor_best.npz`` then never sees eq. 15 or 17,
-which ``summary.json`` reports at the end as ``report_only_rmse_mm``),
+which ``summary.json`` reports at the end as ``report_only_rmse_mm``; with ``eval.margin``
+the baselines' margin cost instead, the mean RMSE then in TensorBoard's ``eval/nominal_rmse_mm``),
 ``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
 ``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
 for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
@@ -112,7 +113,7 @@ DEFAULT_CONFIG = {
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
     "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1,
                   "backend": "auto", "ray_address": None, "ray_cpus_per_worker": 1},
-    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15", "paths": 6},
+    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15", "paths": 6, "margin": False},
     "checkpoint": {"every_episodes": 50},
     "threads": 1,
 }
@@ -225,7 +226,7 @@ SCHEMA = {
                   "backend": Key(str, choices=BACKENDS), "ray_address": Key(str, optional=True),
                   "ray_cpus_per_worker": Key(float, ">= 0")},
     "eval": {"every_episodes": Key(int, ">= 1"), "duration_s": Key(float, "> 0", optional=True),
-             "trajectory": Key(str, check=trajectory_problem), "paths": Key(int, ">= 1")},
+             "trajectory": Key(str, check=trajectory_problem), "paths": Key(int, ">= 1"), "margin": Key(bool)},
     "checkpoint": {"every_episodes": Key(int, ">= 1")},
     "threads": Key(int, ">= 1"),
 }
@@ -508,19 +509,22 @@ def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory
 _VALIDATION_SETS: dict = {}
 
 
-def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: int) -> dict:
+def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: int, margin: bool = False) -> dict:
     """The exported actor's mean RMSE over the validation paths of the training path generator
     (``benchmark.training_paths`` with ``seed``, redrawn up to 30 times as the environment's
     pool is, so that more than six can be drawn; the environment trains on ``seed - 1``'s) on
     its plant: the PCC plant, or the nominal twin and one randomized twin of ``seed``
     (``tune_compliance.PlantSet``), a failed run costing ``tune_compliance.FAILURE_COST_M``:
-    the compliance baselines' validation cost, so the two compare."""
+    the compliance baselines' validation cost, so the two compare. ``margin``: ``mean_m`` is
+    the baselines' margin cost instead (``tune_compliance.candidate_cost``: the worse of that
+    and the first two paths with every gain x1.5), ``nominal_m`` the mean RMSE."""
     import numpy as np
 
     from tdcr_twin.benchmark import training_paths
+    from tdcr_twin.control import ScaledGains
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.robot import load
-    from training.tune_compliance import PlantSet, run_cost
+    from training.tune_compliance import GAIN_MARGIN, MARGIN_PATHS, PlantSet, run_cost
 
     robot = load(robot_name)
     tuner = DRLGainTuner.load(actor_file)
@@ -532,7 +536,13 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     paths, plants = _VALIDATION_SETS[key]
     params = actor_params(tuner)
     costs = [run_cost(robot, params, tuner, p, traj) for traj in paths for p in plants.plants(params.dt_s)]
-    return {"mean_m": sum(costs) / len(costs), "max_m": max(costs), "runs": len(costs)}
+    out = {"mean_m": sum(costs) / len(costs), "max_m": max(costs), "runs": len(costs), "nominal_m": sum(costs) / len(costs)}
+    if margin:
+        scaled = [run_cost(robot, params, ScaledGains(tuner, GAIN_MARGIN), p, traj)
+                  for traj in paths[:MARGIN_PATHS] for p in plants.plants(params.dt_s)[:1]]
+        out["margin_m"] = float(np.mean(scaled))
+        out["mean_m"] = max(out["nominal_m"], out["margin_m"])
+    return out
 
 
 RAY_MISSING = ("Ray is not installed; it is an optional extra of tdcr-twin: pip install -e '.[ray]' "
@@ -866,7 +876,8 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
                             {"seed": seed, "episodes": state["episodes"], "frames": state["frames"]})
         if cfg["eval"]["trajectory"] == VALIDATION:  # the mean over the validation paths; no per-axis values
             v = evaluate_validation(path, cfg["env"]["robot"], cfg["eval"]["paths"],
-                                    int(cfg["env"].get("paths_seed", 0)) + 1)
+                                    int(cfg["env"].get("paths_seed", 0)) + 1, margin=cfg["eval"].get("margin", False))
+            tb.log_scalar("eval/nominal_rmse_mm", v["nominal_m"] * 1e3, step=state["frames"])
             r = {"norm": v["mean_m"] * 1e3, "x": float("nan"), "y": float("nan"), "z": float("nan")}
             m = {"max_error_m": v["max_m"]}
         else:

@@ -135,7 +135,11 @@ class MTJGainTuningEnv(gym.Env):
     and joint damping (and stiffness and disk mass, as ``ranges`` says; narrow them to a
     point to switch one off) are drawn with ``np_random``; ``noise_range_m`` and
     ``delay_range_steps`` draw camera noise and delay per episode on either plant. The PCC
-    plant is quasi-static: friction and damping do not exist there.
+    plant is quasi-static: friction and damping do not exist there. ``gain_scale`` (low, high)
+    draws a factor per episode, log-uniformly, that multiplies every gain the agent sets (the
+    pre-roll keeps the baseline's): a plant that much more compliant than the one the gains
+    are for, unseen by the agent, so that what it learns keeps a gain margin as the baselines
+    were tuned with (``tune_compliance.GAIN_MARGIN``, 1.5). ``info["gains"]`` are the applied ones.
 
     Arguments: ``robot`` (preset name, TOML path or Robot), ``plant`` "twin" | "pcc" | "mixed"
     (each episode on the randomized twin or the PCC plant, even odds),
@@ -167,7 +171,7 @@ class MTJGainTuningEnv(gym.Env):
                  observation: str = "paper", tension_unit_n: float = 10.0, error_rate_unit_m_s: float = 0.1,
                  reference: str = "moves", n_paths: int = 16, paths_seed: int = 0, episode_s: float | None = None,
                  preroll_s: float = 10.0, max_level_step: float | None = None, reward: str = "sse",
-                 render_mode: str | None = None):
+                 gain_scale: tuple[float, float] = (1.0, 1.0), render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
         choices = (("law", law, ("paper", "compliance")), ("action_map", action_map, ("levels", "log_residual")),
                    ("observation", observation, OBSERVATIONS), ("reference", reference, REFERENCES),
@@ -191,6 +195,9 @@ class MTJGainTuningEnv(gym.Env):
             if not (isinstance(max_level_step, (int, float)) and 0 < max_level_step <= 2):
                 raise ValueError(f"max_level_step must be None or a number in (0, 2], got {max_level_step!r}")
         self.max_level_step = None if max_level_step is None else float(max_level_step)
+        if not (len(gain_scale) == 2 and all(np.isfinite(gain_scale)) and 0 < gain_scale[0] <= gain_scale[1]):
+            raise ValueError(f"gain_scale must be (low, high) with 0 < low <= high, got {gain_scale!r}")
+        self.gain_scale_range, self.gain_scale = (float(gain_scale[0]), float(gain_scale[1])), 1.0
         self.level = np.zeros(9)
         self.law, self.action_map, self.gain_decades = law, action_map, float(gain_decades)
         self.reward_kind = reward
@@ -392,11 +399,13 @@ class MTJGainTuningEnv(gym.Env):
             self.n_steps = int(round(self.traj.duration_s / dt))
         self.k, self.saturated_for, self.m = 0, 0, m
         self.level = np.zeros(9)
+        lo, hi = self.gain_scale_range  # the episode's plant compliance relative to the one the map is built on
+        self.gain_scale = float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) if hi > lo else lo
         self.reference = self.traj.position([self.t0])[0]
         error = self._next_reference() - m.tip_m
         info = {"plant": plant, "randomization": draw, "noise_m": noise, "delay_steps": delay, "move_s": move,
                 "initial_tensions_n": T0, "duration_s": self.n_steps * dt, "ripple": ripple, "path": path_name,
-                "start_s": self.t0}
+                "start_s": self.t0, "gain_scale": self.gain_scale}
         if self._renderer is not None:
             self._renderer.trace.clear()
         return self._observation(m, error), info
@@ -416,6 +425,8 @@ class MTJGainTuningEnv(gym.Env):
             target = np.clip(np.asarray(action, dtype=float).reshape(-1), -1, 1)
             self.level = self.level + np.clip(target - self.level, -self.max_level_step, self.max_level_step)
             gains = self.gains_from_action(self.level)
+        if self.gain_scale != 1.0:
+            gains = Gains(gains.kp * self.gain_scale, gains.ki * self.gain_scale, gains.kd * self.gain_scale)
         self.k += 1
         ref, ref_vel = self.traj.sample([self._time(self.k)])
         ref, ref_vel = ref[0], ref_vel[0]
