@@ -26,7 +26,6 @@ import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from hardware.config import RigConfig  # noqa: E402
-from hardware.emulator.__main__ import Emulator  # noqa: E402
+from hardware.emulator import Emulator  # noqa: E402
 from hardware.emulator.physics import EmulatorConfig  # noqa: E402
 
 

@@ -26,7 +26,6 @@ from pathlib import Path
 
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
-os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
@@ -72,17 +71,15 @@ def path_runs(robot, plant: str, variant: str, seeds) -> list:
 
 
 def plot(rows_by_variant: dict, robot, plant: str, out: Path) -> str | None:
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
     off, on = rows_by_variant["no leak"], rows_by_variant["law"]
     k = next((i for i, r in enumerate(off) if r["peak_n"] >= robot.tendons.working_limit_n - 1e-6
               and "lissajous" not in r["name"]), None)
     if k is None:
         return None
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = subplots(figsize=(7, 3.2))
     with_leak = f"with it (null_leak_s = {COMPLIANCE_LAW['null_leak_s']} s)"
     for r, label in ((off[k], "without the null-space leak"), (on[k], with_leak)):
         ax.plot(r["time_s"], r["tmax_n"], label=f"{label}: RMSE {r['rmse_m'] * 1e3:.1f} mm"
@@ -94,7 +91,6 @@ def plot(rows_by_variant: dict, robot, plant: str, out: Path) -> str | None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
-    plt.close(fig)
     return off[k]["name"]
 
 

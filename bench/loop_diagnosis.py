@@ -27,7 +27,6 @@ from pathlib import Path
 
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
-os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
@@ -157,12 +156,10 @@ def ablation(robot, n):
 
 
 def plot(tables, out: Path):
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
-    fig, axes = plt.subplots(1, len(tables), figsize=(6.5 * len(tables), 4.8), constrained_layout=True, squeeze=False)
+    fig, axes = subplots(1, len(tables), figsize=(6.5 * len(tables), 4.8), constrained_layout=True, squeeze=False)
     for ax, (arm, rows) in zip(axes[0], tables.items()):
         g = BASELINES[arm]["fixed"]
         bound = 2 / (g[3] * 0.05 + 2 * g[0])  # x/y gains of the paper-law baseline, dt 50 ms
@@ -185,7 +182,6 @@ def plot(tables, out: Path):
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7, ncol=3)
     fig.savefig(out / "compliance.png", dpi=100)
-    plt.close(fig)
 
 
 def main():

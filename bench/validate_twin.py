@@ -84,12 +84,10 @@ def main():
 
 
 def plot(results, path):
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True, sharey=True)
+    fig, axes = subplots(1, 2, figsize=(12, 4.6), constrained_layout=True, sharey=True)
     markers = {"bend": "o", "distal": "s", "single": "^"}
     for ax, name in zip(axes, ("default", "rao2021")):
         L = preset(name).total_length_m
@@ -114,7 +112,6 @@ def plot(results, path):
     axes[0].legend(fontsize=8)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 if __name__ == "__main__":

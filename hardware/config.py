@@ -15,12 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .servos import RAD_PER_TICK
+from .ax12a import TICKS_PER_RAD
 
 __all__ = ["CameraSetup", "InnerLoop", "RigConfig", "SafetyLimits", "ServoSetup", "DEFAULT_RIG"]
 
 DEFAULT_RIG = Path(__file__).resolve().parents[1] / "configs" / "rig.toml"
-TICKS_PER_RAD = 1.0 / RAD_PER_TICK  # AX-12A: 0-1023 over 0-300 degrees
 
 
 def read_toml(path: str | Path, what: str, error=ValueError) -> dict:

@@ -52,7 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import DEFAULT_RIG, TICKS_PER_RAD, RigConfig
+from .ax12a import TICKS_PER_RAD
+from .config import DEFAULT_RIG, RigConfig
 from .log import CycleLog, load_log, tracking_result
 from .safety import Trip
 

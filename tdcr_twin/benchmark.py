@@ -443,8 +443,7 @@ def plot_workspace(results: list, path, *, title: str = "", vmin_mm: float = 0.1
     (PNG), with matplotlib's Agg backend."""
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import subplots
     from matplotlib.colors import LogNorm
 
     groups: dict = {}
@@ -457,9 +456,9 @@ def plot_workspace(results: list, path, *, title: str = "", vmin_mm: float = 0.1
         raise ValueError("no results to plot")
     length = max((r.get("arm_length_m", 0.0) for r in results), default=0.0)
     norm = LogNorm(vmin_mm, vmax_mm)
-    cmap = plt.get_cmap("turbo")
+    cmap = matplotlib.colormaps["turbo"]
     ncol = len(groups)
-    fig, axes = plt.subplots(2, ncol, figsize=(3.6 * ncol + 1.2, 7.4), squeeze=False, constrained_layout=True)
+    fig, axes = subplots(2, ncol, figsize=(3.6 * ncol + 1.2, 7.4), squeeze=False, constrained_layout=True)
     sc = None
     for j, ((ctrl, plant), worst) in enumerate(groups.items()):
         tips = np.array(list(worst.keys())).reshape(-1, 3)
@@ -492,7 +491,6 @@ def plot_workspace(results: list, path, *, title: str = "", vmin_mm: float = 0.1
 
         fig.suptitle("\n".join(textwrap.wrap(title, width=int(11 * (3.6 * ncol + 1.2)))))
     fig.savefig(path, dpi=90)
-    plt.close(fig)
 
 
 # --- training paths -----------------------------------------------------------------------

@@ -80,12 +80,10 @@ def shapes_and_twin(robot, out: Path) -> list[dict]:
 
 def comparison_plot(runs: dict, path: Path, title: str) -> Path:
     """Tip error over time of each run, and the top view of the reference and the tips."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import subplots
 
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    fig, ax = subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
     ref = None
     for name, run in runs.items():
         res = run["result"]
@@ -104,7 +102,6 @@ def comparison_plot(runs: dict, path: Path, title: str) -> Path:
         a.legend(fontsize=8)
     fig.suptitle(title)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 

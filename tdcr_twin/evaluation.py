@@ -212,10 +212,8 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
     import json
     from pathlib import Path
 
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import subplots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -235,7 +233,7 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
         + ("Verdict: tracked.\n" if m["tracked"] else
            "Verdict: **did not track** (`tdcr-twin track` exits with status 4):\n\n"
            + "".join(f"- {msg}\n" for msg in m["problems"].values())))
-    fig, ax = plt.subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
+    fig, ax = subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
     t = res.time_s
     for i, a in enumerate("xyz"):
         ax[0, i].plot(t, res.reference_m[:, i] * 1e3, "k--", lw=1, label="reference")
@@ -260,7 +258,6 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
     verdict = "" if m["tracked"] else f" - did not track: {', '.join(k.replace('_', ' ') for k in m['problems'])}"
     fig.suptitle(f"{title}: RMSE {r['norm'] * 1e3:.1f} mm{verdict}")
     fig.savefig(out / "tracking.png", dpi=100)
-    plt.close(fig)
     return {"csv": out / "timeseries.csv", "png": out / "tracking.png", "md": out / "results.md"}
 
 

@@ -251,10 +251,8 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
     """identified.json, robot.toml (Young's modulus scaled), emulator.toml, identify.png."""
     import json
 
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import subplots
 
     from .robot import save_toml
 
@@ -275,7 +273,7 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
     (out / "identified.json").write_text(json.dumps(summary, indent=2))
     nominal, fitted = (ident.tips[k] if k in ident.tips else replay.tips(getattr(ident, k))
                        for k in ("nominal", "fitted"))
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    fig, ax = subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     for i, a in enumerate("xyz"):
         ax[i].plot(replay.t_cam, replay.tip[:, i] * 1e3, "k", lw=1, label="camera")
         ax[i].plot(replay.t_cam, nominal[:, i] * 1e3, ":", lw=1.2, label="nominal twin")
@@ -291,5 +289,4 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
     fig.suptitle(f"held-out tip RMSE {r['nominal']['held_out'] * 1e3:.2f} mm nominal -> "
                  f"{r['fitted']['held_out'] * 1e3:.2f} mm identified")
     fig.savefig(out / "identify.png", dpi=100)
-    plt.close(fig)
     return summary

@@ -156,13 +156,11 @@ def from_log(robot, path: str | Path, *, phase: str | None = "harmonic", window:
 
 def plot_validation(res: KinematicsValidation, path: str | Path, *, title: str = "") -> Path:
     """Figure 12: FK against camera (top), J dL/dt against camera velocity (bottom), per axis."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import subplots
 
     m = res.metrics
-    fig, ax = plt.subplots(2, 3, figsize=(15, 7), constrained_layout=True)
+    fig, ax = subplots(2, 3, figsize=(15, 7), constrained_layout=True)
     for i, a in enumerate("xyz"):
         ax[0, i].plot(res.t_s, res.camera_m[:, i] * 1e3, "k", lw=1, label="camera")
         ax[0, i].plot(res.t_s, res.fk_m[:, i] * 1e3, "--", lw=1.2, label="forward kinematics")
@@ -182,5 +180,4 @@ def plot_validation(res: KinematicsValidation, path: str | Path, *, title: str =
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path

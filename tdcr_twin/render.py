@@ -6,13 +6,11 @@ from pathlib import Path
 from typing import Sequence
 
 import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # headless: files only
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .robot import Robot  # noqa: E402
-from .statics import StaticsResult  # noqa: E402
+from .plots import Figure
+from .robot import Robot
+from .statics import StaticsResult
 
 __all__ = ["plot_shapes"]
 
@@ -33,13 +31,13 @@ def plot_shapes(
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig = plt.figure(figsize=(16, 5.2), constrained_layout=True)
+    fig = Figure(figsize=(16, 5.2), layout="constrained")
     grid = fig.add_gridspec(1, 4, width_ratios=[1.15, 0.08, 1, 1])
     ax3 = fig.add_subplot(grid[0, 0], projection="3d")
     axz = fig.add_subplot(grid[0, 2])
     ayz = fig.add_subplot(grid[0, 3])
     ends = np.cumsum([s.n_disks for s in robot.segments])
-    colors = plt.cm.viridis(np.linspace(0.0, 0.9, max(len(shapes), 1)))
+    colors = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.9, max(len(shapes), 1)))
     for res, label, c in zip(shapes, labels, colors):
         p = res.disk_positions_m
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], "-o", color=c, ms=2.5, label=label)
@@ -74,7 +72,6 @@ def plot_shapes(
     ax3.legend(loc="upper left", fontsize=7)
     fig.suptitle(title or f"{robot.name}: PCC equilibrium shapes")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 

@@ -19,21 +19,17 @@ model is left to system identification against measured data.
 
 from __future__ import annotations
 
-import os
+import re
+import tempfile
+from dataclasses import dataclass, fields
+from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco / dm_control pick a GL backend
+import mujoco
+import numpy as np
+from dm_control import mujoco as dm_mujoco
 
-import re  # noqa: E402
-import tempfile  # noqa: E402
-from dataclasses import dataclass, fields  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from dm_control import mujoco as dm_mujoco  # noqa: E402
-
-from .model import ModelOptions, model_xml, scene_xml  # noqa: E402
-from .robot import Robot  # noqa: E402
+from .model import ModelOptions, model_xml, scene_xml
+from .robot import Robot
 
 __all__ = ["RandomizationRanges", "SettleResult", "Twin", "TwinStructureError"]
 

@@ -210,3 +210,20 @@ def test_signed_magnitude_registers():
     assert decode_signed_magnitude(0x01FF) == 511
     assert decode_signed_magnitude(0x0400 | 0x01FF) == -511
     assert decode_signed_magnitude(0x07FF) == -1023
+
+
+def test_the_ax12a_facts_live_in_one_sdk_free_module_that_every_copy_agrees_with():
+    import subprocess
+    import sys
+
+    from hardware import ax12a, servos
+    from tdcr_twin import identify
+
+    assert ax12a.TICKS_PER_RAD == pytest.approx(1023 / math.radians(300.0))
+    assert servos.RAD_PER_TICK is ax12a.RAD_PER_TICK and servos.ADDR_GOAL_POSITION == ax12a.ADDR_GOAL_POSITION == 30
+    # tdcr_twin keeps its own copy (it does not import hardware): it must be the same number
+    assert identify.TICKS_PER_RAD == pytest.approx(ax12a.TICKS_PER_RAD, rel=1e-12)
+    # the rig's configuration reads no SDK
+    code = ("import sys, hardware.config, hardware.ax12a; "
+            "sys.exit(int('dynamixel_sdk' in sys.modules or 'hardware.servos' in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from hardware.config import RigConfig
-from hardware.emulator.__main__ import Emulator, Fault
+from hardware.emulator import Emulator, Fault
 from hardware.emulator.physics import EmulatorConfig
 from hardware.log import load_log
 

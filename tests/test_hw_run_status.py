@@ -19,7 +19,7 @@ import pytest
 from test_hw_run import ROOT, finish, torque_enabled
 
 from hardware.config import RigConfig
-from hardware.emulator.__main__ import Emulator, Fault
+from hardware.emulator import Emulator, Fault
 from hardware.emulator.physics import EmulatorConfig
 from hardware.log import load_log
 from hardware.run import (MAX_LATE_FRACTION, MAX_TENSION_OUT_FRACTION, build_parser, run_problems,

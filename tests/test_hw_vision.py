@@ -4,20 +4,17 @@ and the capture path through the emulator's MJPEG server."""
 
 import json
 import math
-import os
 import socket
 import threading
 import time
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import cv2
+import mujoco
+import numpy as np
+import pytest
 
-import cv2  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from hardware import camera_calibration as calib  # noqa: E402
-from hardware.cameras import (  # noqa: E402
+from hardware import camera_calibration as calib
+from hardware.cameras import (
     Camera,
     CameraConfig,
     CameraError,
@@ -29,9 +26,9 @@ from hardware.cameras import (  # noqa: E402
     detect_marker,
     triangulate,
 )
-from hardware.emulator.video import MJPEGServer, VirtualCameras  # noqa: E402
-from tdcr_twin.robot import preset  # noqa: E402
-from tdcr_twin.twin import Twin  # noqa: E402
+from hardware.emulator.video import MJPEGServer, VirtualCameras
+from tdcr_twin.robot import preset
+from tdcr_twin.twin import Twin
 
 # Shapes (tendon tensions [N]) at which the tip disk leaves at least half the marker ball in
 # view of both cameras: straight, bends along x, along y and oblique, both segments.

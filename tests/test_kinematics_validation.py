@@ -15,7 +15,7 @@ import pytest
 from test_hw_run import ATTEMPT_TIME_SCALES, RUN_ATTEMPTS, RUN_TIMEOUT_S, starved
 
 from hardware.config import RigConfig
-from hardware.emulator.__main__ import Emulator
+from hardware.emulator import Emulator
 from hardware.emulator.physics import EmulatorConfig
 from tdcr_twin.kinematics import Kinematics
 from tdcr_twin.kinematics_validation import from_log, validate_kinematics

@@ -107,13 +107,11 @@ class ActorShape:
 def plot(record: dict, path: Path) -> Path:
     """The search's training cost (best and median of each generation) and validation cost
     (every ``--val-every`` generations) against the baseline's."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
     g = record["generations"]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     evals = [r["evals"] for r in g]
     ax.plot(evals, [r["best_m"] * 1e3 for r in g], label="training, best of generation")
     ax.plot(evals, [r["median_m"] * 1e3 for r in g], alpha=0.5, label="training, median of generation")
@@ -129,7 +127,6 @@ def plot(record: dict, path: Path) -> Path:
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 

@@ -193,13 +193,11 @@ def print_table(rows: list[dict]) -> None:
 
 def plot(rows: list[dict], out: Path) -> Path:
     """Held-out mean and nominal RMSE per setting (ranges and hyperparameters), one point per seed."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
     settings = sorted({(r["ranges"], r["hyperparameters"]) for r in rows})
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 * len(settings) + 2), 4.5), constrained_layout=True)
+    fig, ax = subplots(figsize=(max(6.0, 1.2 * len(settings) + 2), 4.5), constrained_layout=True)
     for i, s in enumerate(settings):
         mine = [r for r in rows if (r["ranges"], r["hyperparameters"]) == s and isinstance(r["heldout_mean_mm"], float)]
         for j, (key, marker, label) in enumerate((("heldout_mean_mm", "o", "held-out twins, mean"),
@@ -215,7 +213,6 @@ def plot(rows: list[dict], out: Path) -> Path:
     ax.grid(alpha=0.3, axis="y")
     ax.legend()
     fig.savefig(out / "sweep.png", dpi=100)
-    plt.close(fig)
     return out / "sweep.png"
 
 

@@ -674,11 +674,9 @@ def make_collector(cfg: dict, policy, *, total_frames: int, random_frames: int, 
 
 
 def plot_training(out: Path) -> Path | None:
-    import matplotlib
     import numpy as np
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
     rows = list(csv.DictReader(open(out / "log.csv")))
     if not rows:
@@ -690,7 +688,7 @@ def plot_training(out: Path) -> Path | None:
     q0 = np.array([float(r["q_start"]) for r in rows])
     win = max(1, min(50, len(ret) // 5))
     ma = np.convolve(ret, np.ones(win) / win, mode="valid")
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+    fig, ax = subplots(1, 3, figsize=(15, 4), constrained_layout=True)
     ax[0].plot(ep, ret, lw=0.6, alpha=0.5, label="episode return")
     ax[0].plot(ep[win - 1:], ma, lw=1.5, label=f"moving average ({win})")
     ax[0].set_ylabel("return")
@@ -723,7 +721,6 @@ def plot_training(out: Path) -> Path | None:
             twin.set_ylabel(f"{label} [mm]")
     fig.suptitle(f"DDPG gain tuning of {cfg.get('env', {}).get('robot', 'default')} on {plant} (paper Figure 7)")
     fig.savefig(out / "training.png", dpi=100)
-    plt.close(fig)
     return out / "training.png"
 
 

@@ -191,12 +191,10 @@ def main(argv=None) -> int:
         "log": log,
     }
     (out / "baselines.json").write_text(json.dumps(summary, indent=1))
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tdcr_twin.plots import subplots
 
-    fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
+    fig, ax = subplots(figsize=(8, 4), constrained_layout=True)
     for stage, color in (("grid", "0.6"), ("fixed", "C0"), ("fuzzy", "C1")):
         idx = [i for i, r in enumerate(log) if r["stage"] == stage]
         ax.semilogy(idx, [min(log[i]["cost_m"], 2.0) * 1e3 for i in idx], ".", ms=3, color=color, label=stage)

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import TICKS_PER_RAD, RigConfig, read_toml
+from ..ax12a import TICKS_PER_RAD
+from ..config import RigConfig, read_toml
 
 __all__ = ["EmulatorConfig", "Faults", "RobotBody"]
 

@@ -16,19 +16,15 @@ handler threads only send the latest JPEG that was published.
 
 from __future__ import annotations
 
-import os
+import socket
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Sequence
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco picks a GL backend
+import cv2
+import numpy as np
 
-import socket  # noqa: E402
-import threading  # noqa: E402
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer  # noqa: E402
-from typing import Sequence  # noqa: E402
-
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..cameras import CameraModel  # noqa: E402
+from ..cameras import CameraModel
 
 __all__ = ["VirtualCameras", "MJPEGServer"]
 

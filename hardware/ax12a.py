@@ -1,0 +1,32 @@
+"""The Dynamixel AX-12A's facts the project uses, without the SDK: its control table
+addresses (see hardware/PROTOCOL.md) and its position geometry (ticks 0..1023 over 0..300
+degrees). ``hardware.servos`` (the bus, through the Dynamixel SDK), ``hardware.config`` and
+the emulator read them from here."""
+
+import math
+
+# control table (addresses used by the project)
+ADDR_MODEL_NUMBER = 0
+ADDR_ID = 3
+ADDR_RETURN_DELAY = 5
+ADDR_CW_ANGLE_LIMIT = 6
+ADDR_CCW_ANGLE_LIMIT = 8
+ADDR_STATUS_RETURN_LEVEL = 16
+ADDR_TORQUE_ENABLE = 24
+ADDR_CW_COMPLIANCE_MARGIN = 26
+ADDR_CCW_COMPLIANCE_MARGIN = 27
+ADDR_CW_COMPLIANCE_SLOPE = 28
+ADDR_CCW_COMPLIANCE_SLOPE = 29
+ADDR_GOAL_POSITION = 30
+ADDR_MOVING_SPEED = 32
+ADDR_TORQUE_LIMIT = 34
+ADDR_PRESENT_POSITION = 36
+ADDR_PRESENT_SPEED = 38
+ADDR_PRESENT_LOAD = 40
+
+AX12A_MODEL_NUMBER = 12
+TICKS_MAX = 1023
+RANGE_RAD = math.radians(300.0)  # ticks 0..1023 span 0..300 degrees
+RAD_PER_TICK = RANGE_RAD / TICKS_MAX
+
+TICKS_PER_RAD = 1.0 / RAD_PER_TICK
