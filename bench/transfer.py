@@ -55,13 +55,14 @@ def main():
     ap.add_argument("--policy-default", help="one actor file for every column on `default` (default: per plant)")
     ap.add_argument("--policy-long", help="one actor file for every column on `long` (default: per plant)")
     args = ap.parse_args()
+    for policy in (args.policy_default, args.policy_long):
+        if policy is not None and not Path(policy).exists():
+            ap.error(f"no actor file {policy}")
     t_start = time.perf_counter()
     print(f"{'path':<5} {'robot':<8} {'controller':<12} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
           f"{'held-out worst':>15} {'DRL < fuzzy':>12}  {'law (PCC / twin)'}")
     for traj, rname, policy in ((eq15(), "default", args.policy_default), (eq17(), "long", args.policy_long)):
         robot = preset(rname)
-        if policy is not None and not Path(policy).exists():
-            ap.error(f"no actor file {policy}")
         names = ["fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl"]
         twin = Twin(robot)
         draws = held_out_draws(robot.n_tendons, args.twins)

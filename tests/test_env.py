@@ -288,5 +288,14 @@ def test_gain_scale_multiplies_the_applied_gains_by_a_seeded_draw_inside_its_ran
         scales.append(k)
     assert len(set(scales)) == 6
     assert env.reset(seed=4)[1]["gain_scale"] == scales[4]
-    with pytest.raises(ValueError, match="gain_scale"):
-        MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", gain_scale=(1.5, 1.0))
+    # the factor is drawn after every other draw of the reset: the episode is the one without it
+    kw = dict(law="compliance", action_map="log_residual", observation="scaled", reference="training", n_paths=2,
+              episode_s=0.5, noise_range_m=(0.0, 0.002))
+    plain, drawn = MTJGainTuningEnv("default", "pcc", **kw), MTJGainTuningEnv("default", "pcc", gain_scale=(1.0, 1.5), **kw)
+    (o1, i1), (o2, i2) = plain.reset(seed=2), drawn.reset(seed=2)
+    assert np.array_equal(o1, o2) and i1["noise_m"] == i2["noise_m"] and i1["path"] == i2["path"]
+    assert i1["start_s"] == i2["start_s"] and i1["gain_scale"] == 1.0 < i2["gain_scale"]
+    assert plain.np_random.random() != drawn.np_random.random()  # one more number was taken
+    for bad in ((1.5, 1.0), 1.5, ("a", "b"), (0.0, 1.0), (1.0, float("inf"))):
+        with pytest.raises(ValueError, match="gain_scale"):
+            MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", gain_scale=bad)

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from tdcr_twin.control import ScaledGains
 from tdcr_twin.control.baselines import compliance_gains
 from tdcr_twin.control.drl import DRLGainTuner
 from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
@@ -66,8 +67,34 @@ def test_margin_search_selects_on_the_baselines_margin_cost_and_keeps_the_nomina
     rec = json.loads((tmp_path / "bound_default_pcc_fixed_margin.json").read_text())
     b = rec["baseline"]
     assert rec["margin"] and b["start_validation_m"] == pytest.approx(b["validation_m"])
-    # the margin cost is the worse of the nominal cost and the x1.5 one: never below the nominal
-    assert b["validation_m"] >= b["validation_nominal_m"] > 0
+    # the search's cost is the baselines' own: tune_compliance.candidate_cost of the baseline gains
+    from tdcr_twin.benchmark import training_paths
+    from tdcr_twin.control import FixedGains
+    from tdcr_twin.control.baselines import compliance_params
+    from tdcr_twin.robot import load
+    from training.tune_compliance import PlantSet, candidate_cost, set_cost
+
+    robot, fixed = load("default"), FixedGains(compliance_gains("default", "pcc"))
+    val = training_paths(robot, np.random.default_rng(1), 1)
+    assert b["validation_m"] == pytest.approx(
+        candidate_cost(robot, compliance_params(), lambda k: ScaledGains(fixed, k), PlantSet(robot, "pcc", 1, 1), val))
+    assert b["validation_nominal_m"] == pytest.approx(
+        set_cost(robot, compliance_params(), lambda k: fixed, PlantSet(robot, "pcc", 1, 1), val))
     assert rec["best"]["validation_m"] >= rec["best"]["validation_nominal_m"]
     line = summary(tmp_path)[2]
     assert "with gain margin" in line and f"{b['validation_nominal_m'] * 1e3:.2f} -> " in line
+
+
+def test_resume_refuses_a_search_saved_with_other_options(tmp_path, capsys):
+    import shutil
+
+    tiny = ["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--popsize", "2", "--window-s", "1",
+            "--val-every", "1", "--out", str(tmp_path)]
+    assert main(tiny + ["--fixed-only", "--evals", "2"]) == 0
+    first, other = tmp_path / "bound_default_pcc_fixed.npz", tmp_path / "other.npz"
+    shutil.copy(first, other)
+    assert main(tiny + ["--start-from", str(first), "--evals", "2"]) == 0  # bound_default_pcc_from_fixed.*
+    capsys.readouterr()
+    with pytest.raises(SystemExit):  # the same file name, another start: not the search that was saved
+        main(tiny + ["--start-from", str(other), "--evals", "4", "--resume"])
+    assert "was run with other start_from" in capsys.readouterr().err

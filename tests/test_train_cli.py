@@ -102,6 +102,7 @@ def test_unknown_keys_and_malformed_items_are_refused(tmp_path, capsys, item, sa
     (["collector.workers=3"], "collector.frames_per_batch (100) must be a multiple of the number of workers (3)"),
     (["collector.backend=local", "collector.workers=2"], "--collector local runs one environment"),
     (["collector.ray_address=auto"], "--ray-address is for --collector ray"),
+    (["eval.margin=true"], "eval.margin needs eval.trajectory='validation'"),
 ])
 def test_keys_that_depend_on_each_other_are_checked_together(tmp_path, capsys, sets, says):
     line = refused(capsys, tmp_path / "run", *TINY, *[a for s in sets for a in ("--set", s)])

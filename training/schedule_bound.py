@@ -32,9 +32,12 @@ the mean over the first two paths on the first plant with every gain x1.5 (``Sca
 so a schedule must keep the baselines' gain margin; the record then holds the nominal
 validation cost beside it.
 
-Writes ``--out``/bound_ROBOT_PLANT.json (every generation: costs, sigma, validation; resumable
-from its ``.pkl`` with ``--resume``) and ``bound_ROBOT_PLANT.npz`` (the best actor, a
-``DRLGainTuner`` file), and prints a table with wall time and peak memory.
+Writes ``--out``/bound_ROBOT_PLANT[_fixed|_from_fixed][_margin][_OBSERVATION].json (every
+generation: costs, sigma, validation; resumable from its ``.pkl`` with ``--resume``, which
+refuses a search saved with other options) and the ``.npz`` of the same name (the best actor,
+a ``DRLGainTuner`` file), and prints a table with wall time and peak memory. With
+``--margin`` the x1.5 runs of the training cost are on the same ``--window-s`` windows as the
+nominal ones, those of the validation cost on whole paths (as the baselines' tuning did).
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ from tdcr_twin.control.drl import DRLGainTuner, save_actor  # noqa: E402
 from tdcr_twin.envs.gain_tuning import OBSERVATIONS, MTJGainTuningEnv  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.trajectories import Trajectory  # noqa: E402
-from training.tune_compliance import PlantSet, candidate_cost, run_cost, set_cost  # noqa: E402
+from training.tune_compliance import PlantSet, margin_cost, set_cost  # noqa: E402
 
 HIDDEN = 36  # training.factories.HIDDEN, without importing torch here
 LAYERS = 3
@@ -230,33 +233,39 @@ def main(argv=None) -> int:
     def tuner(z):
         return DRLGainTuner(shape.weights(full(z)), actor_config)
 
-    def cost(make, paths, plant_set) -> float:
-        """The search's cost of the tuner ``make()`` builds: the mean RMSE over paths x plants,
-        or with ``--margin`` the baselines' margin cost."""
-        if args.margin:
-            return candidate_cost(robot, params, lambda k: ScaledGains(make(), k) if k != 1 else make(), plant_set, paths)
-        return float(np.mean([run_cost(robot, params, make(), p, traj) for traj in paths for p in plant_set.plants(params.dt_s)]))
+    def costs(make, paths, plant_set) -> tuple[float, float]:
+        """(search cost, mean RMSE) of the tuner ``make()`` builds: the mean RMSE over paths x
+        plants (``tune_compliance.set_cost``) and, with ``--margin``, the worse of it and the
+        x1.5 runs (``tune_compliance.candidate_cost``, from the same runs)."""
+        nominal = set_cost(robot, params, lambda k: make(), plant_set, paths)
+        if not args.margin:
+            return nominal, nominal
+        return max(nominal, margin_cost(robot, params, lambda k: ScaledGains(make(), k), plant_set, paths)), nominal
 
-    def nominal(make, paths, plant_set) -> float:  # the validation cost the table reports
-        return set_cost(robot, params, lambda k: make(), plant_set, paths)
+    def cost(make, paths, plant_set) -> float:
+        return costs(make, paths, plant_set)[0]
 
     if args.resume and stem.with_suffix(".pkl").exists():
         state = pickle.loads(stem.with_suffix(".pkl").read_bytes())
         es, record = state["es"], state["record"]
+        differ = [k for k, v in (("start_from", args.start_from), ("observation", args.observation),
+                                 ("margin", args.margin), ("fixed_only", args.fixed_only)) if record.get(k) != v]
+        if differ:
+            ap.error(f"--resume: the search saved in {stem.with_suffix('.pkl')} was run with other "
+                     + ", ".join(f"{k} ({record.get(k)!r})" for k in differ))
         print(f"resumed after {record['evals']} evaluations", file=sys.stderr)
     else:
         z0 = x0[-9:] if args.fixed_only else x0
         es = cma.CMAEvolutionStrategy(z0, args.sigma, {"popsize": args.popsize, "CMA_diagonal": not args.fixed_only,
                                                        "seed": args.seed + 1, "verbose": -9})
         base_train = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), train, plants)
-        base_val = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), val, val_plants)
         zero_train = cost(lambda: tuner(z0), train, plants)  # the baseline's, unless --start-from
-        zero_val = cost(lambda: tuner(z0), val, val_plants)
+        (base_val, base_nom), (zero_val, zero_nom) = (
+            costs(make, val, val_plants) for make in (lambda: FixedGains(compliance_gains(robot.name, args.plant)),
+                                                      lambda: tuner(z0)))
         margin = {}
-        if args.margin:  # the search selects on the margin cost; the table reports the nominal one
-            margin = {"validation_nominal_m": nominal(lambda: FixedGains(compliance_gains(robot.name, args.plant)),
-                                                      val, val_plants),
-                      "start_validation_nominal_m": nominal(lambda: tuner(z0), val, val_plants)}
+        if args.margin:  # the search selects on the margin cost; the table reports the nominal one beside it
+            margin = {"validation_nominal_m": base_nom, "start_validation_nominal_m": zero_nom}
         record = {"command": "python training/schedule_bound.py " + " ".join(argv),
                   "robot": robot.name, "plant": args.plant, "observation": args.observation,
                   "parameters": 9 if args.fixed_only else shape.size, "fixed_only": args.fixed_only,
@@ -287,12 +296,12 @@ def main(argv=None) -> int:
                "median_m": float(np.median(fs)), "sigma": float(es.sigma), "t_s": time.perf_counter() - t_start}
         if gen["generation"] % args.val_every == 0 or record["evals"] >= args.evals:
             x_best = xs[int(np.argmin(fs))]
-            gen["validation_m"] = cost(lambda: tuner(x_best), val, val_plants)
+            gen["validation_m"], val_nominal = costs(lambda: tuner(x_best), val, val_plants)
             if gen["validation_m"] < record["best"]["validation_m"]:
                 record["best"] = {"generation": gen["generation"], "training_m": min(fs),
                                   "validation_m": gen["validation_m"]}
                 if args.margin:
-                    record["best"]["validation_nominal_m"] = nominal(lambda: tuner(x_best), val, val_plants)
+                    record["best"]["validation_nominal_m"] = val_nominal
                 save_actor(stem.with_suffix(".npz"), shape.weights(full(x_best)),
                            {**actor_config, "provenance": record["command"], "search": "sep-CMA-ES"})
         record["generations"].append(gen)

@@ -32,7 +32,9 @@ PCC plant for an actor trained there, every ``eval.every_episodes``; ``eval.traj
 generator, seed ``env.paths_seed + 1``, scored as the compliance baselines were
 (``evaluate_validation``), the selection of ``actor_best.npz`` then never sees eq. 15 or 17,
 which ``summary.json`` reports at the end as ``report_only_rmse_mm``; with ``eval.margin``
-the baselines' margin cost instead, the mean RMSE then in TensorBoard's ``eval/nominal_rmse_mm``),
+the baselines' margin cost instead: then ``eval.csv``'s ``rmse_mm`` and ``summary.json``'s
+``eval_rmse_mm_*`` are that cost (``summary.json``: ``"eval_cost": "margin"``), ``max_mm`` the
+worst nominal run, and the mean RMSE is in TensorBoard's ``eval/nominal_rmse_mm``),
 ``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
 ``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
 for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
@@ -337,6 +339,9 @@ def validate_config(cfg: dict) -> dict:
     if c["total_frames"] % c["frames_per_batch"]:
         raise ConfigError(f"collector.total_frames ({c['total_frames']}) must be a multiple of "
                           f"collector.frames_per_batch ({c['frames_per_batch']}): the collector gathers whole batches")
+    if new["eval"]["margin"] and new["eval"]["trajectory"] != VALIDATION:
+        raise ConfigError(f"eval.margin needs eval.trajectory={VALIDATION!r} (the margin cost is the validation "
+                          f"paths'), got {new['eval']['trajectory']!r}")
     try:
         check_backend(c)
     except ConfigError:
@@ -524,7 +529,7 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     from tdcr_twin.control import ScaledGains
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.robot import load
-    from training.tune_compliance import GAIN_MARGIN, MARGIN_PATHS, PlantSet, run_cost
+    from training.tune_compliance import PlantSet, margin_cost, run_cost
 
     robot = load(robot_name)
     tuner = DRLGainTuner.load(actor_file)
@@ -537,10 +542,8 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     params = actor_params(tuner)
     costs = [run_cost(robot, params, tuner, p, traj) for traj in paths for p in plants.plants(params.dt_s)]
     out = {"mean_m": sum(costs) / len(costs), "max_m": max(costs), "runs": len(costs), "nominal_m": sum(costs) / len(costs)}
-    if margin:
-        scaled = [run_cost(robot, params, ScaledGains(tuner, GAIN_MARGIN), p, traj)
-                  for traj in paths[:MARGIN_PATHS] for p in plants.plants(params.dt_s)[:1]]
-        out["margin_m"] = float(np.mean(scaled))
+    if margin:  # tune_compliance.candidate_cost, from the nominal runs above and the x1.5 ones
+        out["margin_m"] = margin_cost(robot, params, lambda k: ScaledGains(tuner, k), plants, paths)
         out["mean_m"] = max(out["nominal_m"], out["margin_m"])
     return out
 
@@ -985,6 +988,7 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
     plot_training(out)
     summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
                "wall_s": round(state["wall_s"], 1), "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),
+               "eval_cost": "margin" if cfg["eval"].get("margin") else "rmse",
                "eval_rmse_mm_last": final, "eval_rmse_mm_best": state["best_rmse_mm"]}
     if cfg["eval"]["trajectory"] == VALIDATION and (out / "actor_best.npz").exists():
         # reports only: the paper's paths with the actor chosen on the validation paths

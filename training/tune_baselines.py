@@ -78,10 +78,6 @@ def cost(robot, traj, make_tuner, use_h: bool) -> float:
                run_cost(robot, traj, make_tuner(GAIN_MARGIN), use_h, PCCPlant(robot)))
 
 
-def scaled(g: Gains, k: float) -> Gains:
-    return Gains(g.kp * k, g.ki * k, g.kd * k)
-
-
 def fuzzy_from(theta, fixed: np.ndarray, scale: float = 1.0) -> FuzzyGainTuner:
     """theta: log of (K_P low, K_P high, K_I low, K_I high factors on the tuned fixed gains of
     each axis, K_D low + 0.01, K_D high + 0.01 [same on all axes], e_scale [m], edot_scale [m/s]);
@@ -126,7 +122,7 @@ def main(argv=None) -> int:
     for use_h, kp, ki, kd in grid:
         g = Gains([kp] * 3, [ki] * 3, [kd] * 3)
         record("grid", {"use_h": use_h, "gains": g.as_vector().tolist()},
-               cost(robot, traj, lambda k, g=g: FixedGains(scaled(g, k)), use_h))
+               cost(robot, traj, lambda k, g=g: FixedGains(g.scaled(k)), use_h))
     print(file=sys.stderr)
     grid_best = min(log, key=lambda r: r["cost_m"])
     use_h = grid_best["params"]["use_h"]
@@ -147,7 +143,7 @@ def main(argv=None) -> int:
         def f_fixed(theta):
             g = to_gains(theta)
             return record("fixed", {"use_h": use_h, "gains": g.as_vector().tolist()},
-                          cost(robot, traj, lambda k: FixedGains(scaled(g, k)), use_h))
+                          cost(robot, traj, lambda k: FixedGains(g.scaled(k)), use_h))
 
         theta0 = np.log(np.where(np.arange(6) >= 4, g0[[0, 2, 3, 5, 6, 8]] + 0.01, g0[[0, 2, 3, 5, 6, 8]]))
         res = minimize(f_fixed, theta0, method="Nelder-Mead",

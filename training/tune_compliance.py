@@ -63,7 +63,7 @@ from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
 from tdcr_twin.twin import Twin  # noqa: E402
-from training.tune_baselines import fuzzy_from, scaled  # noqa: E402
+from training.tune_baselines import fuzzy_from  # noqa: E402
 
 FAILURE_COST_M = 0.2  # a run that did not track [m]: well above any tracking run's RMSE
 GAIN_MARGIN = 1.5
@@ -111,11 +111,16 @@ def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     return float(np.mean(costs))
 
 
+def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
+    """The mean run cost over the first ``MARGIN_PATHS`` paths on the first plant with every
+    gain ``GAIN_MARGIN`` times larger (``make_tuner(GAIN_MARGIN)``)."""
+    return float(np.mean([run_cost(robot, params, make_tuner(GAIN_MARGIN), p, traj)
+                          for traj in paths[:MARGIN_PATHS] for p in plants.plants(params.dt_s)[:1]]))
+
+
 def candidate_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
-    nominal = set_cost(robot, params, make_tuner, plants, paths)
-    margin = float(np.mean([run_cost(robot, params, make_tuner(GAIN_MARGIN), p, traj)
-                            for traj in paths[:MARGIN_PATHS] for p in plants.plants(params.dt_s)[:1]]))
-    return max(nominal, margin)
+    """The cost the baselines are tuned on: the worse of ``set_cost`` and ``margin_cost``."""
+    return max(set_cost(robot, params, make_tuner, plants, paths), margin_cost(robot, params, make_tuner, plants, paths))
 
 
 def to_gains(theta) -> Gains:
@@ -241,7 +246,7 @@ def main(argv=None) -> int:
     def f_fixed(theta):
         g = to_gains(theta)
         return search.record("fixed", {"gains": g.as_vector().tolist()},
-                             candidate_cost(robot, params, lambda k: FixedGains(scaled(g, k)), plants, train))
+                             candidate_cost(robot, params, lambda k: FixedGains(g.scaled(k)), plants, train))
 
     if start is None:
         for kp in GRID["kp"]:
@@ -258,7 +263,7 @@ def main(argv=None) -> int:
     ranked = sorted((r for r in search.log if r["stage"] == "fixed"), key=lambda r: r["cost_m"])
     candidates = [ranked[0]["gains"], ranked[1]["gains"] if len(ranked) > 1 else ranked[0]["gains"],
                   to_gains(theta0).as_vector().tolist()]
-    val_costs = [set_cost(robot, params, lambda k, g=Gains.from_vector(g): FixedGains(scaled(g, k)), val_plants, val)
+    val_costs = [set_cost(robot, params, lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), val_plants, val)
                  for g in candidates]
     fixed = Gains.from_vector(candidates[int(np.argmin(val_costs))])
     search.save(fixed={"gains": fixed.as_vector().tolist(), "validation_m": min(val_costs),

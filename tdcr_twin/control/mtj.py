@@ -135,6 +135,10 @@ class Gains:
     def as_vector(self) -> np.ndarray:
         return np.concatenate([self.kp, self.ki, self.kd])
 
+    def scaled(self, factor: float) -> "Gains":
+        """Every gain times ``factor`` (the same controller on a plant that much more compliant)."""
+        return Gains(self.kp * factor, self.ki * factor, self.kd * factor)
+
 
 @dataclass(frozen=True)
 class MTJParams:

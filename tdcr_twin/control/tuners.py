@@ -44,13 +44,16 @@ class ScaledGains:
     ``factor`` times more compliant (the gain margin the baselines are tuned with)."""
 
     def __init__(self, tuner: GainTuner, factor: float):
-        if not (np.isfinite(factor) and factor > 0):
-            raise ValueError(f"gain factor must be finite and > 0, got {factor}")
+        try:
+            ok = bool(np.isfinite(factor) and factor > 0)
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"gain factor must be a finite number > 0, got {factor!r}")
         self.tuner, self.factor = tuner, float(factor)
 
     def reset(self) -> None:
         self.tuner.reset()
 
     def gains(self, state, error_rate_m_s=None) -> Gains:
-        g = self.tuner.gains(state, error_rate_m_s)
-        return Gains(g.kp * self.factor, g.ki * self.factor, g.kd * self.factor)
+        return self.tuner.gains(state, error_rate_m_s).scaled(self.factor)

@@ -195,7 +195,11 @@ class MTJGainTuningEnv(gym.Env):
             if not (isinstance(max_level_step, (int, float)) and 0 < max_level_step <= 2):
                 raise ValueError(f"max_level_step must be None or a number in (0, 2], got {max_level_step!r}")
         self.max_level_step = None if max_level_step is None else float(max_level_step)
-        if not (len(gain_scale) == 2 and all(np.isfinite(gain_scale)) and 0 < gain_scale[0] <= gain_scale[1]):
+        try:
+            lo_hi = np.asarray(gain_scale, dtype=float)
+        except (TypeError, ValueError):
+            lo_hi = np.array([np.nan])
+        if not (lo_hi.shape == (2,) and np.all(np.isfinite(lo_hi)) and 0 < lo_hi[0] <= lo_hi[1]):
             raise ValueError(f"gain_scale must be (low, high) with 0 < low <= high, got {gain_scale!r}")
         self.gain_scale_range, self.gain_scale = (float(gain_scale[0]), float(gain_scale[1])), 1.0
         self.level = np.zeros(9)
@@ -426,7 +430,7 @@ class MTJGainTuningEnv(gym.Env):
             self.level = self.level + np.clip(target - self.level, -self.max_level_step, self.max_level_step)
             gains = self.gains_from_action(self.level)
         if self.gain_scale != 1.0:
-            gains = Gains(gains.kp * self.gain_scale, gains.ki * self.gain_scale, gains.kd * self.gain_scale)
+            gains = gains.scaled(self.gain_scale)
         self.k += 1
         ref, ref_vel = self.traj.sample([self._time(self.k)])
         ref, ref_vel = ref[0], ref_vel[0]
