@@ -209,6 +209,11 @@ class CascadeRun:
         self._elapsed_us += step
         return self._elapsed_us * 1e-6
 
+    @property
+    def elapsed_s(self) -> float:
+        """Robot time since the first sample [s] (the board's clock, unwrapped)."""
+        return self._elapsed_us * 1e-6
+
     def wait(self) -> bool:
         """Sleep until the next cycle's start; True if this cycle started late (overrun)."""
         now = time.monotonic()
@@ -566,7 +571,7 @@ def main(argv=None) -> int:
     except Trip as exc:
         status, code = f"tripped: {exc.reason}", EXIT_TRIPPED
     except (BusError, RigError) as exc:  # the serial watchdog and a rig not as described: trips too
-        cascade.safety.trip(runner._elapsed_us * 1e-6, str(exc))
+        cascade.safety.trip(runner.elapsed_s, str(exc))
         status, code = f"tripped: {exc}", EXIT_TRIPPED
     except Interrupted as exc:
         status, code = f"interrupted ({exc})", EXIT_INTERRUPTED

@@ -122,7 +122,7 @@ class FrameRenderer:
         a red cross, with the tip's distance to it added to the caption.
         """
         cv2 = self._cv2
-        self.twin._fresh()  # positions of the state just reached, not of the step before
+        self.twin.fresh_data()  # positions of the state just reached, not of the step before
         self.renderer.update_scene(self.data, camera=self.cam_id, scene_option=self.option)
         rgb = self.renderer.render()
         img = np.ascontiguousarray(rgb[:, :, ::-1])  # BGR for OpenCV

@@ -291,9 +291,10 @@ class Twin:
             raise FloatingPointError(f"the simulation diverged at t = {self._d.time:.3f} s")
         self._stale = True
 
-    def _fresh(self):
-        """mj_step leaves positions as they were before its last integration: bring disk
-        frames, tip and tendon lengths up to the state just reached (once, when read)."""
+    def fresh_data(self):
+        """The MjData with disk frames, tip and tendon lengths of the state just reached
+        (mj_step leaves positions as they were before its last integration; brought up to date
+        once, when read): for readers of the scene such as the renderers."""
         if self._stale:
             mujoco.mj_kinematics(self._m, self._d)
             mujoco.mj_comPos(self._m, self._d)
@@ -343,19 +344,19 @@ class Twin:
     # --- readers (copies) ----------------------------------------------------------------
     def tip_position(self) -> np.ndarray:
         """(3,) tip position in the base frame [m]."""
-        return self._fresh().site_xpos[self.tip_site_id].copy()
+        return self.fresh_data().site_xpos[self.tip_site_id].copy()
 
     def disk_positions(self) -> np.ndarray:
         """(n_disks + 1, 3) disk centres, base disk first [m]."""
-        return self._fresh().xpos[self.disk_body_ids].copy()
+        return self.fresh_data().xpos[self.disk_body_ids].copy()
 
     def disk_rotations(self) -> np.ndarray:
         """(n_disks + 1, 3, 3) disk frames in the base frame."""
-        return self._fresh().xmat[self.disk_body_ids].reshape(-1, 3, 3).copy()
+        return self.fresh_data().xmat[self.disk_body_ids].reshape(-1, 3, 3).copy()
 
     def tendon_lengths(self) -> np.ndarray:
         """(n_tendons,) tendon lengths from the base disk to each end disk [m]."""
-        return self._fresh().ten_length[self.tendon_ids].copy()
+        return self.fresh_data().ten_length[self.tendon_ids].copy()
 
     def tendon_tensions(self) -> np.ndarray:
         """(n_tendons,) tensions the actuators applied in the last step [N] (as a load cell

@@ -76,7 +76,7 @@ def test_triangulated_marker_within_a_millimetre(rig):
         _shape(twin, T)
         images = cams.render()
         truth = cams.marker_position()
-        np.testing.assert_allclose(truth, twin._fresh().geom_xpos[cams.marker_geom])
+        np.testing.assert_allclose(truth, twin.fresh_data().geom_xpos[cams.marker_geom])
         uv = [detect_marker(images[n]) for n in ("cam_xz", "cam_yz")]
         assert all(p is not None for p in uv), f"marker not found at T = {T}"
         xyz, reproj = triangulate(m, uv)

@@ -19,15 +19,33 @@ ENV_NAME = "tdcr_twin.envs:tdcr_twin/MTJGainTuning-v0"
 HIDDEN = 36  # the paper's layer width
 
 
-def make_env(env_kwargs: dict, seed: int | None = None) -> TransformedEnv:
-    """The gain-tuning environment as a TorchRL env, with step counter, episode-start flags
-    and the episode return (``episode_reward``). ``env_kwargs["ranges"]`` may be a dict of
-    [low, high] pairs (as in a JSON config): it becomes a ``RandomizationRanges``."""
+def env_arguments(env_kwargs: dict) -> dict:
+    """The gain-tuning environment's keyword arguments from a config's ``env`` group:
+    ``ranges`` may be a dict of [low, high] pairs (as in a JSON config) and becomes a
+    ``RandomizationRanges``."""
     if isinstance(env_kwargs.get("ranges"), dict):
         from tdcr_twin.twin import RandomizationRanges
 
-        env_kwargs = {**env_kwargs, "ranges": RandomizationRanges.from_dict(env_kwargs["ranges"])}
-    env = TransformedEnv(GymEnv(ENV_NAME, **env_kwargs), Compose(StepCounter(), InitTracker(), RewardSum()))
+        return {**env_kwargs, "ranges": RandomizationRanges.from_dict(env_kwargs["ranges"])}
+    return dict(env_kwargs)
+
+
+def actor_config(env_kwargs: dict) -> dict:
+    """What an exported actor of this environment needs (``MTJGainTuningEnv.actor_config``:
+    observation scaling, action map, law, envelope), from the config's ``env`` group."""
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    env = MTJGainTuningEnv(**env_arguments(env_kwargs))
+    try:
+        return env.actor_config()
+    finally:
+        env.close()
+
+
+def make_env(env_kwargs: dict, seed: int | None = None) -> TransformedEnv:
+    """The gain-tuning environment as a TorchRL env, with step counter, episode-start flags
+    and the episode return (``episode_reward``); ``env_kwargs`` as ``env_arguments`` takes them."""
+    env = TransformedEnv(GymEnv(ENV_NAME, **env_arguments(env_kwargs)), Compose(StepCounter(), InitTracker(), RewardSum()))
     if seed is not None:
         env.set_seed(seed)
     return env

@@ -357,13 +357,10 @@ def check_env(env_cfg: dict) -> None:
     """Build the gain-tuning environment from ``env_cfg`` once: its constructor checks the
     keyword arguments that SCHEMA does not know. ConfigError ``"env: ..."`` with its message."""
     from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
-    from tdcr_twin.twin import RandomizationRanges
+    from training.factories import env_arguments
 
-    kwargs = dict(env_cfg)
-    if isinstance(kwargs.get("ranges"), dict):
-        kwargs["ranges"] = RandomizationRanges.from_dict(kwargs["ranges"])
     try:
-        MTJGainTuningEnv(**kwargs).close()
+        MTJGainTuningEnv(**env_arguments(env_cfg)).close()
     except (TypeError, ValueError, IndexError) as exc:
         given = ", ".join(f"env.{k}={json.dumps(v)}" for k, v in env_cfg.items() if k not in SCHEMA["env"])
         raise ConfigError(f"env: the environment refuses {given}: {exc}") from None
@@ -814,7 +811,7 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage set-up) are not ours
     from torchrl.record.loggers import TensorboardLogger
 
-    from training.factories import make_env, make_exploration, make_networks, make_replay_buffer, make_updater
+    from training.factories import actor_config, make_env, make_exploration, make_networks, make_replay_buffer, make_updater
 
     seed = int(cfg["seed"])
     random.seed(seed)
@@ -861,7 +858,7 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
     ev = csv.writer(eval_f)
     if eval_new:
         ev.writerow(["episode", "frames", "rmse_mm", "rmse_x_mm", "rmse_y_mm", "rmse_z_mm", "max_mm"])
-    env_config = env.base_env._env.unwrapped.actor_config()  # for the exported actor
+    env_config = actor_config(cfg["env"])  # for the exported actor
     gamma = float(dc["gamma"])
 
     def save_checkpoint():

@@ -86,7 +86,7 @@ class VirtualCameras:
     def render(self) -> dict[str, np.ndarray]:
         """{camera name: (height, width, 3) uint8 BGR image} of the twin's current state.
         Call from the thread that created this object (the one that steps the twin)."""
-        self.twin._fresh()  # positions of the state just reached, not of the step before
+        self.twin.fresh_data()  # positions of the state just reached, not of the step before
         out = {}
         for name in self.names:
             self.renderer.update_scene(self.data, camera=self.cam_ids[name], scene_option=self.option)
@@ -96,12 +96,12 @@ class VirtualCameras:
 
     def models(self) -> dict[str, CameraModel]:
         """{camera name: its exact CameraModel at this size} (``CameraModel.from_mujoco``)."""
-        self.twin._fresh()
+        self.twin.fresh_data()
         return {n: CameraModel.from_mujoco(self.model, self.data, n, self.width, self.height) for n in self.names}
 
     def marker_position(self) -> np.ndarray:
         """(3,) centre of the tip marker ball in the base frame [m] (what the cameras track)."""
-        return self.twin._fresh().geom_xpos[self.marker_geom].copy()
+        return self.twin.fresh_data().geom_xpos[self.marker_geom].copy()
 
     def close(self) -> None:
         self.renderer.close()
