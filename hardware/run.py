@@ -422,9 +422,9 @@ class CascadeRun:
 
 
 def load_trajectory(name: str):
-    from tdcr_twin.trajectories import by_name
+    from tdcr_twin.trajectories import load as load_trajectory
 
-    return by_name(name)
+    return load_trajectory(name)
 
 
 def _harmonic(text: str) -> tuple[float, float, float]:

@@ -125,10 +125,10 @@ def cmd_track(args) -> int:
     from .control.baselines import make_controller
     from .evaluation import run_tracking
     from .statics import PCCStatics
-    from .trajectories import by_name, check_reachable
+    from .trajectories import check_reachable, load as load_trajectory
 
     robot = _robot_from_args(args)
-    traj = by_name(args.trajectory)
+    traj = load_trajectory(args.trajectory)
     if not args.no_check:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)

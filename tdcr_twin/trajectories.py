@@ -1,7 +1,7 @@
 """Reference paths: tip positions [m] and velocities [m/s] in the base frame at times t [s].
 
     traj = eq15()                       # or eq17(), from_csv(path), point_to_point(...)
-    traj = by_name("eq15")              # a built-in path by name, or a CSV file's path
+    traj = load("eq15")                 # a built-in path by name, or a CSV file's path
     pos, vel = traj.sample(t)           # (n, 3) each
     check_reachable(traj, statics, max_tension_n=147)   # raises UnreachablePathError
 """
@@ -19,6 +19,7 @@ __all__ = [
     "Trajectory",
     "UnreachablePathError",
     "by_name",
+    "load",
     "check_reachable",
     "eq15",
     "eq15_path",
@@ -147,10 +148,10 @@ def from_csv(path: str | Path) -> Trajectory:
     return _interpolated(path.stem, data[:, 0], data[:, 1:])
 
 
-BUILT_IN: dict[str, Callable[[], Trajectory]] = {"eq15": eq15, "eq17": eq17}  # the paths by_name knows
+BUILT_IN: dict[str, Callable[[], Trajectory]] = {"eq15": eq15, "eq17": eq17}  # the paths load knows
 
 
-def by_name(name_or_path: str | Path) -> Trajectory:
+def load(name_or_path: str | Path) -> Trajectory:
     """A built-in path by name (``BUILT_IN``: eq15, eq17) or, otherwise, the CSV file of that
     path (``from_csv``). Raises ValueError naming the built-in paths when it is neither."""
     name = str(name_or_path)
@@ -160,6 +161,9 @@ def by_name(name_or_path: str | Path) -> Trajectory:
         raise ValueError(f"trajectory {name!r} is neither a built-in path ({', '.join(BUILT_IN)}) "
                          "nor an existing file (CSV of t,x,y,z)")
     return from_csv(name)
+
+
+by_name = load  # the earlier name of ``load``
 
 
 def point_to_point(targets_m, *, move_s: float = 3.0, dwell_s: float = 1.0, name: str = "p2p") -> Trajectory:

@@ -9,6 +9,7 @@ from tdcr_twin.trajectories import (
     BUILT_IN,
     UnreachablePathError,
     by_name,
+    load,
     check_reachable,
     eq15,
     eq17,
@@ -68,25 +69,26 @@ def test_bad_csv_is_refused(tmp_path, text, message):
         from_csv(path)
 
 
-def test_by_name_knows_the_built_in_paths_and_reads_csv_files(tmp_path, monkeypatch):
+def test_load_knows_the_built_in_paths_and_reads_csv_files(tmp_path, monkeypatch):
     assert set(BUILT_IN) == {"eq15", "eq17"}
     for name, make in (("eq15", eq15), ("eq17", eq17)):
         t = np.linspace(0, make().duration_s, 7)
-        np.testing.assert_array_equal(by_name(name).position(t), make().position(t))
+        np.testing.assert_array_equal(load(name).position(t), make().position(t))
     monkeypatch.chdir(tmp_path)
     (tmp_path / "eq15").write_text("0,0,0,0.4\n1,0,0.1,0.39\n")  # a file named like a built-in: the built-in wins
-    assert by_name("eq15").duration_s == pytest.approx(2 * np.pi)
+    assert load("eq15").duration_s == pytest.approx(2 * np.pi)
+    assert by_name is load  # the earlier name
     csv = tmp_path / "mine.csv"
     csv.write_text("t,x,y,z\n0,0,0,0.4\n1,0,0.1,0.39\n")
-    traj = by_name(csv)
+    traj = load(csv)
     assert traj.name == "mine" and traj.duration_s == 1.0
     np.testing.assert_allclose(traj.position([0.5])[0], [0, 0.05, 0.395])
     for missing in ("eq16", str(tmp_path / "nope.csv"), str(tmp_path)):  # a folder is not a file either
         with pytest.raises(ValueError, match=r"is neither a built-in path \(eq15, eq17\) nor an existing file"):
-            by_name(missing)
+            load(missing)
     (tmp_path / "bad.csv").write_text("0,0,0,0.5\n")
     with pytest.raises(ValueError, match="at least 2 rows"):  # an existing file: from_csv's own messages
-        by_name(tmp_path / "bad.csv")
+        load(tmp_path / "bad.csv")
 
 
 def test_point_to_point_moves_are_minimum_jerk_between_the_targets():

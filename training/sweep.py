@@ -67,11 +67,11 @@ def transfer_metrics(actor_file: Path, robot_name: str, trajectory: str = "eq15"
     from tdcr_twin.evaluation import held_out_draws, track
     from tdcr_twin.plants import TwinPlant
     from tdcr_twin.robot import load
-    from tdcr_twin.trajectories import by_name
+    from tdcr_twin.trajectories import load as load_trajectory
     from tdcr_twin.twin import Twin
 
     robot = load(robot_name)
-    traj = by_name(trajectory)  # eq15, eq17 or a CSV file, as train_ddpg.py's eval.trajectory
+    traj = load_trajectory(trajectory)  # eq15, eq17 or a CSV file, as train_ddpg.py's eval.trajectory
     twin = Twin(robot)
     draws = held_out_draws(robot.n_tendons, n_twins)  # the transfer table's
 

@@ -196,9 +196,9 @@ def robot_problem(name: str) -> str | None:
 def trajectory_problem(name: str) -> str | None:
     """None if ``name`` is ``validation``, a built-in path (eq15, eq17) or a valid CSV of
     t,x,y,z, else why not."""
-    from tdcr_twin.trajectories import by_name
+    from tdcr_twin.trajectories import load as load_trajectory
 
-    return None if name == VALIDATION else _problem(lambda: by_name(name))
+    return None if name == VALIDATION else _problem(lambda: load_trajectory(name))
 
 
 def ranges_problem(ranges: dict) -> str | None:
@@ -499,10 +499,10 @@ def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.evaluation import track
     from tdcr_twin.robot import load
-    from tdcr_twin.trajectories import by_name
+    from tdcr_twin.trajectories import load as load_trajectory
 
     robot = load(robot_name)
-    traj = by_name(trajectory)
+    traj = load_trajectory(trajectory)
     tuner = DRLGainTuner.load(actor_file)
     res = track(MTJController(robot, actor_params(tuner)), tuner, actor_plant(tuner, robot), traj, duration_s=duration_s)
     return res.metrics
