@@ -170,3 +170,12 @@ def test_a_drl_actor_runs_the_law_its_file_names_and_the_plants_file_is_picked(t
     monkeypatch.setattr(baselines, "POLICIES", tmp_path)
     assert baselines.shipped_policy("default", "pcc") == path
     assert baselines.shipped_policy("default", "twin") == baselines.DEFAULT_POLICY  # no twin file there
+
+
+def test_the_paper_law_baselines_are_the_tuning_results_as_written_by_write_baselines():
+    """One source: the package's table is what training/write_baselines.py makes of the
+    tuning records in training/results (no hand edits, no copy in the source)."""
+    from tdcr_twin.control.baselines import BASELINES
+    from training.write_baselines import table
+
+    assert table() == BASELINES

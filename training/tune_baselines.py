@@ -22,7 +22,7 @@ tuned fixed K_P and K_I of each axis, K_D low and high on all axes) and its two 
 from 0.8x to 1.2x the tuned fixed gains (``--fuzzy-start``), up to 120 runs.
 
 Writes ``baselines.json`` (the tuned gains and ranges, the command, every evaluated point) and
-``search.png`` (cost against run). ``tdcr_twin/control/baselines.py`` holds the result.
+``search.png`` (cost against run). ``training/write_baselines.py`` copies the result into ``tdcr_twin/control/paper_baselines.json``.
 """
 
 from __future__ import annotations

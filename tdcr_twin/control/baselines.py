@@ -29,20 +29,11 @@ __all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS"
            "baseline_params", "compliance_fuzzy", "compliance_gains", "compliance_params", "default_law",
            "make_controller", "make_tuner", "shipped_policy"]
 
-# Per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z; K_D x, y, z), and the
-# fuzzy tuner's per-axis (low, high) of each gain and its input scales.
-BASELINES = {'default': {'fixed': [2.373, 2.373, 4.801, 119.1, 119.1, 10.99, 0.0862, 0.0862, 0.1198],
-             'fuzzy': {'ranges': {'kp': ([1.818, 1.818, 3.678], [2.901, 2.901, 5.869]),
-                                  'ki': ([117.3, 117.3, 10.81], [147.3, 147.3, 13.58]),
-                                  'kd': ([0.0, 0.0, 0.0], [0.1177, 0.1177, 0.1177])},
-                       'e_scale_m': 0.002918,
-                       'edot_scale_m_s': 0.1603}},
- 'long': {'fixed': [1.922, 1.922, 2.018, 27.42, 27.42, 4.566, 0.002568, 0.002568, 0.0],
-          'fuzzy': {'ranges': {'kp': ([1.344, 1.344, 1.411], [1.922, 1.922, 2.018]),
-                               'ki': ([27.46, 27.46, 4.573], [27.86, 27.86, 4.638]),
-                               'kd': ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])},
-                    'e_scale_m': 0.008478,
-                    'edot_scale_m_s': 0.04106}}}
+# The paper law's baselines, per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z;
+# K_D x, y, z), and the fuzzy tuner's per-axis [low, high] of each gain and its input scales;
+# tuned by training/tune_baselines.py, written by training/write_baselines.py.
+PAPER_FILE = Path(__file__).with_name("paper_baselines.json")
+BASELINES = json.loads(PAPER_FILE.read_text())
 
 CONTROLLERS = ("fixed", "fuzzy", "drl")
 
