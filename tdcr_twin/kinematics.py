@@ -41,6 +41,8 @@ __all__ = [
     "Kinematics",
     "arc_functions",
     "segment_transform",
+    "tip_pose",
+    "config_jacobian",
     "right_pseudo_inverse",
     "velocity_null_space_projector",
     "force_null_space_projector",
@@ -188,6 +190,37 @@ def _chain(q):
     return Rs, ps, w
 
 
+def tip_pose(q) -> tuple[np.ndarray, np.ndarray]:
+    """Tip position (3,) [m] and orientation (3, 3) of configuration ``q`` (K rows of s,
+    theta_x, theta_y), from the one chain (``_chain``)."""
+    q = np.asarray(q, dtype=float).tolist()
+    Rs, ps, w = _chain(q)
+    Rw = _matvec(Rs[0], w[0])
+    G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    for R in Rs:
+        G = _matmul(G, R)
+    return np.array([ps[0][0] + Rw[0], ps[0][1] + Rw[1], ps[0][2] + Rw[2]]), np.array(G).reshape(3, 3)
+
+
+def config_jacobian(q, *, bending_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Tip position (3,) [m] and dX/dq of configuration ``q``: (3, 3 K) over (s, theta_x,
+    theta_y) per segment, or with ``bending_only`` (3, 2 K) over the bending angles, arc
+    lengths held. Segment by segment from the tip back: with w_k the tip in the end frame of
+    segment k, ``X = o_{k-1} + G_{k-1} (p_k + R_k w_k)`` and so
+    ``dX/dq_k = G_{k-1} d(p_k + R_k w_k)/dq_k``. Written with plain floats: a control loop calls
+    this at every period."""
+    q = np.asarray(q, dtype=float).tolist()
+    Rs, ps, w = _chain(q)
+    columns = []
+    G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    for k in range(len(q)):
+        d_s, d_tx, d_ty = _segment_derivatives(*q[k], w[k])
+        columns.extend(_matvec(G, d) for d in ((d_tx, d_ty) if bending_only else (d_s, d_tx, d_ty)))
+        G = _matmul(G, Rs[k])
+    Rw = _matvec(Rs[0], w[0])
+    return np.array([ps[0][0] + Rw[0], ps[0][1] + Rw[1], ps[0][2] + Rw[2]]), np.array(columns).T
+
+
 class Kinematics:
     """CC kinematics of ``robot``: tendon lengths <-> configuration -> disk frames, tip, Jacobian.
 
@@ -237,32 +270,13 @@ class Kinematics:
     # --- forward kinematics --------------------------------------------------------------
     def tip(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3,) tip position in the base frame [m]."""
-        q = self.config_from_lengths(lengths_m)
-        G, o = np.eye(3), np.zeros(3)
-        for s, tx, ty in q:
-            R, p = segment_transform(s, tx, ty)
-            o = o + G @ p
-            G = G @ R
-        return o
+        return tip_pose(self.config_from_lengths(lengths_m))[0]
 
     def tip_and_jacobian(self, lengths_m) -> tuple[np.ndarray, np.ndarray]:
-        """Tip position (3,) [m] and linear Jacobian J = dX/dL (3, n_tendons) [m/m] (eq. 1).
-
-        Segment by segment from the tip back: with w_k the tip in the end frame of
-        segment k, ``X = o_{k-1} + G_{k-1} (p_k + R_k w_k)`` and so
-        ``dX/dq_k = G_{k-1} d(p_k + R_k w_k)/dq_k``; then ``J = dX/dq M^+``.
-        Written with plain floats: a control loop calls this at every period.
-        """
-        q = self.config_from_lengths(lengths_m).tolist()
-        Rs, ps, w = _chain(q)
-        columns = []
-        G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        for k in range(len(q)):
-            columns.extend(_matvec(G, d) for d in _segment_derivatives(*q[k], w[k]))
-            G = _matmul(G, Rs[k])
-        Rw = _matvec(Rs[0], w[0])
-        tip = np.array([ps[0][0] + Rw[0], ps[0][1] + Rw[1], ps[0][2] + Rw[2]])
-        return tip, np.array(columns).T @ self._M_pinv
+        """Tip position (3,) [m] and linear Jacobian J = dX/dL (3, n_tendons) [m/m] (eq. 1):
+        ``J = dX/dq M^+`` (``config_jacobian``)."""
+        tip, dX_dq = config_jacobian(self.config_from_lengths(lengths_m))
+        return tip, dX_dq @ self._M_pinv
 
     def jacobian(self, lengths_m) -> np.ndarray:
         """(n_tendons,) tendon lengths [m] -> (3, n_tendons) Jacobian dX/dL (eq. 1)."""
@@ -271,15 +285,7 @@ class Kinematics:
     def bending_config_jacobian(self, lengths_m) -> np.ndarray:
         """(3, 2 K) d tip / d(theta_x_1, theta_y_1, ..., theta_x_K, theta_y_K), arc lengths held:
         the tip's motion per bending angle of each segment [m/rad] (the bending columns of dX/dq)."""
-        q = self.config_from_lengths(lengths_m).tolist()
-        Rs, _, w = _chain(q)
-        columns = []
-        G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        for k in range(len(q)):
-            _, d_tx, d_ty = _segment_derivatives(*q[k], w[k])
-            columns.extend([_matvec(G, d_tx), _matvec(G, d_ty)])
-            G = _matmul(G, Rs[k])
-        return np.array(columns).T
+        return config_jacobian(self.config_from_lengths(lengths_m), bending_only=True)[1]
 
     def bending_jacobian(self, lengths_m, config_jacobian: np.ndarray | None = None) -> np.ndarray:
         """(3, n_tendons) dX/dL through the bending of the segments only, arc lengths held.

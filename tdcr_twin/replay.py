@@ -40,7 +40,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 import scipy.optimize
 
-from .kinematics import Kinematics, segment_transform
+from .kinematics import Kinematics, tip_pose
 from .measured import Recording, TipScore, tip_rmse
 from .robot import Robot, from_dict, to_dict
 
@@ -165,22 +165,13 @@ def _marker(p, R, params: ReplayParameters) -> np.ndarray:
     return p + R[:, 2] * params.tip_extension_m + np.asarray(params.marker_offset_m)
 
 
-def _tip_pose(q) -> tuple[np.ndarray, np.ndarray]:
-    G, o = np.eye(3), np.zeros(3)
-    for s, tx, ty in q:
-        R, p = segment_transform(s, tx, ty)
-        o = o + G @ p
-        G = G @ R
-    return o, G
-
-
 # --- pcc_kinematic --------------------------------------------------------------------------
 def _pcc_kinematic(robot: Robot, d: np.ndarray, params: ReplayParameters) -> np.ndarray:
     kin = Kinematics(_robot_of(robot, params))
     rest = kin.straight_lengths_m[None, :] - d + np.asarray(params.length_offsets_m)[None, :]
     out = np.empty((len(d), 3))
     for n, L in enumerate(rest):
-        p, R = _tip_pose(kin.config_from_lengths(L))
+        p, R = tip_pose(kin.config_from_lengths(L))
         out[n] = _marker(p, R, params)
     return out
 
@@ -240,7 +231,7 @@ def _pcc_spring(robot: Robot, d: np.ndarray, params: ReplayParameters) -> np.nda
     out = np.empty((len(d), 3))
     for n, row in enumerate(d):
         x = model.solve(row, x)
-        p, R = _tip_pose(model.config(x))
+        p, R = tip_pose(model.config(x))
         out[n] = _marker(p, R, params)
     return out
 

@@ -113,7 +113,7 @@ def bending_candidates(robot, target_m, *, initial=None, tol_m: float = 1e-6) ->
     on the bending (small bending preferred), then Newton steps onto the nearest exact
     solution. Empty when no start reaches the target.
     """
-    from .kinematics import _chain, _matmul, _matvec, _segment_derivatives
+    from .kinematics import config_jacobian, tip_pose
 
     target = np.asarray(target_m, dtype=float)
     arcs = [s.length_m for s in robot.segments]
@@ -123,19 +123,10 @@ def bending_candidates(robot, target_m, *, initial=None, tol_m: float = 1e-6) ->
         return [(arcs[k], float(th[2 * k]), float(th[2 * k + 1])) for k in range(K)]
 
     def tip(th):
-        Rs, ps, w = _chain(config(th))
-        Rw = _matvec(Rs[0], w[0])
-        return np.array([ps[0][i] + Rw[i] for i in range(3)])
+        return tip_pose(config(th))[0]
 
     def tip_jacobian(th):  # (3, 2 K) analytic, as Kinematics.bending_config_jacobian
-        q = config(th)
-        Rs, _, w = _chain(q)
-        columns, G = [], (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        for k in range(K):
-            _, d_tx, d_ty = _segment_derivatives(*q[k], w[k])
-            columns.extend([_matvec(G, d_tx), _matvec(G, d_ty)])
-            G = _matmul(G, Rs[k])
-        return np.array(columns).T
+        return config_jacobian(config(th), bending_only=True)[1]
 
     def solve(th):
         """Gauss-Newton with the 1e-3 weight on the bending (steps capped at 0.5 rad), then

@@ -199,3 +199,30 @@ def test_returned_arrays_are_fresh():
     J[:] = 99
     tip2, J2 = kin.tip_and_jacobian(L)
     assert tip2[2] == pytest.approx(0.4) and np.all(np.abs(J2) < 10)
+
+
+def test_tip_pose_and_config_jacobian_are_the_chain_every_caller_uses():
+    """The one forward-kinematics chain: tip_pose is the last disk frame of disk_frames (an
+    independent product of the segments' matrices), and config_jacobian's columns are the
+    finite differences of tip_pose; its bending columns are Kinematics.bending_config_jacobian's."""
+    from tdcr_twin.kinematics import config_jacobian, tip_pose
+
+    robot = preset("default")
+    kin = Kinematics(robot)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        L = kin.lengths_from_config(np.c_[[s.length_m for s in robot.segments], rng.normal(0, 0.6, (2, 2))])
+        q = kin.config_from_lengths(L)
+        pos, rot = kin.disk_frames(L)
+        p, R = tip_pose(q)
+        np.testing.assert_allclose(p, pos[-1], atol=1e-12)
+        np.testing.assert_allclose(R, rot[-1], atol=1e-12)
+        tip, J = config_jacobian(q)
+        np.testing.assert_allclose(tip, p, atol=1e-15)
+        h = 1e-7
+        fd = np.column_stack([(tip_pose(q + h * e.reshape(q.shape))[0] - tip_pose(q - h * e.reshape(q.shape))[0]) / (2 * h)
+                              for e in np.eye(q.size)])
+        np.testing.assert_allclose(J, fd, atol=1e-7)
+        bend = config_jacobian(q, bending_only=True)[1]
+        np.testing.assert_allclose(bend, J[:, [i for i in range(q.size) if i % 3]], atol=1e-15)
+        np.testing.assert_allclose(bend, kin.bending_config_jacobian(L), atol=1e-15)
