@@ -17,7 +17,7 @@ def test_the_gain_vector_round_trips_and_kd_reaches_zero():
     g = tc.to_gains(tc.to_theta(six))
     np.testing.assert_allclose(g.as_vector(), six[[0, 0, 1, 2, 2, 3, 4, 4, 5]], atol=1e-12)
     assert tc.to_gains(np.full(6, -50.0)).kd.tolist() == [0.0, 0.0, 0.0]  # K_D clipped at zero, never negative
-    s = tc.scaled(Gains([1, 1, 2], [3, 3, 4], [0, 0, 1]), 1.5)
+    s = Gains([1, 1, 2], [3, 3, 4], [0, 0, 1]).scaled(1.5)  # the gain margin's scaling
     np.testing.assert_allclose(s.as_vector(), [1.5, 1.5, 3, 4.5, 4.5, 6, 0, 0, 1.5])
 
 

@@ -14,11 +14,9 @@ training summary and the evaluations along the way.
 import argparse
 import json
 import shutil
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def add_envelope(run: Path, actor_file: Path) -> None:

@@ -46,7 +46,6 @@ from pathlib import Path
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from training.train_ddpg import DEFAULT_CONFIG, apply_overrides, connect_ray, parse_value, require_ray  # noqa: E402
 

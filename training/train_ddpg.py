@@ -101,7 +101,6 @@ from pathlib import Path
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 BACKENDS = ("auto", "local", "multiprocess", "async", "ray")
 VALIDATION = "validation"  # eval.trajectory: the validation paths of the training path generator
