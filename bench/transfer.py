@@ -68,17 +68,18 @@ def main():
         draws = held_out_draws(robot.n_tendons, args.twins)
         results = {}
         for name in names:
-            def tuner(plant, name=name):
-                base, _, law = name.partition("-")
-                return make_controller(base, rname, plant, law=law or None, policy=policy if name == "drl" else None)
-            laws = f"{tuner('pcc')[1].law} / {tuner('twin')[1].law}"
-            pcc = rmse(robot, tuner("pcc"), PCCPlant(robot), traj)
+            base, _, law = name.partition("-")
+            # one controller per plant: every run starts with the tuner's reset (evaluation.track)
+            on_pcc, on_twin = (make_controller(base, rname, plant, law=law or None,
+                                               policy=policy if name == "drl" else None) for plant in ("pcc", "twin"))
+            laws = f"{on_pcc[1].law} / {on_twin[1].law}"
+            pcc = rmse(robot, on_pcc, PCCPlant(robot), traj)
             twin.nominal()
-            nominal = rmse(robot, tuner("twin"), TwinPlant(twin), traj)
+            nominal = rmse(robot, on_twin, TwinPlant(twin), traj)
             held = []
             for d in draws:
                 twin.set_parameters(**d)
-                held.append(rmse(robot, tuner("twin"), TwinPlant(twin), traj))
+                held.append(rmse(robot, on_twin, TwinPlant(twin), traj))
             twin.nominal()
             results[name] = (pcc, nominal, np.array(held), laws)
         for name in names:

@@ -190,16 +190,20 @@ def _chain(q):
     return Rs, ps, w
 
 
+def _tip(Rs, ps, w) -> np.ndarray:
+    """The tip (3,) from ``_chain``'s output: the first segment's end plus the rest of the arm."""
+    Rw = _matvec(Rs[0], w[0])
+    return np.array([ps[0][0] + Rw[0], ps[0][1] + Rw[1], ps[0][2] + Rw[2]])
+
+
 def tip_pose(q) -> tuple[np.ndarray, np.ndarray]:
     """Tip position (3,) [m] and orientation (3, 3) of configuration ``q`` (K rows of s,
     theta_x, theta_y), from the one chain (``_chain``)."""
-    q = np.asarray(q, dtype=float).tolist()
-    Rs, ps, w = _chain(q)
-    Rw = _matvec(Rs[0], w[0])
+    Rs, ps, w = _chain(np.asarray(q, dtype=float).tolist())
     G = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     for R in Rs:
         G = _matmul(G, R)
-    return np.array([ps[0][0] + Rw[0], ps[0][1] + Rw[1], ps[0][2] + Rw[2]]), np.array(G).reshape(3, 3)
+    return _tip(Rs, ps, w), np.array(G).reshape(3, 3)
 
 
 def config_jacobian(q, *, bending_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -217,8 +221,7 @@ def config_jacobian(q, *, bending_only: bool = False) -> tuple[np.ndarray, np.nd
         d_s, d_tx, d_ty = _segment_derivatives(*q[k], w[k])
         columns.extend(_matvec(G, d) for d in ((d_tx, d_ty) if bending_only else (d_s, d_tx, d_ty)))
         G = _matmul(G, Rs[k])
-    Rw = _matvec(Rs[0], w[0])
-    return np.array([ps[0][0] + Rw[0], ps[0][1] + Rw[1], ps[0][2] + Rw[2]]), np.array(columns).T
+    return _tip(Rs, ps, w), np.array(columns).T
 
 
 class Kinematics:

@@ -109,7 +109,6 @@ class ActorShape:
 def plot(record: dict, path: Path) -> Path:
     """The search's training cost (best and median of each generation) and validation cost
     (every ``--val-every`` generations) against the baseline's."""
-
     from tdcr_twin.plots import subplots
 
     g = record["generations"]
@@ -232,6 +231,9 @@ def main(argv=None) -> int:
     def tuner(z):
         return DRLGainTuner(shape.weights(full(z)), actor_config)
 
+    def baseline():
+        return FixedGains(compliance_gains(robot.name, args.plant))
+
     def costs(make, paths, plant_set) -> tuple[float, float]:
         """(search cost, mean RMSE) of the tuner ``make()`` builds: the mean RMSE over paths x
         plants (``tune_compliance.set_cost``) and, with ``--margin``, the worse of it and the
@@ -257,11 +259,9 @@ def main(argv=None) -> int:
         z0 = x0[-9:] if args.fixed_only else x0
         es = cma.CMAEvolutionStrategy(z0, args.sigma, {"popsize": args.popsize, "CMA_diagonal": not args.fixed_only,
                                                        "seed": args.seed + 1, "verbose": -9})
-        base_train = cost(lambda: FixedGains(compliance_gains(robot.name, args.plant)), train, plants)
+        base_train = cost(baseline, train, plants)
         zero_train = cost(lambda: tuner(z0), train, plants)  # the baseline's, unless --start-from
-        (base_val, base_nom), (zero_val, zero_nom) = (
-            costs(make, val, val_plants) for make in (lambda: FixedGains(compliance_gains(robot.name, args.plant)),
-                                                      lambda: tuner(z0)))
+        (base_val, base_nom), (zero_val, zero_nom) = (costs(make, val, val_plants) for make in (baseline, lambda: tuner(z0)))
         margin = {}
         if args.margin:  # the search selects on the margin cost; the table reports the nominal one beside it
             margin = {"validation_nominal_m": base_nom, "start_validation_nominal_m": zero_nom}

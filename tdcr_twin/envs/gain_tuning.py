@@ -201,7 +201,7 @@ class MTJGainTuningEnv(gym.Env):
             lo_hi = np.array([np.nan])
         if not (lo_hi.shape == (2,) and np.all(np.isfinite(lo_hi)) and 0 < lo_hi[0] <= lo_hi[1]):
             raise ValueError(f"gain_scale must be (low, high) with 0 < low <= high, got {gain_scale!r}")
-        self.gain_scale_range, self.gain_scale = (float(gain_scale[0]), float(gain_scale[1])), 1.0
+        self.gain_scale_range, self.gain_scale = (float(lo_hi[0]), float(lo_hi[1])), 1.0
         self.level = np.zeros(9)
         self.law, self.action_map, self.gain_decades = law, action_map, float(gain_decades)
         self.reward_kind = reward
