@@ -4,11 +4,18 @@ of the paper's Figure 11 with its safety layer, and an emulator that puts the Mu
 behind the same serial port and cameras.
 
     config          the rig file (configs/rig.toml): servos, inner loop, safety, cameras
-    protocol        Protocol 1.0 packets (checksums, parsing) for the emulator side and tests
-    servos          the servo bus through the official dynamixel-sdk, tick/angle/length maps
-    loadcells       the load-cell board (ID 100, PROTOCOL.md) and its per-cell calibration
-    cameras         OpenCV cameras, marker segmentation, camera models, triangulation
-    camera_calibration, calibrate   checkerboard and load-cell calibration commands
+    ax12a           the AX-12A's control table and position geometry, without the SDK
+    bus/            the serial main board and what talks over it:
+      protocol        Protocol 1.0 packets (checksums, parsing) for the emulator side and tests
+      servos          the servo bus through the official dynamixel-sdk, tick/angle/length maps
+      loadcells       the load-cell board (ID 100, PROTOCOL.md) and its per-cell calibration
+    vision/         the two tip cameras:
+      capture         OpenCV cameras, latest frame only
+      marker          the tip marker's segmentation
+      camera_model    camera models (file, MuJoCo) and triangulation
+      stereo          the stereo tip tracker
+      calibration     checkerboard calibration of a camera
+    calibrate       python -m hardware.calibrate cameras|loadcells: the two calibration commands
     safety          limits, watchdogs and trips
     cascade         the I/O-free cascade: MTJ + gain tuner -> tensions -> tension PI -> ticks
     rig             one robot: bus + board + cameras, closed with the torque off

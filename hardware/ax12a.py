@@ -1,6 +1,6 @@
 """The Dynamixel AX-12A's facts the project uses, without the SDK: its control table
 addresses (see hardware/PROTOCOL.md) and its position geometry (ticks 0..1023 over 0..300
-degrees). ``hardware.servos`` (the bus, through the Dynamixel SDK), ``hardware.config`` and
+degrees). ``hardware.bus.servos`` (the bus, through the Dynamixel SDK), ``hardware.config`` and
 the emulator read them from here."""
 
 import math
@@ -30,3 +30,19 @@ RANGE_RAD = math.radians(300.0)  # ticks 0..1023 span 0..300 degrees
 RAD_PER_TICK = RANGE_RAD / TICKS_MAX
 
 TICKS_PER_RAD = 1.0 / RAD_PER_TICK
+
+# speed (joint mode): the moving-speed register counts 0.111 rpm a unit, 0 = no speed control,
+# the no-load maximum of 114 rpm at 12 V (datasheet)
+RPM_PER_SPEED_UNIT = 0.111
+NO_LOAD_SPEED_RAD_S = 114 * 2 * math.pi / 60
+
+
+def moving_speed_rad_s(register):
+    """Shaft speed [rad/s] a moving-speed register value (0-1023, or an array of them) asks
+    for: 0.111 rpm a unit, capped at the no-load speed, and 0 = the no-load speed."""
+    import numpy as np
+
+    reg = np.asarray(register, dtype=float)
+    speed = np.where(reg == 0, NO_LOAD_SPEED_RAD_S,
+                     np.minimum(reg * RPM_PER_SPEED_UNIT * 2 * math.pi / 60, NO_LOAD_SPEED_RAD_S))
+    return float(speed) if speed.ndim == 0 else speed

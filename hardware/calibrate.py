@@ -5,8 +5,8 @@
     python -m hardware.calibrate loadcells --port /dev/ttyUSB0 --known-n 9.81 --out loadcells.json
 
 ``cameras``: checkerboard intrinsics from several views, extrinsics in the robot's base frame
-from one view of the board at a known pose (``hardware.camera_calibration``); ``loadcells``:
-per-cell offset and gain from a tare and a known weight (``hardware.loadcells``).
+from one view of the board at a known pose (``hardware.vision.calibration``); ``loadcells``:
+per-cell offset and gain from a tare and a known weight (``hardware.bus.loadcells``).
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ def main(argv=None) -> int:
         print(USAGE, file=sys.stderr)
         return 2
     if argv[0] == "cameras":
-        from .camera_calibration import main as cameras
+        from .vision.calibration import main as cameras
 
         return cameras(argv[1:])
-    from .loadcells import calibrate_main
+    from .bus.loadcells import calibrate_main
 
     return calibrate_main(argv)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .ax12a import TICKS_PER_RAD
+from .ax12a import TICKS_MAX, TICKS_PER_RAD
 
 __all__ = ["CameraSetup", "InnerLoop", "RigConfig", "SafetyLimits", "ServoSetup", "DEFAULT_RIG"]
 
@@ -149,7 +149,7 @@ class RigConfig:
             (self.board_id not in s.ids and 1 <= self.board_id <= 252, "board_id must be 1-252 and not a servo ID"),
             (s.pulley_radius_m > 0, "servos.pulley_radius_m must be > 0"),
             (s.direction in (1, -1), "servos.direction must be 1 or -1"),
-            (0 <= s.min_ticks < s.max_ticks <= 1023, "servos.min_ticks < max_ticks within 0-1023"),
+            (0 <= s.min_ticks < s.max_ticks <= TICKS_MAX, "servos.min_ticks < max_ticks within 0-1023"),
             (all(s.min_ticks <= z <= s.max_ticks for z in s.zero_ticks), "servos.zero_ticks within the angle limits"),
             (i.period_s > 0 and i.outer_every >= 1, "inner.period_s > 0 and inner.outer_every >= 1"),
             (i.bandwidth_hz > 0 and i.rate_limit_rad_s > 0 and i.series_stiffness_n_m > 0,

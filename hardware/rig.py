@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from .cameras import Camera, CameraConfig, CameraModel, MarkerConfig, StereoTracker
+from .bus.loadcells import Calibration, LoadCellBoard
+from .bus.servos import BusError, ServoBus
 from .config import RigConfig
-from .loadcells import Calibration, LoadCellBoard
-from .servos import BusError, ServoBus
+from .vision import Camera, CameraConfig, CameraModel, MarkerConfig, StereoTracker
 
 __all__ = ["Rig", "RigError", "TipThread"]
 

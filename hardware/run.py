@@ -48,13 +48,14 @@ import signal
 import sys
 import time
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .ax12a import TICKS_PER_RAD
 from .config import DEFAULT_RIG, RigConfig
-from .log import CycleLog, load_log, tracking_result
+from .log import CycleLog, load_log, named, stacked, tracking_result
 from .safety import Trip
 
 __all__ = ["MAX_LATE_FRACTION", "MAX_TENSION_OUT_FRACTION", "CascadeRun", "main", "run_problems", "step_windings",
@@ -117,7 +118,7 @@ def run_problems(log: dict, cfg: RigConfig, *, tracking: bool, preroll_converged
     track = phase == "track"
     if tracking and np.any(track):
         lo, hi, tol = cfg.safety.min_pretension_n, cfg.safety.soft_limit_n, tension_tolerance_n(cfg)
-        T = np.column_stack([log[f"T{i}_n"][track] for i in range(1, len(cfg.servos.ids) + 1)])
+        T = stacked(log, "tensions", len(cfg.servos.ids))[track]
         out = np.any((T < lo - tol) | (T > hi + tol), axis=1)
         share = float(out.mean())
         checks.update(tension_out_fraction=share, max_tension_out_fraction=max_tension_out_fraction,
@@ -285,14 +286,11 @@ class CascadeRun:
         row = {"wall_s": time.monotonic(), "t_s": t, "phase": self.phase, "cycle": self.cycle,
                "tip_valid": int(self._tip_valid), "reprojection_px": self._reproj, "tip_age_s": self._tip_age,
                "sequence": int(sample.sequence), "overrun": int(overrun), "flags": "|".join(flags)}
-        for i, a in enumerate("xyz"):
-            row[f"ref_{a}_m"], row[f"tip_{a}_m"] = float(self._ref[i]), float(self._tip[i])
-        for i in range(9):
-            row[f"k{i + 1}"] = float(g[i])
-        for i in range(self.cascade.n):
-            row[f"Td{i + 1}_n"], row[f"T{i + 1}_n"] = float(self.cascade.desired_n[i]), float(T[i])
-            row[f"goal{i + 1}"], row[f"pos{i + 1}"] = int(self._goal[i]), int(self._ticks[i])
-            row[f"L{i + 1}_m"] = float(L[i])
+        n = self.cascade.n
+        row |= {**named("ref", self._ref[:3]), **named("tip", self._tip[:3]), **named("gains", g[:9]),
+                **named("desired", self.cascade.desired_n[:n]), **named("tensions", T[:n]),
+                **named("goals", self._goal[:n], int), **named("positions", self._ticks[:n], int),
+                **named("lengths", L[:n])}
         self.log.write(**row)
         safety.flags.clear()
         self.cycle += 1
@@ -422,7 +420,7 @@ class CascadeRun:
 
 
 def load_trajectory(name: str):
-    from tdcr_twin.trajectories import load as load_trajectory
+    from tdcr_twin.tasks.trajectories import load as load_trajectory
 
     return load_trajectory(name)
 
@@ -491,7 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def estop(cfg: RigConfig, port: str) -> int:
-    from .servos import ServoBus
+    from .bus.servos import ServoBus
 
     bus = ServoBus(port, baud=cfg.baud, servo_ids=cfg.servos.ids)
     bus.open()
@@ -507,27 +505,74 @@ def estop(cfg: RigConfig, port: str) -> int:
     return 0
 
 
+class BadInput(Exception):
+    """Arguments or a rig file that cannot make a run: reported as ``error: ...``, exit status 2."""
+
+
+@dataclass
+class RunSetup:
+    """What one run is made of (``build_run``): the rig file, the robot and the path, the
+    controller's law, the cascade, the output folder and its log, the rig (not yet open) and
+    the cycle that drives it."""
+
+    cfg: RigConfig
+    robot: object
+    traj: object
+    law: str
+    cascade: object
+    out: Path
+    log: CycleLog
+    rig: object
+    runner: CascadeRun
+
+
 def main(argv=None) -> int:
+    """The run, step by step (module docstring): parse the command line, load the rig file
+    (``--estop``: torque off and exit), check the arguments, build the run, drive the rig with
+    the torque off whatever ends it, then check the log and write the outputs."""
     args = build_parser().parse_args(argv)
     try:
-        cfg = RigConfig.load(args.rig)
-    except ValueError as exc:
+        cfg = load_rig(args.rig)
+        if args.estop:
+            return estop(cfg, args.port)
+        check_arguments(args)
+        run = build_run(args, cfg)
+    except BadInput as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.estop:
-        return estop(cfg, args.port)
+    status, code, info = drive(run, args)
+    return report(run, args, status, code, info)
+
+
+def load_rig(path) -> RigConfig:
+    """The rig file (BadInput if it is missing or wrong)."""
+    try:
+        return RigConfig.load(path)
+    except ValueError as exc:
+        raise BadInput(exc) from None
+
+
+def check_arguments(args) -> None:
+    """The arguments a run needs beyond what the parser checks."""
     if not (args.time_scale > 0 and np.isfinite(args.time_scale)):
-        print(f"error: --time-scale must be > 0, got {args.time_scale}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise BadInput(f"--time-scale must be > 0, got {args.time_scale}")
     if not args.cameras or not args.camera_models:
-        print("error: --cameras A,B and --camera-models A.json,B.json are needed (two cameras)", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise BadInput("--cameras A,B and --camera-models A.json,B.json are needed (two cameras)")
+
+
+def excites(args) -> bool:
+    """True for a run of excitation inputs (--harmonic, --steps) instead of tracking."""
+    return args.harmonic is not None or args.steps is not None
+
+
+def build_run(args, cfg: RigConfig) -> RunSetup:
+    """The robot, the path, the controller (BadInput if it cannot be made), the cascade, the
+    output folder with its log, the rig (closed) and the cycle."""
     from tdcr_twin.control.baselines import make_controller
     from tdcr_twin.robot import load
 
     from .cascade import Cascade
-    from .rig import Rig, RigError
-    from .servos import BusError
+    from .rig import Rig
 
     robot = load(cfg.robot)
     traj = load_trajectory(args.trajectory)
@@ -535,43 +580,35 @@ def main(argv=None) -> int:
         tuner, params = make_controller(args.controller, robot.name, "twin", law=args.law, policy=args.policy,
                                         dt_s=cfg.outer_period_s, limit_n=cfg.safety.soft_limit_n)
     except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    law = params.law
+        raise BadInput(exc) from None
     cascade = Cascade(robot, cfg, tuner, params)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log = CycleLog(out / "log.csv")
     rig = Rig(cfg, port=args.port, cameras=args.cameras.split(","), camera_models=args.camera_models.split(","),
               calibration=args.loadcell_calibration, time_scale=args.time_scale)
-
     runner = CascadeRun(rig, cascade, traj, log, time_scale=args.time_scale, duration_s=args.duration,
                         preroll_s=args.preroll_s, progress=not args.no_progress)
+    return RunSetup(cfg=cfg, robot=robot, traj=traj, law=params.law, cascade=cascade, out=out, log=log, rig=rig,
+                    runner=runner)
 
-    def on_signal(signum, frame):
-        # only a flag: raising inside an SDK transaction would leave the port busy and the
-        # torque-off broadcast refused; the cycle acts on it at its next start
-        runner.stop_requested = f"signal {signal.Signals(signum).name}"
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+def drive(run: RunSetup, args) -> tuple[str, int, dict]:
+    """Open the rig and run the phases (``run_phases``), SIGINT and SIGTERM stopping the cycle
+    at its next start. Whatever ends it (the end, a trip, a signal, any exception): torque
+    off, port, cameras and log closed (``shut_down``). Returns (status, exit status, what the
+    phases reported, as far as they got)."""
+    from .bus.servos import BusError
+    from .rig import RigError
+
+    previous = stop_on_signals(run.runner)
     status, code, info = "done", EXIT_DONE, {}
-    excite = args.harmonic is not None or args.steps is not None
     try:
-        rig.open()
-        first = rig.wait_for_tip(5.0 * args.time_scale)
-        if first is None or not first.valid:
-            raise cascade.safety.trip(0.0, "no valid camera tip at the start "
-                                           f"({first.reason if first is not None else 'no frames'})")
-        if not excite:
-            info = runner.run()
-        if args.harmonic is not None:
-            info = runner.run_harmonic(*args.harmonic)
-        if args.steps is not None:
-            info = {**info, **runner.run_steps(*args.steps)}
+        run_phases(run, args, info)
     except Trip as exc:
         status, code = f"tripped: {exc.reason}", EXIT_TRIPPED
     except (BusError, RigError) as exc:  # the serial watchdog and a rig not as described: trips too
-        cascade.safety.trip(runner.elapsed_s, str(exc))
+        run.cascade.safety.trip(run.runner.elapsed_s, str(exc))
         status, code = f"tripped: {exc}", EXIT_TRIPPED
     except Interrupted as exc:
         status, code = f"interrupted ({exc})", EXIT_INTERRUPTED
@@ -579,24 +616,61 @@ def main(argv=None) -> int:
         status, code = f"error: {exc!r}", EXIT_ERROR
         traceback.print_exc()
     finally:
-        for s in previous:  # a second Ctrl-C must not cut the shutdown short
-            signal.signal(s, signal.SIG_IGN)
-        rig.close()
-        log.close()
-        for s, h in previous.items():
-            signal.signal(s, h)
-    info = {"cycles": runner.cycle, "overruns": runner.overruns, **info}
-    trips = [{"t_s": t, "reason": r} for t, r in cascade.safety.trips]
-    summary = {"status": status, "problems": [], "torque_off_confirmed": rig.torque_off_ok,
-               "controller": args.controller, "law": law, "trajectory": traj.name, "robot": robot.name, "trips": trips,
-               **info}
-    tool = Path(sys.executable).with_name("tdcr-twin")  # the project environment's command
+        shut_down(run, previous)
+    return status, code, info
+
+
+def stop_on_signals(runner: CascadeRun) -> dict:
+    """SIGINT and SIGTERM set ``runner.stop_requested``; returns the handlers they had."""
+
+    def on_signal(signum, frame):
+        # only a flag: raising inside an SDK transaction would leave the port busy and the
+        # torque-off broadcast refused; the cycle acts on it at its next start
+        runner.stop_requested = f"signal {signal.Signals(signum).name}"
+
+    return {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def run_phases(run: RunSetup, args, info: dict) -> None:
+    """The rig opened and a valid camera tip at the start, then the track, or the harmonic
+    and/or step inputs; each phase's report is added to ``info`` as it ends."""
+    run.rig.open()
+    first = run.rig.wait_for_tip(5.0 * args.time_scale)
+    if first is None or not first.valid:
+        raise run.cascade.safety.trip(0.0, "no valid camera tip at the start "
+                                           f"({first.reason if first is not None else 'no frames'})")
+    if not excites(args):
+        info.update(run.runner.run())
     if args.harmonic is not None:
-        print(f"harmonic inputs logged to {out / 'log.csv'}: {tool} validate-kinematics --log "
-              f"{out / 'log.csv'} --robot {robot.name} --out {out}", file=sys.stderr)
+        info.update(run.runner.run_harmonic(*args.harmonic))
     if args.steps is not None:
-        print(f"step inputs logged to {out / 'log.csv'}: {tool} identify --log {out / 'log.csv'} "
-              f"--robot {robot.name} --out {out / 'identify'}", file=sys.stderr)
+        info.update(run.runner.run_steps(*args.steps))
+
+
+def shut_down(run: RunSetup, previous: dict) -> None:
+    """Torque off and the rig closed (``Rig.close``), the log flushed and closed, with both
+    signals ignored meanwhile (a second Ctrl-C must not cut the shutdown short), then their
+    ``previous`` handlers back."""
+    for s in previous:
+        signal.signal(s, signal.SIG_IGN)
+    run.rig.close()
+    run.log.close()
+    for s, h in previous.items():
+        signal.signal(s, h)
+
+
+def report(run: RunSetup, args, status: str, code: int, info: dict) -> int:
+    """After the run: the commands that analyse an excitation log, the log's checks
+    (``run_problems``), the tracking results (plots, results.md), the verdict (exit status 4
+    when a run that reached its end has problems), summary.json and the status line on
+    stderr. Returns the exit status."""
+    runner, out = run.runner, run.out
+    info = {"cycles": runner.cycle, "overruns": runner.overruns, **info}
+    trips = [{"t_s": t, "reason": r} for t, r in run.cascade.safety.trips]
+    summary = {"status": status, "problems": [], "torque_off_confirmed": run.rig.torque_off_ok,
+               "controller": args.controller, "law": run.law, "trajectory": run.traj.name, "robot": run.robot.name,
+               "trips": trips, **info}
+    print_analysis_commands(run, args)
     problems: dict[str, str] = {}
     try:
         cycles = load_log(out / "log.csv")
@@ -605,22 +679,11 @@ def main(argv=None) -> int:
         print(f"the log cannot be checked: {exc}", file=sys.stderr)
     if cycles is not None and len(cycles["t_s"]):
         problems, summary["checks"] = run_problems(
-            cycles, cfg, tracking=not excite, preroll_converged=info.get("preroll_converged"),
+            cycles, run.cfg, tracking=not excites(args), preroll_converged=info.get("preroll_converged"),
             preroll_s=info.get("preroll_s"), preroll_tol_m=runner.preroll_tol_m,
             max_late_fraction=args.max_late_fraction)
-    if not excite and cycles is not None:
-        try:
-            res = tracking_result(cycles, floor_n=cfg.safety.min_pretension_n, limit_n=cfg.safety.soft_limit_n,
-                                  preroll_converged=bool(info.get("preroll_converged")))
-            from tdcr_twin.evaluation import write_outputs
-
-            write_outputs(res, out, title=f"{args.controller} on the rig ({traj.name})")
-            summary["metrics"] = res.metrics
-            for key, message in res.metrics.get("problems", {}).items():  # tdcr-twin track's verdict
-                problems.setdefault(key, message)
-            print((out / "results.md").read_text())
-        except ValueError as exc:
-            print(f"no tracking results: {exc}", file=sys.stderr)
+    if not excites(args) and cycles is not None:
+        write_tracking_results(run, args, cycles, info, summary, problems)
     summary["problems"] = list(problems)
     if code == EXIT_DONE and problems:
         status, code = "done with problems: " + "; ".join(problems.values()), EXIT_PROBLEMS
@@ -629,8 +692,39 @@ def main(argv=None) -> int:
         print(f"note: {runner.overruns} of {runner.cycle} cycles overran their period (see the log's flags)",
               file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    print(f"run {status}; torque off {'confirmed' if rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
+    print(f"run {status}; torque off {'confirmed' if run.rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
     return code
+
+
+def print_analysis_commands(run: RunSetup, args) -> None:
+    """For a log of excitation inputs: the tdcr-twin command that analyses it, on stderr."""
+    out = run.out
+    tool = Path(sys.executable).with_name("tdcr-twin")  # the project environment's command
+    if args.harmonic is not None:
+        print(f"harmonic inputs logged to {out / 'log.csv'}: {tool} validate-kinematics --log "
+              f"{out / 'log.csv'} --robot {run.robot.name} --out {out}", file=sys.stderr)
+    if args.steps is not None:
+        print(f"step inputs logged to {out / 'log.csv'}: {tool} identify --log {out / 'log.csv'} "
+              f"--robot {run.robot.name} --out {out / 'identify'}", file=sys.stderr)
+
+
+def write_tracking_results(run: RunSetup, args, cycles: dict, info: dict, summary: dict,
+                           problems: dict[str, str]) -> None:
+    """The track phase's plots and RMSE table (paper Figure 13) in the output folder, printed;
+    its metrics into ``summary`` and ``tdcr-twin track``'s problems into ``problems``."""
+    cfg, out = run.cfg, run.out
+    try:
+        res = tracking_result(cycles, floor_n=cfg.safety.min_pretension_n, limit_n=cfg.safety.soft_limit_n,
+                              preroll_converged=bool(info.get("preroll_converged")))
+        from tdcr_twin.tasks.evaluation import write_outputs
+
+        write_outputs(res, out, title=f"{args.controller} on the rig ({run.traj.name})")
+        summary["metrics"] = res.metrics
+        for key, message in res.metrics.get("problems", {}).items():  # tdcr-twin track's verdict
+            problems.setdefault(key, message)
+        print((out / "results.md").read_text())
+    except ValueError as exc:
+        print(f"no tracking results: {exc}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ class SafetyMonitor:
         return out
 
     def check_loadcells(self, sample, t_s: float) -> None:
-        """A load-cell sample (``hardware.loadcells.LoadCellSample``): trip on a tension over
+        """A load-cell sample (``hardware.bus.loadcells.LoadCellSample``): trip on a tension over
         the trip limit, a stale or saturated flag, or a sequence stalled for too long."""
         T = np.asarray(sample.tensions_n, dtype=float)
         if not np.all(np.isfinite(T)):

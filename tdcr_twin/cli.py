@@ -1,4 +1,7 @@
-"""The tdcr-twin command line: one subcommand per job (``tdcr-twin COMMAND --help`` for each)."""
+"""The tdcr-twin command line: one subcommand per job (``tdcr-twin COMMAND --help`` for each).
+
+The twin's commands are here; the sim-to-real ones (validate-kinematics, identify, report)
+are added by ``sim2real.cli``, whose ``main`` is the installed ``tdcr-twin``."""
 
 from __future__ import annotations
 
@@ -10,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from . import robot as robot_mod
+from .pcc.statics import PCCStatics, StaticsConvergenceError
 from .robot import RobotDescriptionError
-from .statics import PCCStatics, StaticsConvergenceError
 
 EXIT_BAD_INPUT = 2  # every command: bad arguments or input files
 EXIT_NOT_SETTLED = 3  # twin-statics: the twin did not settle
@@ -71,7 +74,7 @@ def cmd_statics(args) -> int:
 
 
 def cmd_twin_statics(args) -> int:
-    from .twin import Twin
+    from .sim.twin import Twin
 
     robot = _robot_from_args(args)
     if args.gravity is not None:
@@ -107,7 +110,7 @@ def cmd_twin_statics(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from .render import tension_sweep_video
+    from .sim.render import tension_sweep_video
 
     robot = _robot_from_args(args)
     if args.tensions is not None and args.tensions.size != robot.n_tendons:
@@ -123,9 +126,9 @@ def cmd_render(args) -> int:
 def cmd_track(args) -> int:
     from .control import Gains
     from .control.baselines import make_controller
-    from .evaluation import run_tracking
-    from .statics import PCCStatics
-    from .trajectories import check_reachable, load as load_trajectory
+    from .tasks.evaluation import run_tracking
+    from .pcc.statics import PCCStatics
+    from .tasks.trajectories import check_reachable, load as load_trajectory
 
     robot = _robot_from_args(args)
     traj = load_trajectory(args.trajectory)
@@ -150,93 +153,6 @@ def cmd_track(args) -> int:
         print(json.dumps({"controller": args.controller, "law": law, "plant": args.plant, "trajectory": traj.name,
                           "robot": robot.name, **run["metrics"]}))
     return 0 if run["metrics"]["tracked"] else EXIT_DID_NOT_TRACK
-
-
-def cmd_validate_kinematics(args) -> int:
-    """Section 5.3: harmonic inputs on the robot or the emulator (with --port), or an existing
-    log (--log); FK and J dL/dt against the camera; table and Figure 12-style plot."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    from .kinematics_validation import from_log, plot_validation
-
-    out = Path(args.out)
-    log = Path(args.log) if args.log else out / "log.csv"
-    run_code = 0
-    if args.port:
-        if not (args.cameras and args.camera_models):
-            raise ValueError("with --port, --cameras and --camera-models are needed too")
-        cmd = [sys.executable, "-m", "hardware.run", "--port", args.port, "--cameras", args.cameras,
-               "--camera-models", args.camera_models, "--time-scale", str(args.time_scale),
-               "--harmonic", args.harmonic, "--out", str(out), "--no-progress"]
-        if args.steps:
-            cmd += ["--steps", args.steps]
-        if args.rig:
-            cmd += ["--rig", args.rig]
-        run_code = subprocess.call(cmd)
-        if run_code not in (0, 4):  # 4: the recording is complete but has problems (hardware.run --help)
-            print(f"the harmonic run ended with status {run_code} (see {out / 'summary.json'})", file=sys.stderr)
-            return run_code
-        if run_code == 4:
-            status = json.loads((out / "summary.json").read_text())["status"]
-            print(f"warning: the harmonic run ended {status}; validating it anyway (exit status 4)", file=sys.stderr)
-    elif not args.log:
-        raise ValueError("give --log FILE, or --port with --cameras and --camera-models to record one")
-    robot = robot_mod.load(args.robot)
-    res = from_log(robot, log, phase=None if args.all_phases else "harmonic", window=args.window)
-    m = res.metrics
-    out.mkdir(parents=True, exist_ok=True)
-    plot_validation(res, out / "kinematics.png", title=f"{robot.name}: kinematics and Jacobian against the camera")
-    (out / "kinematics.json").write_text(json.dumps(m, indent=2))
-    fk, fk0, v = m["fk_rmse_m"], m["fk_rmse_offset_removed_m"], m["velocity_rmse_m_s"]
-    print(f"{m['samples']} camera samples every {m['sample_period_s'] * 1e3:.0f} ms")
-    print(f"{'':28} {'x':>8} {'y':>8} {'z':>8} {'norm':>8}")
-    print(f"{'FK RMSE [mm]':28}" + "".join(f" {fk[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
-    print(f"{'FK RMSE, offset removed [mm]':28}" + "".join(f" {fk0[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
-    print(f"{'J dL/dt RMSE [mm/s]':28}" + "".join(f" {v[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
-    print(f"(camera speed RMS {m['camera_speed_rms_m_s'] * 1e3:.1f} mm/s); wrote {out / 'kinematics.png'}")
-    return run_code
-
-
-def cmd_identify(args) -> int:
-    """Fit the twin's uncertain parameters to a hardware log (tdcr_twin.identify)."""
-    import sys
-    import time
-
-    from .identify import PARAMETERS, LogReplay, ServoDrive, identify, write_outputs
-
-    robot = robot_mod.load(args.robot)
-    fit = [f.strip() for f in args.fit.split(",") if f.strip()]
-    bad = [f for f in fit if f not in PARAMETERS]
-    if bad:
-        raise ValueError(f"--fit: unknown parameter(s) {bad}; choose from {', '.join(PARAMETERS)}")
-    replay = LogReplay(robot, ServoDrive.from_rig_toml(args.rig), args.log)
-    t0 = time.time()
-    print(f"{len(replay.t_cam)} camera samples over {replay.t_cam[-1] - replay.t_cam[0]:.1f} s; fitting "
-          f"{', '.join(fit)} on the first {args.train_fraction:.0%}", file=sys.stderr)
-    if "camera_delay_s" in fit and "damping_scale" in fit and "steps" not in replay.phases:
-        print("note: the log has no step inputs; on harmonic inputs alone the camera delay and the damping "
-              "trade off (record with python -m hardware.run --steps)", file=sys.stderr)
-    ident = identify(replay, fit=fit, train_fraction=args.train_fraction, max_nfev=args.max_nfev)
-    summary = write_outputs(ident, replay, args.out, command="tdcr-twin " + " ".join(sys.argv[1:]))
-    v, r = summary["values"], summary["rmse_m"]
-    for name in fit:
-        print(f"  {name:<20} {v[name]:.4g}")
-    print(f"tip RMSE, held-out part: nominal {r['nominal']['held_out'] * 1e3:.2f} mm -> identified "
-          f"{r['fitted']['held_out'] * 1e3:.2f} mm (training part {r['nominal']['train'] * 1e3:.2f} -> "
-          f"{r['fitted']['train'] * 1e3:.2f} mm); {ident.evaluations} replays, {time.time() - t0:.0f} s")
-    print(f"wrote {args.out}/identified.json, robot.toml, emulator.toml, identify.png")
-    return 0
-
-
-def cmd_report(args) -> int:
-    """The transfer report (tdcr_twin.report)."""
-    from .report import main as report
-
-    only = [s.strip() for s in args.only.split(",")] if args.only else None
-    return report(args.out, only)
 
 
 def cmd_robot_show(args) -> int:
@@ -272,12 +188,13 @@ def _robot_and_tensions(parser, *, tensions_required: bool, tensions_help: str, 
                                  "write --gravity=-9.81,0,0 for a leading minus sign")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from .evaluation import DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION, SATURATED_SHARE
-    from .identify import PARAMETERS as ID_PARAMETERS
-    from .trajectories import BUILT_IN
+def build_parser(extensions=()) -> argparse.ArgumentParser:
+    """The parser of the twin's commands; each of ``extensions`` (a callable taking the
+    subparsers) adds commands of a layer above (``sim2real.cli.add_commands``)."""
+    from .tasks.evaluation import DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION, SATURATED_SHARE
+    from .tasks.trajectories import BUILT_IN
 
-    p = argparse.ArgumentParser(prog="tdcr-twin", description=__doc__)
+    p = argparse.ArgumentParser(prog="tdcr-twin", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
 
     st = sub.add_parser("statics", help="equilibrium shape for given tendon tensions (PCC model)")
@@ -351,46 +268,6 @@ periods""")
     tr.add_argument("--no-check", action="store_true", help="skip the reachability check of the path")
     tr.set_defaults(func=cmd_track)
 
-    kv = sub.add_parser("validate-kinematics", help="FK and Jacobian against the camera (harmonic inputs)")
-    kv.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
-    kv.add_argument("--log", help="an existing hardware log (log.csv)")
-    kv.add_argument("--port", help="record first: the robot's (or the emulator's) serial device")
-    kv.add_argument("--cameras", help="with --port: two camera sources A,B")
-    kv.add_argument("--camera-models", help="with --port: their calibration files A.json,B.json")
-    kv.add_argument("--rig", help="with --port: rig file (default configs/rig.toml)")
-    kv.add_argument("--time-scale", type=float, default=1.0, help="with --port: as for hardware.run")
-    kv.add_argument("--harmonic", default="5,6,2", help="with --port: AMP_MM,PERIOD_S,CYCLES of the inputs")
-    kv.add_argument("--steps", help="with --port: then AMP_MM,HOLD_S,COUNT steps of the bend in the same log, "
-                    "for tdcr-twin identify (e.g. 4,0.8,20)")
-    kv.add_argument("--window", type=int, default=9, help="Savitzky-Golay window [camera samples]")
-    kv.add_argument("--all-phases", action="store_true", help="use every logged row, not only the harmonic phase")
-    kv.add_argument("--out", required=True, help="output folder")
-    kv.set_defaults(func=cmd_validate_kinematics)
-
-    idf = sub.add_parser("identify", help="fit the twin's uncertain parameters to a hardware log",
-                         description="Fit the twin's uncertain parameters to a hardware log; writes identified.json, "
-                                     "robot.toml (fitted Young's modulus), emulator.toml (fitted damping and "
-                                     "friction) and identify.png into --out.",
-                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    idf.add_argument("--log", required=True, help="hardware log (log.csv of python -m hardware.run)")
-    idf.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
-    idf.add_argument("--rig", default=str(Path(__file__).resolve().parents[1] / "configs" / "rig.toml"),
-                     help="rig file the log was recorded with (pulley, zero ticks, series stiffness)")
-    idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n,camera_delay_s",
-                     help="comma-separated parameters to fit (others nominal), from: "
-                          f"{', '.join(ID_PARAMETERS)}; damping and camera_delay_s separate only on a "
-                          "log with steps (python -m hardware.run --steps)")
-    idf.add_argument("--train-fraction", type=float, default=0.7, help="first part of the log that fits")
-    idf.add_argument("--max-nfev", type=int, default=60,
-                     help="most least-squares evaluations; the finite-difference Jacobian's replays come on top")
-    idf.add_argument("--out", required=True, help="output folder")
-    idf.set_defaults(func=cmd_identify)
-
-    rp = sub.add_parser("report", help="the transfer report: kinematics, identification, measured data, transfer")
-    rp.add_argument("--out", required=True, help="output folder (report.md, plots, parts/)")
-    rp.add_argument("--only", help="re-run only these steps (kinematics,identify,measured,transfer)")
-    rp.set_defaults(func=cmd_report)
-
     rb = sub.add_parser("robot", help="robot descriptions")
     rsub = rb.add_subparsers(dest="robot_command", required=True)
     show = rsub.add_parser("show", help="print a robot description (preset name or TOML file)")
@@ -400,11 +277,15 @@ periods""")
     demo = sub.add_parser("demo", help="run the demo on the default robot")
     demo.add_argument("--out", default="runs/demo", help="output folder")
     demo.set_defaults(func=cmd_demo)
+    for add_commands in extensions:
+        add_commands(sub)
     return p
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
+def main(argv=None, extensions=()) -> int:
+    """Run one command; the installed ``tdcr-twin`` is ``sim2real.cli.main``, which adds the
+    sim-to-real commands, and ``python -m tdcr_twin.cli`` runs the twin's alone."""
+    parser = build_parser(extensions)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

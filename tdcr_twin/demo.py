@@ -21,17 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .render import plot_shapes
+from .pcc.statics import PCCStatics
 from .robot import preset
-from .statics import PCCStatics
-from .trajectories import eq15, eq15_path
+from .sim.render import plot_shapes
+from .tasks.trajectories import eq15, eq15_path
 
 # (label, tensions T1..T6 [N]): tendons 1-3 end at disk 10, tendons 4-6 at disk 20.
 TENSION_SETS = [
     ("no tension", [0, 0, 0, 0, 0, 0]),
     ("T1 = 12 N", [12, 0, 0, 0, 0, 0]),
     ("T2 = 20, T6 = 12 N", [0, 20, 0, 0, 0, 12]),
-    # Found by tdcr_twin.workspace.reach: the tip on the eq. 15 path at t = pi/2 and 3 pi/4.
+    # Found by tdcr_twin.pcc.inverse.reach: the tip on the eq. 15 path at t = pi/2 and 3 pi/4.
     ("eq. 15 at t = pi/2 (0.175, 0, 0.346)", [0, 1.2, 4.5, 16.0, 0, 5.9]),
     ("eq. 15 at t = 3pi/4 (0.141, -0.1, 0.347)", [0, 0, 2.6, 13.0, 0, 14.7]),
 ]
@@ -39,7 +39,7 @@ TENSION_SETS = [
 
 def shapes_and_twin(robot, out: Path) -> list[dict]:
     """PCC shapes of TENSION_SETS (plot and table) and the settled twin under the same tensions."""
-    from .twin import Twin
+    from .sim.twin import Twin
 
     solver = PCCStatics(robot)
     shapes, rows = [], []
@@ -107,7 +107,7 @@ def comparison_plot(runs: dict, path: Path, title: str) -> Path:
 
 def run_demo(out: Path, *, video: bool = True) -> dict:
     from .control.baselines import make_controller
-    from .evaluation import run_tracking
+    from .tasks.evaluation import run_tracking
 
     robot = preset("default")
     out.mkdir(parents=True, exist_ok=True)

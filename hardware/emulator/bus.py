@@ -2,7 +2,7 @@
 
 ``EmulatedBus(devices, lock=lock).start()`` returns a path such as ``/dev/pts/5`` that
 ``dynamixel_sdk.PortHandler`` opens as it would a USB adapter. A reader thread parses the
-instruction packets (``hardware.protocol.PacketParser``) and answers as the devices would:
+instruction packets (``hardware.bus.protocol.PacketParser``) and answers as the devices would:
 
 - a unicast instruction to a known ID gets the device's status packet (error bits included),
   unless the device's status return level withholds it;
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware import protocol as p
+from hardware.bus import protocol as p
 from hardware.emulator.devices import Device
 
 INTER_BYTE_TIMEOUT_S = 0.020

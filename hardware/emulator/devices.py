@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware import protocol as p
+from hardware import ax12a as ax
+from hardware.bus import protocol as p
 
 
 @dataclass(frozen=True)
@@ -294,37 +295,37 @@ class AX12A(Device):
     the measured state with ``set_state``.
     """
 
-    MODEL_NUMBER = 12
+    MODEL_NUMBER = ax.AX12A_MODEL_NUMBER
     FIRMWARE = 24
     TABLE_SIZE = 50
     FACTORY_ID = 1
     TABLE = (
-        _r("model_number", 0, 2, "R", 12, eeprom=True),
+        _r("model_number", ax.ADDR_MODEL_NUMBER, 2, "R", ax.AX12A_MODEL_NUMBER, eeprom=True),
         _r("firmware_version", 2, 1, "R", 24, eeprom=True),
-        _r("id", 3, 1, "RW", 1, 0, 253, eeprom=True),
+        _r("id", ax.ADDR_ID, 1, "RW", 1, 0, 253, eeprom=True),
         _r("baud_rate", 4, 1, "RW", 1, 0, 254, eeprom=True),
-        _r("return_delay", 5, 1, "RW", 250, 0, 254, eeprom=True),
-        _r("cw_angle_limit", 6, 2, "RW", 0, 0, 1023, eeprom=True),
-        _r("ccw_angle_limit", 8, 2, "RW", 1023, 0, 1023, eeprom=True),
+        _r("return_delay", ax.ADDR_RETURN_DELAY, 1, "RW", 250, 0, 254, eeprom=True),
+        _r("cw_angle_limit", ax.ADDR_CW_ANGLE_LIMIT, 2, "RW", 0, 0, ax.TICKS_MAX, eeprom=True),
+        _r("ccw_angle_limit", ax.ADDR_CCW_ANGLE_LIMIT, 2, "RW", ax.TICKS_MAX, 0, ax.TICKS_MAX, eeprom=True),
         _r("temperature_limit", 11, 1, "RW", 70, 0, 150, eeprom=True),
         _r("min_voltage", 12, 1, "RW", 60, 50, 160, eeprom=True),
         _r("max_voltage", 13, 1, "RW", 140, 50, 160, eeprom=True),
         _r("max_torque", 14, 2, "RW", 1023, 0, 1023, eeprom=True),
-        _r("status_return_level", 16, 1, "RW", 2, 0, 2, eeprom=True),
+        _r("status_return_level", ax.ADDR_STATUS_RETURN_LEVEL, 1, "RW", 2, 0, 2, eeprom=True),
         _r("alarm_led", 17, 1, "RW", 36, 0, 127, eeprom=True),
         _r("alarm_shutdown", 18, 1, "RW", 36, 0, 127, eeprom=True),
-        _r("torque_enable", 24, 1, "RW", 0, 0, 1),
+        _r("torque_enable", ax.ADDR_TORQUE_ENABLE, 1, "RW", 0, 0, 1),
         _r("led", 25, 1, "RW", 0, 0, 1),
-        _r("cw_compliance_margin", 26, 1, "RW", 1, 0, 255),
-        _r("ccw_compliance_margin", 27, 1, "RW", 1, 0, 255),
-        _r("cw_compliance_slope", 28, 1, "RW", 32, 0, 254),
-        _r("ccw_compliance_slope", 29, 1, "RW", 32, 0, 254),
-        _r("goal_position", 30, 2, "RW", 512, 0, 1023),
-        _r("moving_speed", 32, 2, "RW", 0, 0, 2047),
-        _r("torque_limit", 34, 2, "RW", 1023, 0, 1023),
-        _r("present_position", 36, 2, "R", 512),
-        _r("present_speed", 38, 2, "R", 0),
-        _r("present_load", 40, 2, "R", 0),
+        _r("cw_compliance_margin", ax.ADDR_CW_COMPLIANCE_MARGIN, 1, "RW", 1, 0, 255),
+        _r("ccw_compliance_margin", ax.ADDR_CCW_COMPLIANCE_MARGIN, 1, "RW", 1, 0, 255),
+        _r("cw_compliance_slope", ax.ADDR_CW_COMPLIANCE_SLOPE, 1, "RW", 32, 0, 254),
+        _r("ccw_compliance_slope", ax.ADDR_CCW_COMPLIANCE_SLOPE, 1, "RW", 32, 0, 254),
+        _r("goal_position", ax.ADDR_GOAL_POSITION, 2, "RW", 512, 0, ax.TICKS_MAX),
+        _r("moving_speed", ax.ADDR_MOVING_SPEED, 2, "RW", 0, 0, 2047),
+        _r("torque_limit", ax.ADDR_TORQUE_LIMIT, 2, "RW", 1023, 0, 1023),
+        _r("present_position", ax.ADDR_PRESENT_POSITION, 2, "R", 512),
+        _r("present_speed", ax.ADDR_PRESENT_SPEED, 2, "R", 0),
+        _r("present_load", ax.ADDR_PRESENT_LOAD, 2, "R", 0),
         _r("present_voltage", 42, 1, "R", 120),
         _r("present_temperature", 43, 1, "R", 25),
         _r("registered", 44, 1, "R", 0),
@@ -369,7 +370,7 @@ class AX12A(Device):
     def compliance(self) -> tuple[int, int, int, int]:
         """``(cw_margin, ccw_margin, cw_slope, ccw_slope)`` in register units (ticks)."""
         with self.lock:
-            return tuple(self.memory[26:30])
+            return tuple(self.memory[ax.ADDR_CW_COMPLIANCE_MARGIN:ax.ADDR_CCW_COMPLIANCE_SLOPE + 1])
 
     def torque_limit(self) -> int:
         """Torque limit register (0-1023, 0.1 % of the maximum torque a unit)."""
@@ -386,7 +387,7 @@ class AX12A(Device):
         ``position_ticks`` 0-1023; ``speed`` and ``load`` 0-2047 (magnitude 0-1023, bit 10 set =
         CW direction). Also sets the moving flag (46) from the speed magnitude.
         """
-        checks = (("position_ticks", position_ticks, 1023), ("speed", speed, 2047), ("load", load, 2047))
+        checks = (("position_ticks", position_ticks, ax.TICKS_MAX), ("speed", speed, 2047), ("load", load, 2047))
         for name, value, high in checks:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= high:
                 raise ValueError(f"AX12A {self.id}: {name} must be an integer in [0, {high}], got {value!r}")

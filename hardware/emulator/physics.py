@@ -27,15 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..ax12a import TICKS_PER_RAD
+from ..ax12a import TICKS_MAX, TICKS_PER_RAD, moving_speed_rad_s
 from ..config import RigConfig, read_toml
 
 __all__ = ["EmulatorConfig", "Faults", "RobotBody"]
 
 DEFAULT_EMULATOR = Path(__file__).resolve().parents[2] / "configs" / "emulator.toml"
 AX12A_STALL_TORQUE_NM = 1.5     # AX-12A datasheet, at 12 V
-AX12A_NO_LOAD_SPEED_RAD_S = 114 * 2 * np.pi / 60  # 114 rpm at 12 V
-RPM_PER_SPEED_UNIT = 0.111
 
 
 @dataclass(frozen=True)
@@ -124,9 +122,9 @@ class RobotBody:
 
     def __init__(self, rig: RigConfig, cfg: EmulatorConfig, servos, board, lock, *, video=None, server=None,
                  robot=None):
-        from tdcr_twin.model import ModelOptions
+        from tdcr_twin.sim.model import ModelOptions
         from tdcr_twin.robot import load
-        from tdcr_twin.twin import Twin
+        from tdcr_twin.sim.twin import Twin
 
         self.rig, self.cfg = rig, cfg
         self.robot = robot if robot is not None else load(rig.robot)
@@ -174,8 +172,7 @@ class RobotBody:
         if torque.any() and not self._torque_on:
             self.run_start_s = self.twin.time_s  # a run starts (run_time_s)
         self._torque_on = bool(torque.any())
-        speed = np.where(speed_reg == 0, AX12A_NO_LOAD_SPEED_RAD_S,
-                         np.minimum(speed_reg * RPM_PER_SPEED_UNIT * 2 * np.pi / 60, AX12A_NO_LOAD_SPEED_RAD_S))
+        speed = moving_speed_rad_s(speed_reg)
         winding_sign = s.direction  # +1: increasing angle winds
         err = goal - self.shaft
         move = np.where(np.abs(err) > margin / TICKS_PER_RAD, np.clip(err, -speed * dt, speed * dt), 0.0)
@@ -209,7 +206,7 @@ class RobotBody:
         saturated = np.abs(measured) >= rng_n
         measured = np.clip(measured, -rng_n, rng_n)
         raw = np.round(cfg.loadcell_offset_counts + cfg.loadcell_counts_per_n * measured).astype(np.int64)
-        ticks = np.clip(np.round(self.shaft * TICKS_PER_RAD), 0, 1023).astype(int)
+        ticks = np.clip(np.round(self.shaft * TICKS_PER_RAD), 0, TICKS_MAX).astype(int)
         load = np.clip(np.round(1023 * self.tension * self.r / AX12A_STALL_TORQUE_NM), 0, 1023).astype(int)
         over = np.zeros(self.tension.size, bool)  # the board applies its own threshold register
         t_us = int(round(self.twin.time_s * 1e6))
@@ -319,8 +316,8 @@ class _RenderThread:
             self._cv.notify()
 
     def _loop(self) -> None:
-        from tdcr_twin.model import ModelOptions
-        from tdcr_twin.twin import Twin
+        from tdcr_twin.sim.model import ModelOptions
+        from tdcr_twin.sim.twin import Twin
 
         cams = None
         try:

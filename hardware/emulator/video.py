@@ -24,7 +24,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from ..cameras import CameraModel
+from ..vision.camera_model import CameraModel
 
 __all__ = ["VirtualCameras", "MJPEGServer"]
 
@@ -34,7 +34,7 @@ BOUNDARY = "tdcrframe"
 class VirtualCameras:
     """Clean BGR frames of the twin's current state from its scene cameras.
 
-    twin: a ``tdcr_twin.twin.Twin`` built with ``scene=True`` (the rig's cameras cam_xz and
+    twin: a ``tdcr_twin.sim.twin.Twin`` built with ``scene=True`` (the rig's cameras cam_xz and
         cam_yz, the yellow ``tip_marker`` ball on the tip disk).
     names: cameras to render.
     width, height: frame size [px], at most the scene's offscreen buffer (1280x960).

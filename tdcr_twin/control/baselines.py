@@ -40,7 +40,7 @@ CONTROLLERS = ("fixed", "fuzzy", "drl")
 # The compliance-normalized law's baselines (MTJParams(law="compliance"); gains in eq. 14
 # order and that law's units: K_P [-], K_I [1/s], K_D [s]), per robot and plant: fixed gains
 # and a Fuzzy-MTJ, tuned by training/tune_compliance.py on the training path generator
-# (tdcr_twin.benchmark.training_paths), with the command and validation cost of each. An arm
+# (tdcr_twin.tasks.benchmark.training_paths), with the command and validation cost of each. An arm
 # without an entry for the plant gets the default arm's for that plant, with a note (and
 # PROVISIONAL_COMPLIANCE, the hold runs of docs/workspace_control.md, if that is missing too).
 COMPLIANCE_FILE = Path(__file__).with_name("compliance_baselines.json")

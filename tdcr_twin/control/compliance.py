@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import Kinematics
+from ..pcc.kinematics import Kinematics
 from ..robot import Robot
 
 __all__ = ["TaskCompliance"]

@@ -85,7 +85,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import Kinematics
+from ..pcc.kinematics import Kinematics
 from ..robot import Robot
 from .compliance import TaskCompliance
 from .slack import SlackHandler

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics import force_null_space_projector
+from ..pcc.kinematics import force_null_space_projector
 
 __all__ = ["SLACK_STRATEGIES", "SlackHandler"]
 

@@ -10,10 +10,10 @@ from ..control.baselines import BASELINES, baseline_params, compliance_gains, co
 from ..control.drl import gains_from_levels, gains_from_residual
 from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
-from ..plants import PCCPlant, TwinPlant
 from ..robot import Robot, load
-from ..trajectories import random_moves, with_ripple
-from ..twin import RandomizationRanges
+from ..sim.twin import RandomizationRanges
+from ..tasks.plants import PCCPlant, TwinPlant
+from ..tasks.trajectories import random_moves, with_ripple
 
 __all__ = ["MTJGainTuningEnv", "OBSERVATIONS", "REFERENCES", "default_gain_ranges", "ordering_violations",
            "training_pool"]
@@ -27,7 +27,7 @@ _POOLS: dict = {}
 def training_pool(robot: Robot, n: int, seed: int) -> list:
     """``benchmark.training_paths(robot, default_rng(seed), n, attempts=30)``, made once per process (about
     3.5 s a path) and shared by every environment of that robot, ``n`` and ``seed``."""
-    from ..benchmark import training_paths
+    from ..tasks.benchmark import training_paths
 
     key = (robot.name, robot.total_length_m, robot.n_tendons, int(n), int(seed))
     if key not in _POOLS:
@@ -280,7 +280,7 @@ class MTJGainTuningEnv(gym.Env):
         self.controller = MTJController(self.robot, self.params)
         self._twin = None
         if plant in ("twin", "mixed"):
-            from ..twin import Twin
+            from ..sim.twin import Twin
 
             self._twin = Twin(self.robot, scene=render_mode is not None)
         self._renderer = None
@@ -321,7 +321,7 @@ class MTJGainTuningEnv(gym.Env):
                "inputs": "state+error_rate" if self.observation_kind == "scaled+error_rate" else "state",
                "plant": self.plant_name}
         if self.reference_kind == "training":  # the states it trains in: the paths' tensions, errors within the bound
-            from ..benchmark import MAX_PATH_TENSION_N
+            from ..tasks.benchmark import MAX_PATH_TENSION_N
 
             cfg["envelope"] = {"tension_max_n": MAX_PATH_TENSION_N, "error_max_m": self.error_bound_m}
         if self.action_map == "levels":
@@ -485,7 +485,7 @@ class MTJGainTuningEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            from ..render import FrameRenderer
+            from ..sim.render import FrameRenderer
 
             self._renderer = FrameRenderer(self._twin, camera="cam_iso", width=480, height=360)
         path = self.traj.position(np.linspace(0, self.traj.duration_s, 200)) if self.traj is not None else None

@@ -1,0 +1,151 @@
+"""The sim-to-real commands of ``tdcr-twin``: validate-kinematics, identify, report.
+
+``main`` is the installed ``tdcr-twin`` command: the twin's commands (``tdcr_twin.cli``)
+with these added. ``python -m sim2real.cli`` is the same command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from hardware.config import DEFAULT_RIG
+from tdcr_twin import cli as twin_cli
+from tdcr_twin.robot import load
+
+from .identify import PARAMETERS as ID_PARAMETERS
+
+
+def cmd_validate_kinematics(args) -> int:
+    """Section 5.3: harmonic inputs on the robot or the emulator (with --port), or an existing
+    log (--log); FK and J dL/dt against the camera; table and Figure 12-style plot."""
+    import json
+    import subprocess
+    from pathlib import Path
+
+    from .kinematics import from_log, plot_validation
+
+    out = Path(args.out)
+    log = Path(args.log) if args.log else out / "log.csv"
+    run_code = 0
+    if args.port:
+        if not (args.cameras and args.camera_models):
+            raise ValueError("with --port, --cameras and --camera-models are needed too")
+        cmd = [sys.executable, "-m", "hardware.run", "--port", args.port, "--cameras", args.cameras,
+               "--camera-models", args.camera_models, "--time-scale", str(args.time_scale),
+               "--harmonic", args.harmonic, "--out", str(out), "--no-progress"]
+        if args.steps:
+            cmd += ["--steps", args.steps]
+        if args.rig:
+            cmd += ["--rig", args.rig]
+        run_code = subprocess.call(cmd)
+        if run_code not in (0, 4):  # 4: the recording is complete but has problems (hardware.run --help)
+            print(f"the harmonic run ended with status {run_code} (see {out / 'summary.json'})", file=sys.stderr)
+            return run_code
+        if run_code == 4:
+            status = json.loads((out / "summary.json").read_text())["status"]
+            print(f"warning: the harmonic run ended {status}; validating it anyway (exit status 4)", file=sys.stderr)
+    elif not args.log:
+        raise ValueError("give --log FILE, or --port with --cameras and --camera-models to record one")
+    robot = load(args.robot)
+    res = from_log(robot, log, phase=None if args.all_phases else "harmonic", window=args.window)
+    m = res.metrics
+    out.mkdir(parents=True, exist_ok=True)
+    plot_validation(res, out / "kinematics.png", title=f"{robot.name}: kinematics and Jacobian against the camera")
+    (out / "kinematics.json").write_text(json.dumps(m, indent=2))
+    fk, fk0, v = m["fk_rmse_m"], m["fk_rmse_offset_removed_m"], m["velocity_rmse_m_s"]
+    print(f"{m['samples']} camera samples every {m['sample_period_s'] * 1e3:.0f} ms")
+    print(f"{'':28} {'x':>8} {'y':>8} {'z':>8} {'norm':>8}")
+    print(f"{'FK RMSE [mm]':28}" + "".join(f" {fk[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
+    print(f"{'FK RMSE, offset removed [mm]':28}" + "".join(f" {fk0[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
+    print(f"{'J dL/dt RMSE [mm/s]':28}" + "".join(f" {v[a] * 1e3:8.2f}" for a in ("x", "y", "z", "norm")))
+    print(f"(camera speed RMS {m['camera_speed_rms_m_s'] * 1e3:.1f} mm/s); wrote {out / 'kinematics.png'}")
+    return run_code
+
+
+def cmd_identify(args) -> int:
+    """Fit the twin's uncertain parameters to a hardware log (sim2real.identify)."""
+    import time
+
+    from .identify import PARAMETERS, LogReplay, ServoDrive, identify, write_outputs
+
+    robot = load(args.robot)
+    fit = [f.strip() for f in args.fit.split(",") if f.strip()]
+    bad = [f for f in fit if f not in PARAMETERS]
+    if bad:
+        raise ValueError(f"--fit: unknown parameter(s) {bad}; choose from {', '.join(PARAMETERS)}")
+    replay = LogReplay(robot, ServoDrive.from_rig_toml(args.rig), args.log)
+    t0 = time.time()
+    print(f"{len(replay.t_cam)} camera samples over {replay.t_cam[-1] - replay.t_cam[0]:.1f} s; fitting "
+          f"{', '.join(fit)} on the first {args.train_fraction:.0%}", file=sys.stderr)
+    if "camera_delay_s" in fit and "damping_scale" in fit and "steps" not in replay.phases:
+        print("note: the log has no step inputs; on harmonic inputs alone the camera delay and the damping "
+              "trade off (record with python -m hardware.run --steps)", file=sys.stderr)
+    ident = identify(replay, fit=fit, train_fraction=args.train_fraction, max_nfev=args.max_nfev)
+    summary = write_outputs(ident, replay, args.out, command="tdcr-twin " + " ".join(sys.argv[1:]))
+    v, r = summary["values"], summary["rmse_m"]
+    for name in fit:
+        print(f"  {name:<20} {v[name]:.4g}")
+    print(f"tip RMSE, held-out part: nominal {r['nominal']['held_out'] * 1e3:.2f} mm -> identified "
+          f"{r['fitted']['held_out'] * 1e3:.2f} mm (training part {r['nominal']['train'] * 1e3:.2f} -> "
+          f"{r['fitted']['train'] * 1e3:.2f} mm); {ident.evaluations} replays, {time.time() - t0:.0f} s")
+    print(f"wrote {args.out}/identified.json, robot.toml, emulator.toml, identify.png")
+    return 0
+
+
+def cmd_report(args) -> int:
+    """The transfer report (sim2real.report)."""
+    from .report import main as report
+
+    only = [s.strip() for s in args.only.split(",")] if args.only else None
+    return report(args.out, only)
+
+
+def add_commands(sub) -> None:
+    """Add validate-kinematics, identify and report to the subparsers ``sub``."""
+    kv = sub.add_parser("validate-kinematics", help="FK and Jacobian against the camera (harmonic inputs)")
+    kv.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
+    kv.add_argument("--log", help="an existing hardware log (log.csv)")
+    kv.add_argument("--port", help="record first: the robot's (or the emulator's) serial device")
+    kv.add_argument("--cameras", help="with --port: two camera sources A,B")
+    kv.add_argument("--camera-models", help="with --port: their calibration files A.json,B.json")
+    kv.add_argument("--rig", help="with --port: rig file (default configs/rig.toml)")
+    kv.add_argument("--time-scale", type=float, default=1.0, help="with --port: as for hardware.run")
+    kv.add_argument("--harmonic", default="5,6,2", help="with --port: AMP_MM,PERIOD_S,CYCLES of the inputs")
+    kv.add_argument("--steps", help="with --port: then AMP_MM,HOLD_S,COUNT steps of the bend in the same log, "
+                    "for tdcr-twin identify (e.g. 4,0.8,20)")
+    kv.add_argument("--window", type=int, default=9, help="Savitzky-Golay window [camera samples]")
+    kv.add_argument("--all-phases", action="store_true", help="use every logged row, not only the harmonic phase")
+    kv.add_argument("--out", required=True, help="output folder")
+    kv.set_defaults(func=cmd_validate_kinematics)
+
+    idf = sub.add_parser("identify", help="fit the twin's uncertain parameters to a hardware log",
+                         description="Fit the twin's uncertain parameters to a hardware log; writes identified.json, "
+                                     "robot.toml (fitted Young's modulus), emulator.toml (fitted damping and "
+                                     "friction) and identify.png into --out.",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    idf.add_argument("--log", required=True, help="hardware log (log.csv of python -m hardware.run)")
+    idf.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
+    idf.add_argument("--rig", default=str(DEFAULT_RIG),
+                     help="rig file the log was recorded with (pulley, zero ticks, series stiffness)")
+    idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n,camera_delay_s",
+                     help="comma-separated parameters to fit (others nominal), from: "
+                          f"{', '.join(ID_PARAMETERS)}; damping and camera_delay_s separate only on a "
+                          "log with steps (python -m hardware.run --steps)")
+    idf.add_argument("--train-fraction", type=float, default=0.7, help="first part of the log that fits")
+    idf.add_argument("--max-nfev", type=int, default=60,
+                     help="most least-squares evaluations; the finite-difference Jacobian's replays come on top")
+    idf.add_argument("--out", required=True, help="output folder")
+    idf.set_defaults(func=cmd_identify)
+
+    rp = sub.add_parser("report", help="the transfer report: kinematics, identification, measured data, transfer")
+    rp.add_argument("--out", required=True, help="output folder (report.md, plots, parts/)")
+    rp.add_argument("--only", help="re-run only these steps (kinematics,identify,measured,transfer)")
+    rp.set_defaults(func=cmd_report)
+
+
+def main(argv=None) -> int:
+    return twin_cli.main(argv, extensions=(add_commands,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

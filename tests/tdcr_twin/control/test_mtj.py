@@ -1,0 +1,232 @@
+"""MTJ law, slack handling and plants: the exact, deterministic properties (issue 4, first part)."""
+
+import numpy as np
+import pytest
+
+from tdcr_twin.control import FixedGains, Gains, MTJController, MTJParams, SlackHandler
+from tdcr_twin.pcc.kinematics import Kinematics
+from tdcr_twin.tasks.plants import PCCPlant
+from tdcr_twin.robot import preset
+from tdcr_twin.pcc.statics import PCCStatics
+
+
+def test_gains_vector_round_trip_and_validation():
+    g = Gains.from_vector(np.arange(9.0))
+    np.testing.assert_array_equal(g.kp, [0, 1, 2])
+    np.testing.assert_array_equal(g.kd, [6, 7, 8])
+    np.testing.assert_array_equal(g.as_vector(), np.arange(9.0))
+    with pytest.raises(ValueError, match="expected 9 gains"):
+        Gains.from_vector(np.ones(8))
+    with pytest.raises(ValueError, match="gains.ki must be >= 0"):
+        Gains([1, 1, 1], [1, -1, 1], [0, 0, 0])
+    assert FixedGains(g).gains(None, None) is g
+
+
+@pytest.mark.parametrize("use_h", [False, True])
+def test_proportional_only_output_is_minus_j_transpose_kp_e(use_h):
+    """T = -J^T K_P e on tendon lengths (eq. 6 with e = X_d - X); h is 0 on the first step."""
+    robot = preset("default")
+    ctl = MTJController(robot, MTJParams(use_h=use_h))
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[0.2, 0.3, -0.2], [0.2, -0.4, 0.5]]))
+    tip = kin.tip(L)
+    ref = tip + np.array([0.01, -0.02, 0.005])
+    g = Gains([30, 40, 50], [0, 0, 0], [0, 0, 0])
+    ctl.step(tip, L, ref, np.zeros(3), g)
+    J = kin.bending_jacobian(L)
+    np.testing.assert_allclose(ctl.last["raw_tensions_n"], -J.T @ (g.kp * (ref - tip)), rtol=1e-12, atol=1e-12)
+
+
+def test_estimation_weights_follow_eq_11_at_their_limits():
+    w = MTJController.estimation_weights
+    np.testing.assert_array_equal(w(np.zeros(3), np.zeros(3), np.ones(3), np.ones(3)), np.ones(3))
+    assert np.all(w(np.full(3, 50.0), np.zeros(3), np.ones(3), np.ones(3)) < 1e-20)
+    assert w(np.array([0.01, 0, 0]), np.array([0, 0.05, 0]), np.full(3, 0.01), np.full(3, 0.05))[0] == pytest.approx(np.exp(-1))
+
+
+def test_bending_jacobian_ignores_common_mode_and_matches_the_full_one_in_bending():
+    kin = Kinematics(preset("default"))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        L = kin.lengths_from_config(np.column_stack([[0.2, 0.2], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
+        Jb = kin.bending_jacobian(L)
+        for seg in (slice(0, 3), slice(3, 6)):
+            common = np.zeros(6)
+            common[seg] = 1.0
+            np.testing.assert_allclose(Jb @ common, 0, atol=1e-12)
+        # A pure bending change of the lengths moves the tip alike in both.
+        dq = np.zeros((2, 3))
+        dq[:, 1:] = rng.normal(size=(2, 2))
+        dL = kin.lengths_from_config(dq)
+        np.testing.assert_allclose(Jb @ dL, kin.jacobian(L) @ dL, atol=1e-12)
+
+
+@pytest.mark.parametrize("strategy", ["segment", "all", "uniform", "nullspace"])
+def test_every_slack_strategy_stays_within_floor_and_limit(strategy):
+    robot = preset("default")
+    kin = Kinematics(robot)
+    slack = SlackHandler(robot.tendon_segment, 2.0, 147.0, strategy, uniform_pretension_n=30.0)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        raw = rng.normal(0, 60, 6)
+        L = kin.lengths_from_config(np.column_stack([[0.2, 0.2], rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)]))
+        T = slack.apply(raw, kin.jacobian(L))
+        assert np.all(T >= 2.0) and np.all(T <= 147.0)
+
+
+def test_segment_strategy_lifts_each_segment_by_its_worst_tension():
+    slack = SlackHandler(np.array([0, 0, 0, 1, 1, 1]), 1.0, 100.0, "segment")
+    T = slack.apply(np.array([-5.0, 2.0, 3.0, 4.0, -1.0, 0.0]))
+    np.testing.assert_allclose(T, [1.0, 8.0, 9.0, 6.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match="slack strategy must be one of"):
+        SlackHandler(np.zeros(6), 1.0, 10.0, "magic")
+    with pytest.raises(ValueError, match="raw tensions must be finite"):
+        slack.apply(np.array([np.nan, 0, 0, 0, 0, 0]))
+
+
+def tip_shift_per_newton(robot, base, tendons):
+    solver = PCCStatics(robot)
+    a = solver.solve(base)
+    T = np.array(base, dtype=float)
+    T[tendons] += 5.0
+    b = solver.solve(T, warm_start=a)
+    return np.linalg.norm(b.tip_m - a.tip_m) / 5.0
+
+
+def test_equal_tension_in_a_segment_barely_moves_the_tip():
+    """The paper's argument for the slack strategies, on the PCC model of a bent arm. The
+    proximal segment's common mode leaves the tip in place; the distal one's, whose tendons
+    run through the bent proximal disks, moves it slightly."""
+    robot = preset("rao2021")
+    base = [3.0, 0.5, 0.5, 0.5, 2.0, 0.5]  # both segments bent
+    proximal = tip_shift_per_newton(robot, base, slice(0, 3))
+    distal = tip_shift_per_newton(robot, base, slice(3, 6))
+    assert proximal < 1e-5  # 0.01 mm per newton
+    assert distal < 5e-4  # 0.5 mm per newton
+    assert distal > proximal
+
+
+def test_pcc_plant_is_the_statics_model_with_a_camera():
+    robot = preset("default")
+    T = np.array([10.0, 0, 3, 0, 5, 0])
+    plant = PCCPlant(robot, dt_s=0.05)
+    plant.reset()
+    m = plant.apply(T)
+    np.testing.assert_allclose(m.tip_m, PCCStatics(robot).solve(T).tip_m, atol=1e-9)
+    assert m.time_s == pytest.approx(0.05)
+    delayed = PCCPlant(robot, delay_steps=2)
+    first = delayed.reset().tip_m
+    tips = [delayed.apply(T * k / 3).tip_m for k in (1, 2, 3)]
+    np.testing.assert_allclose(tips[0], first)  # two periods late
+    noisy = [PCCPlant(robot, noise_m=1e-3, rng=np.random.default_rng(5)).reset().tip_m for _ in range(2)]
+    np.testing.assert_array_equal(noisy[0], noisy[1])  # same seed, same noise
+    with pytest.raises(ValueError, match="needs rng"):
+        PCCPlant(robot, noise_m=1e-3)
+    with pytest.raises(ValueError, match=r"in \[0, 147.0\] N"):
+        plant.apply(np.full(6, 200.0))
+
+
+@pytest.mark.parametrize("tensions", [[10, 0, 0, 0, 5, 0], [0, 0, 12, 6, 0, 0]])
+def test_transpose_jacobian_loop_reaches_a_static_target(tensions):
+    """Plain transpose Jacobian with integral action (h off; the MTJ term is not tuned yet):
+    a reachable target (the PCC tip of a tension set) within 1 mm on the PCC plant and within
+    2 mm on the twin, 10 s after starting from the straight arm."""
+    from tdcr_twin.tasks.plants import TwinPlant
+
+    robot = preset("default")
+    target = PCCStatics(robot).solve(tensions).tip_m
+    gains = Gains([2, 2, 2], [20, 20, 20], [0, 0, 0])
+    for plant, tol in ((PCCPlant(robot), 1e-3), (TwinPlant(robot), 2e-3)):
+        ctl = MTJController(robot, MTJParams(dt_s=0.05, use_h=False))
+        m = plant.reset()
+        for _ in range(200):
+            T = ctl.step(m.tip_m, m.tendon_lengths_m, target, np.zeros(3), gains)
+            assert np.all(T >= ctl.slack.floor_n) and np.all(T <= robot.tendons.working_limit_n)
+            m = plant.apply(T)
+        assert np.linalg.norm(plant.true_tip_m - target) < tol
+
+
+def test_fuzzy_gains_stay_in_range_and_change_monotonically_with_the_error():
+    from tdcr_twin.control.fuzzy import FuzzyGainTuner, memberships
+
+    np.testing.assert_allclose(memberships(np.linspace(0, 1, 11)).sum(axis=1), 1.0)
+    ranges = {"kp": (1.0, 5.0), "ki": (0.0, 30.0), "kd": ([0.0, 0.1, 0.2], 1.0)}
+    tuner = FuzzyGainTuner(ranges, e_scale_m=0.02, edot_scale_m_s=0.1)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        state = np.concatenate([rng.normal(size=3), rng.normal(0, 0.05, 3), rng.uniform(0, 50, 6)])
+        g = tuner.gains(state, rng.normal(0, 0.2, 3))
+        assert np.all((g.kp >= 1.0) & (g.kp <= 5.0)) and np.all((g.ki >= 0.0) & (g.ki <= 30.0))
+        assert np.all((g.kd >= [0.0, 0.1, 0.2]) & (g.kd <= 1.0))
+    errors = np.linspace(0, 0.04, 41)
+    for rate in (0.0, 0.05, 0.2):
+        gs = [tuner.gains(np.concatenate([np.zeros(3), [e, -e, e], np.zeros(6)]), np.full(3, rate)) for e in errors]
+        kp = np.array([g.kp for g in gs])
+        ki = np.array([g.ki for g in gs])
+        kd = np.array([g.kd for g in gs])
+        assert np.all(np.diff(kp, axis=0) >= 0) and kp[-1, 0] > kp[0, 0]
+        assert np.all(np.diff(ki, axis=0) <= 0) and ki[-1, 0] < ki[0, 0]
+        assert np.all(np.diff(kd, axis=0) <= 0) and kd[-1, 0] < kd[0, 0]
+    # At zero error and rate the rule (S, S) alone fires.
+    g0 = tuner.gains(np.zeros(12), np.zeros(3))
+    np.testing.assert_allclose(g0.kp, 1.0 + 0.2 * 4.0)
+    with pytest.raises(ValueError, match="missing"):
+        FuzzyGainTuner({"kp": (0, 1)})
+
+
+def test_scaled_gains_multiply_every_gain_of_a_state_dependent_tuner_and_pass_reset_on():
+    from tdcr_twin.control import ScaledGains
+    from tdcr_twin.control.fuzzy import FuzzyGainTuner
+
+    inner = FuzzyGainTuner({"kp": (1.0, 5.0), "ki": (2.0, 30.0), "kd": (0.05, 1.0)}, e_scale_m=0.02, edot_scale_m_s=0.1)
+    tuner = ScaledGains(inner, 1.5)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        state, rate = np.r_[rng.normal(size=3), rng.normal(0, 0.05, 3), rng.uniform(0, 50, 6)], rng.normal(0, 0.2, 3)
+        np.testing.assert_allclose(tuner.gains(state, rate).as_vector(), 1.5 * inner.gains(state, rate).as_vector())
+    calls = []
+    inner.reset = lambda: calls.append(1)
+    tuner.reset()
+    assert calls == [1]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="gain factor"):
+            ScaledGains(inner, bad)
+
+
+def test_mtj_term_is_the_weighted_previous_task_force():
+    """Eq. 9-11: h(t) = K F(t - dt), k_i = exp(-(|e_i|/e_max,i + |edot_i|/edot_max,i))."""
+    robot = preset("default")
+    params = MTJParams(use_h=True, e_max_m=[0.01, 0.02, 0.03], edot_max_m_s=[0.05, 0.1, 0.2])
+    ctl = MTJController(robot, params)
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[0.2, 0.2, 0.1], [0.2, -0.1, 0.3]]))
+    tip = kin.tip(L)
+    g = Gains([3, 4, 5], [1, 1, 1], [0.5, 0.5, 0.5])
+    ctl.step(tip, L, tip + [0.004, -0.003, 0.002], np.zeros(3), g)
+    F1 = ctl.last["force_n"].copy()
+    ctl.step(tip + 0.001, L, tip + [0.005, -0.002, 0.001], np.array([0.01, 0, 0]), g)
+    e, edot = ctl.last["error_m"], ctl.last["error_rate_m_s"]
+    k = MTJController.estimation_weights(e, edot, params.e_max_m, params.edot_max_m_s)
+    np.testing.assert_allclose(ctl.last["h"], k * F1, rtol=1e-12)
+    F2 = g.kp * e + g.ki * ctl.integral + g.kd * edot + k * F1
+    np.testing.assert_allclose(ctl.last["force_n"], F2, rtol=1e-12)
+
+
+def test_bumpless_integral_equals_the_paper_form_for_fixed_gains_and_does_not_jump_when_ki_changes():
+    robot = preset("default")
+    kin = Kinematics(robot)
+    L = kin.lengths_from_config(np.array([[0.2, 0.2, 0.1], [0.2, -0.1, 0.3]]))
+    tip = kin.tip(L)
+    g = Gains([1, 2, 3], [10, 20, 30], [0, 0, 0])
+    a = MTJController(robot, MTJParams(use_h=False, bumpless=True))
+    b = MTJController(robot, MTJParams(use_h=False, bumpless=False))
+    for k in range(5):
+        ref = tip + 0.002 * np.array([1, -1, 0.5]) * (k + 1)
+        np.testing.assert_allclose(a.step(tip, L, ref, np.zeros(3), g), b.step(tip, L, ref, np.zeros(3), g), rtol=1e-12)
+    # Zero error, K_I doubled: the bumpless task force stays, the paper's form doubles its integral part.
+    g2 = Gains([1, 2, 3], [20, 40, 60], [0, 0, 0])
+    Fa, Fb = a.last["force_n"].copy(), b.last["force_n"].copy()
+    a.step(tip, L, tip, np.zeros(3), g2)
+    b.step(tip, L, tip, np.zeros(3), g2)
+    np.testing.assert_allclose(a.last["force_n"], Fa - g.kp * (ref - tip), rtol=1e-12)
+    np.testing.assert_allclose(b.last["force_n"], 2 * (Fb - g.kp * (ref - tip)), rtol=1e-12)

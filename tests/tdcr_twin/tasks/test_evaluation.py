@@ -1,0 +1,111 @@
+"""The tracking protocol: pre-roll, counted path, metrics (eq. 16)."""
+
+import numpy as np
+import pytest
+
+from tdcr_twin.control import FixedGains, Gains, MTJController, MTJParams
+from tdcr_twin.tasks.evaluation import (
+    DIVERGED_MIN_ERROR_M,
+    DIVERGED_PATH_FRACTION,
+    SATURATED_SHARE,
+    TrackingResult,
+    track,
+)
+from tdcr_twin.tasks.plants import PCCPlant
+from tdcr_twin.robot import preset
+from tdcr_twin.pcc.statics import PCCStatics
+from tdcr_twin.tasks.trajectories import point_to_point
+
+
+def test_slow_moves_between_reachable_c_shapes_are_tracked():
+    robot = preset("default")
+    solver = PCCStatics(robot)
+    targets = np.array([solver.solve(T).tip_m for T in ([10, 0, 0, 0, 5, 0], [12, 0, 0, 0, 8, 0], [8, 2, 0, 0, 5, 0])])
+    path = point_to_point(targets, move_s=4.0, dwell_s=2.0)
+    ctl = MTJController(robot, MTJParams(dt_s=0.05, use_h=False))
+    res = track(ctl, FixedGains(Gains([2, 2, 2], [20, 20, 20], [0, 0, 0])), PCCPlant(robot), path)
+    m = res.metrics
+    assert m["preroll_converged"] and m["tensions_within_limits"]
+    assert m["tracked"] and m["problems"] == {} and not (m["diverged"] or m["saturated"])
+    assert set(m["rmse_m"]) == {"x", "y", "z", "norm"}
+    e = res.reference_m - res.tip_m
+    assert m["rmse_m"]["norm"] == pytest.approx(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+    assert m["rmse_m"]["norm"] < 0.01  # slow moves: within a centimetre throughout
+    assert len(res.time_s) == round(path.duration_s / 0.05)
+    assert res.gains.shape == (len(res.time_s), 9)
+
+
+def test_controller_and_plant_periods_must_match():
+    robot = preset("rao2021")
+    with pytest.raises(ValueError, match="differs from the plant"):
+        track(MTJController(robot, MTJParams(dt_s=0.02)), FixedGains(Gains(1, 1, 0)), PCCPlant(robot, dt_s=0.05),
+              point_to_point(np.array([[0, 0, 0.4], [0, 0, 0.4]])))
+
+
+def _result(n=100, *, error_m=0.0, at_limit=0, converged=True, **kw):
+    """A straight 0.2 m reference (bounding-box diagonal 0.2 m), the tip ``error_m`` off in z
+    from sample 50 on, and ``at_limit`` periods with one tension at the 147 N limit."""
+    t = np.arange(1, n + 1) * 0.05
+    ref = np.column_stack([np.linspace(0, 0.2, n), np.zeros(n), np.full(n, 0.35)])
+    tip = ref.copy()
+    tip[50:, 2] += error_m
+    T = np.full((n, 6), 5.0)
+    T[:at_limit, 0] = 147.0
+    return TrackingResult(t, ref, tip, T, np.zeros((n, 9)), 0.5, converged, **kw)
+
+
+def test_verdict_thresholds_are_the_documented_ones():
+    bound = max(DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION * 0.2)
+    ok = _result(error_m=0.99 * bound, at_limit=int(SATURATED_SHARE * 100)).compute_metrics(1.0, 147.0)
+    assert ok["tracked"] and ok["problems"] == {}
+    assert ok["path_size_m"] == pytest.approx(0.2) and ok["divergence_bound_m"] == pytest.approx(bound)
+    assert ok["limit_share"] == pytest.approx(SATURATED_SHARE)  # at the threshold: not yet saturated
+    bad = _result(error_m=1.01 * bound, at_limit=int(SATURATED_SHARE * 100) + 1).compute_metrics(1.0, 147.0)
+    assert not bad["tracked"] and set(bad["problems"]) == {"diverged", "saturated"}
+    assert "beyond 100 mm" in bad["problems"]["diverged"] and "in 11% of the control periods" in \
+        bad["problems"]["saturated"]
+    # Holding a point (size 0): the 50 mm floor of the bound applies.
+    for off, diverged in ((0.9 * DIVERGED_MIN_ERROR_M, False), (1.1 * DIVERGED_MIN_ERROR_M, True)):
+        hold = _result(error_m=off)
+        hold.reference_m[:] = hold.reference_m[0]
+        hold.tip_m[:] = hold.reference_m
+        hold.tip_m[50:, 2] += off
+        m = hold.compute_metrics(1.0, 147.0)
+        assert m["divergence_bound_m"] == DIVERGED_MIN_ERROR_M and m["diverged"] is diverged
+
+
+def test_non_finite_values_and_a_timed_out_preroll_are_reported():
+    res = _result(converged=False, preroll_error_m=0.012)
+    res.tip_m[70, 0] = np.nan
+    m = res.compute_metrics(1.0, 147.0)
+    assert set(m["problems"]) == {"preroll_timed_out", "diverged"} and m["diverged"]
+    assert m["problems"]["diverged"] == "diverged: non-finite tip positions or tensions"
+    assert "after 0.5 s the tip was still 12.0 mm from" in m["problems"]["preroll_timed_out"]
+
+
+class _FailingPlant(PCCPlant):
+    """A PCC plant whose simulation 'blows up' at its ``fail_at``-th period."""
+
+    def __init__(self, robot, fail_at):
+        super().__init__(robot)
+        self.fail_at, self.calls = fail_at, 0
+
+    def apply(self, tensions_n):
+        self.calls += 1
+        if self.calls == self.fail_at:
+            raise FloatingPointError("the simulation diverged at t = 1.234 s")
+        return super().apply(tensions_n)
+
+
+@pytest.mark.parametrize("fail_at, samples, where", [(1, 0, "in the pre-roll at 0.05 s"),
+                                                     (6, 4, "at t = 0.25 s of the path")])
+def test_a_failing_plant_ends_the_run_as_diverged(fail_at, samples, where):
+    robot = preset("default")
+    path = point_to_point(np.array([[0, 0, 0.4], [0.05, 0, 0.395]]), move_s=1.0, dwell_s=0.0)
+    res = track(MTJController(robot, MTJParams(dt_s=0.05, use_h=False)), FixedGains(Gains(2, 20, 0)),
+                _FailingPlant(robot, fail_at), path)
+    m = res.metrics
+    assert len(res.time_s) == samples and res.tensions_n.shape == (samples, 6) and res.gains.shape == (samples, 9)
+    assert m["diverged"] and not m["tracked"] and "preroll_timed_out" not in m["problems"]
+    assert m["problems"]["diverged"] == f"diverged: the _FailingPlant failed {where}: the simulation diverged at " \
+                                        "t = 1.234 s"
