@@ -11,7 +11,7 @@ OUT    ?= runs/demo
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test install lock bench load-check clean
+.PHONY: demo test install lock bench results load-check clean
 
 install: $(STAMP)
 
@@ -33,8 +33,16 @@ REPEATS ?= 3
 load-check: $(STAMP)
 	PY=$(PY) bash bench/load_check.sh $(REPEATS)
 
+# The benches run on one core: NumPy's BLAS pool is sized from these when it is imported.
+ONE_CORE := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 bench: $(STAMP)
-	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) bench/statics.py
+	$(ONE_CORE) $(PY) -m bench.timing.statics
+
+# README.md's measured tables from the benches' saved tables (bench/results/, written by a
+# bench run with --save, e.g. `OMP_NUM_THREADS=1 .venv/bin/python -m bench.studies.control --save`).
+results: $(STAMP)
+	$(PY) -m bench.readme
 
 # Re-resolve the dependencies of pyproject.toml into constraints.txt.
 lock:

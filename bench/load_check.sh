@@ -13,8 +13,8 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 REPEATS=${1:-3}
 case $REPEATS in '' | *[!0-9]* | 0) echo "usage: $0 [REPEATS >= 1], got '$REPEATS'" >&2; exit 2 ;; esac
-TESTS=(tests/test_hw_*.py tests/test_inner_loop.py tests/test_kinematics_validation.py tests/test_scale_out.py
-       tests/test_training.py)
+TESTS=(tests/hardware tests/tdcr_twin/control/test_inner.py tests/sim2real/test_kinematics.py tests/training/test_scale_out.py
+       tests/training/test_train_ddpg.py)
 
 "$PY" -c 'while True: pass' &
 BUSY=$!
@@ -22,7 +22,7 @@ LOG=$(mktemp -t load_check.XXXXXX)
 cleanup() { kill "$BUSY" 2>/dev/null; wait "$BUSY" 2>/dev/null; }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-echo "load-check: ${#TESTS[@]} test files, $REPEATS round(s), one core busy (pid $BUSY), $(nproc) cores"
+echo "load-check: ${#TESTS[@]} test paths, $REPEATS round(s), one core busy (pid $BUSY), $(nproc) cores"
 t_all=$(date +%s)
 for round in $(seq 1 "$REPEATS"); do
     t0=$(date +%s)

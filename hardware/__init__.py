@@ -20,7 +20,7 @@ behind the same serial port and cameras.
     cascade         the I/O-free cascade: MTJ + gain tuner -> tensions -> tension PI -> ticks
     rig             one robot: bus + board + cameras, closed with the torque off
     run             python -m hardware.run: the cycle, its phases, signals, outputs
-    log             the per-cycle log and its loader
+    log             the per-cycle log: its columns (the one schema), writer and readers
     emulator        python -m hardware.emulator: the twin as the robot
 
 Imports ``tdcr_twin.control`` and the NumPy policy runner, never ``training``.

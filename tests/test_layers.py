@@ -28,6 +28,7 @@ LAYERS = [  # package, what it must not load
     ("hardware.config", {"dynamixel_sdk", "serial", "mujoco"}),
     ("hardware", {"sim2real", "training", "bench", "torch"}),
     ("sim2real", {"training", "bench", "torch"}),
+    ("training", {"hardware", "sim2real", "bench", "dynamixel_sdk", "cv2"}),
 ]
 
 

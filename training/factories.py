@@ -1,10 +1,14 @@
-"""Factories of the DDPG training: environment, networks, exploration, loss, replay buffer.
+"""Factories of the DDPG training: environment, networks, exploration, loss, replay buffer,
+the agent that holds them (``Agent``), and the learner process's torch set-up.
 
 Importable on its own (``from training.factories import make_env``) so that worker processes
 can build environments: TorchRL starts workers with the spawn method.
 """
 
 from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -15,31 +19,11 @@ from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, T
 from torchrl.modules import MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, TanhModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 
+from training.config import env_arguments
+from training.threads import THREAD_VARS
+
 ENV_NAME = "tdcr_twin.envs:tdcr_twin/MTJGainTuning-v0"
 HIDDEN = 36  # the paper's layer width
-
-
-def env_arguments(env_kwargs: dict) -> dict:
-    """The gain-tuning environment's keyword arguments from a config's ``env`` group:
-    ``ranges`` may be a dict of [low, high] pairs (as in a JSON config) and becomes a
-    ``RandomizationRanges``."""
-    if isinstance(env_kwargs.get("ranges"), dict):
-        from tdcr_twin.twin import RandomizationRanges
-
-        return {**env_kwargs, "ranges": RandomizationRanges.from_dict(env_kwargs["ranges"])}
-    return dict(env_kwargs)
-
-
-def actor_config(env_kwargs: dict) -> dict:
-    """What an exported actor of this environment needs (``MTJGainTuningEnv.actor_config``:
-    observation scaling, action map, law, envelope), from the config's ``env`` group."""
-    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
-
-    env = MTJGainTuningEnv(**env_arguments(env_kwargs))
-    try:
-        return env.actor_config()
-    finally:
-        env.close()
 
 
 def make_env(env_kwargs: dict, seed: int | None = None) -> TransformedEnv:
@@ -72,9 +56,6 @@ class WorkerCollector(Collector):
 
     def __repr__(self) -> str:
         return f"WorkerCollector(worker={getattr(self, 'worker_idx', None)})"
-
-
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def worker_thread_vars() -> dict[str, str]:
@@ -202,7 +183,7 @@ def make_replay_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
 class DirectDDPG:
     """The DDPG update of TorchRL's ``DDPGLoss(delay_actor=True, delay_value=True,
     loss_function="l2")`` + TD(0) + ``SoftUpdate`` + Adam, written directly on the actor's
-    and critic's modules: the same maths (``tests/test_training.py`` checks equal losses and
+    and critic's modules: the same maths (``tests/training/test_train_ddpg.py`` checks equal losses and
     equal parameters after updates), without the tensordict functional-parameter swaps that
     took about 80 % of TorchRL's 4 ms per update here (profiled: ``to_module`` in the loss's
     forward and target update), and with the fused Adam.
@@ -336,3 +317,32 @@ def make_updater(actor, critic, cfg: dict):
     if kind == "torchrl":
         return TorchRLDDPG(actor, critic, cfg)
     raise ValueError(f"ddpg.update must be 'direct' or 'torchrl', got {kind!r}")
+
+
+def set_up_torch(threads: int, seed: int) -> None:
+    """This (the learner's) process: ``threads`` torch threads (every worker sets its own:
+    ``WorkerCollector``), TorchRL's INFO lines (storage set-up) silenced, and torch's generator
+    seeded: it draws the networks' initial weights, the exploration noise and the replay
+    buffer's samples (and, for the local collector, the random actions). Nothing in training
+    draws from NumPy's or Python's global random state: they are not seeded."""
+    torch.set_num_threads(int(threads))
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+    torch.manual_seed(seed)
+
+
+@dataclass
+class Agent:
+    """The learner: the actor and critic, the exploring policy (the actor and its noise, which
+    ``noise.step(frames)`` anneals) and the DDPG updater (loss, target networks, optimizers)."""
+
+    actor: TensorDictSequential
+    critic: ValueOperator
+    explore: TensorDictSequential
+    noise: nn.Module
+    updater: DirectDDPG | TorchRLDDPG
+
+    def finite(self) -> bool:
+        """Whether every weight of the actor and the critic is finite."""
+        params = list(self.actor.parameters()) + list(self.critic.parameters())
+        return all(bool(torch.isfinite(q).all()) for q in params)
+

@@ -44,25 +44,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import pickle
 import resource
 import sys
 import time
 from pathlib import Path
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
+from training.threads import one_thread_by_default
+
+if __name__ == "__main__":  # run as a script (not imported): before NumPy loads
+    one_thread_by_default()
 
 import numpy as np  # noqa: E402
 
-from tdcr_twin.benchmark import training_paths  # noqa: E402
+from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
 from tdcr_twin.control import FixedGains, ScaledGains  # noqa: E402
 from tdcr_twin.control.baselines import compliance_gains, compliance_params  # noqa: E402
 from tdcr_twin.control.drl import DRLGainTuner, save_actor  # noqa: E402
 from tdcr_twin.envs.gain_tuning import OBSERVATIONS, MTJGainTuningEnv  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
-from tdcr_twin.trajectories import Trajectory  # noqa: E402
+from tdcr_twin.tasks.trajectories import Trajectory  # noqa: E402
 from training.tune_compliance import PlantSet, margin_cost, set_cost  # noqa: E402
 
 HIDDEN = 36  # training.factories.HIDDEN, without importing torch here

@@ -21,17 +21,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def add_envelope(run: Path, actor_file: Path) -> None:
     """Give an actor exported before actor files carried their training envelope the one its
-    environment has now (``MTJGainTuningEnv.actor_config``)."""
+    environment has now (``MTJGainTuningEnv.actor_config`` of the environment the run's config
+    makes, as training made it: ``training.config.actor_config``)."""
     import numpy as np
 
     from tdcr_twin.control.drl import DRLGainTuner, save_actor
-    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+    from training.config import actor_config
 
     tuner = DRLGainTuner.load(actor_file)
     if "envelope" in tuner.config:
         return
-    env_cfg = json.loads((run / "config.json").read_text())["env"]
-    envelope = MTJGainTuningEnv(**env_cfg).actor_config().get("envelope")
+    envelope = actor_config(json.loads((run / "config.json").read_text())["env"]).get("envelope")
     if envelope is not None:
         weights = [(np.asarray(W, np.float32), np.asarray(b, np.float32)) for W, b in tuner.weights]
         config = {k: v for k, v in tuner.config.items() if k not in ("format", "layers")}

@@ -3,7 +3,7 @@ validation evaluations and how far its critic is from the Monte-Carlo returns.
 
     .venv/bin/python training/study_table.py runs/ddpg16/* [--reference configs/ddpg_compliance.json]
 
-Columns: the config values that differ from the reference (over ``train_ddpg.DEFAULT_CONFIG``), frames and training wall time, the first, best and last ``eval.csv`` value (mean
+Columns: the config values that differ from the reference (over ``training.config.DEFAULT_CONFIG``), frames and training wall time, the first, best and last ``eval.csv`` value (mean
 RMSE over the validation paths, or the path RMSE for eq15/eq17 evaluations) and the frames
 of the best, and the critic check of the paper's Figure 7C: the median over the run's last
 50 complete episodes of Q(s0, a0) / (discounted return from s0) (1.0: the critic predicts
@@ -36,7 +36,7 @@ def flat(cfg: dict, prefix: str = "") -> dict:
 
 
 def run_row(run: Path, reference: dict) -> dict | None:
-    from training.train_ddpg import DEFAULT_CONFIG, merge_config
+    from training.config import DEFAULT_CONFIG, merge_config
 
     try:  # as the run's config would read today: over the training script's defaults
         cfg = flat(merge_config(json.loads(json.dumps(DEFAULT_CONFIG)), json.loads((run / "config.json").read_text()),
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reference", default=str(Path(__file__).resolve().parents[1] / "configs" / "ddpg_compliance.json"),
                     help="config whose values are not repeated in the table")
     args = ap.parse_args(argv)
-    from training.train_ddpg import DEFAULT_CONFIG, merge_config
+    from training.config import DEFAULT_CONFIG, merge_config
 
     try:  # the reference as a run of it would have it: over the training script's defaults
         reference = flat(merge_config(json.loads(json.dumps(DEFAULT_CONFIG)), json.loads(Path(args.reference).read_text()),

@@ -9,12 +9,12 @@ every trial a ``train_ddpg.py`` run judged by the transfer table's metric.
 
 Trials: the grid product of ``--seeds``, every ``--grid KEY=JSON-list`` (a ``train_ddpg.py``
 config key, as ``--set`` takes it) and the named ``--ranges NAME=JSON`` (domain randomization
-ranges of the training environment, ``tdcr_twin.twin.RandomizationRanges`` fields; ``{}`` is
+ranges of the training environment, ``tdcr_twin.sim.twin.RandomizationRanges`` fields; ``{}`` is
 ``configs/randomization.toml``); ``--set`` applies to every trial. Each trial trains with the
 local collector in one Ray Tune trial (``--cpus-per-trial`` CPUs): the parallelism is across
 trials, on one machine or a cluster (``--ray-address``).
 
-Metric (the transfer table's, ``bench/transfer.py``): RMSE of the tip-error norm (eq. 16) of
+Metric (the transfer table's, ``bench/studies/transfer.py``): RMSE of the tip-error norm (eq. 16) of
 the trial's best actor along ``eval.trajectory`` (eq. 15 unless set) on the nominal twin and on
 ``--twins`` held-out twins, whose tendon friction (2-4 N) and joint damping (0.25-0.5x or 2-4x)
 lie outside the training ranges: the same draws as the transfer table (seed 2024). Tune's
@@ -37,17 +37,14 @@ import argparse
 import csv
 import itertools
 import json
-import os
 import re
 import sys
 import time
 from pathlib import Path
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
-ROOT = Path(__file__).resolve().parents[1]
-
-from training.train_ddpg import DEFAULT_CONFIG, apply_overrides, connect_ray, parse_value, require_ray  # noqa: E402
+from training.collectors import connect_ray
+from training.config import DEFAULT_CONFIG, apply_overrides, parse_value, require_ray
+from training.threads import one_thread_by_default
 
 METRIC = "heldout_mean_mm"
 COLUMNS = ["trial", "seed", "ranges", "hyperparameters", "status", "frames", "episodes", "train_wall_s",
@@ -57,17 +54,17 @@ COLUMNS = ["trial", "seed", "ranges", "hyperparameters", "status", "frames", "ep
 def transfer_metrics(actor_file: Path, robot_name: str, trajectory: str = "eq15", n_twins: int = 20,
                      duration_s: float | None = None) -> dict:
     """The transfer table's RMSE (eq. 16, mm) of the DRL-MTJ actor in ``actor_file`` on the
-    nominal twin and on ``n_twins`` held-out twins (``bench/transfer.py``'s draws)."""
+    nominal twin and on ``n_twins`` held-out twins (``bench/studies/transfer.py``'s draws)."""
     import numpy as np
 
     from tdcr_twin.control import MTJController
     from tdcr_twin.control.baselines import baseline_params
     from tdcr_twin.control.drl import DRLGainTuner
-    from tdcr_twin.evaluation import held_out_draws, track
-    from tdcr_twin.plants import TwinPlant
+    from tdcr_twin.tasks.evaluation import held_out_draws, track
+    from tdcr_twin.tasks.plants import TwinPlant
     from tdcr_twin.robot import load
-    from tdcr_twin.trajectories import load as load_trajectory
-    from tdcr_twin.twin import Twin
+    from tdcr_twin.tasks.trajectories import load as load_trajectory
+    from tdcr_twin.sim.twin import Twin
 
     robot = load(robot_name)
     traj = load_trajectory(trajectory)  # eq15, eq17 or a CSV file, as train_ddpg.py's eval.trajectory
@@ -112,7 +109,6 @@ def trial_overrides(config: dict) -> list[str]:
 
 def run_trial(config: dict) -> None:
     """One Tune trial: train (or continue a run that was cut short), evaluate, report."""
-    sys.path.insert(0, config["root"])
     import torch
     from ray import tune
 
@@ -153,7 +149,7 @@ def parse_grid(items: list[str]) -> dict:
 
 
 def parse_ranges(items: list[str]) -> dict:
-    from tdcr_twin.twin import RandomizationRanges
+    from tdcr_twin.sim.twin import RandomizationRanges
 
     table = {}
     for item in items or ["training={}"]:
@@ -281,7 +277,7 @@ def main(argv=None) -> int:
             space = {"seed": tune.grid_search(spec["seeds"]), "ranges": tune.grid_search(sorted(spec["ranges"])),
                      "hp": {k: tune.grid_search(v) for k, v in spec["grid"].items()},
                      "ranges_table": spec["ranges"], "base_set": spec["set"], "twins": spec["twins"],
-                     "eval_duration_s": spec["eval_duration_s"], "trials_dir": str(out / "trials"), "root": str(ROOT)}
+                     "eval_duration_s": spec["eval_duration_s"], "trials_dir": str(out / "trials")}
             tuner = tune.Tuner(trainable, param_space=space,
                                tune_config=tune.TuneConfig(metric=METRIC, mode="min",
                                                            max_concurrent_trials=spec["max_concurrent"] or None),
@@ -300,4 +296,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    one_thread_by_default()
     raise SystemExit(main())

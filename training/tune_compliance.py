@@ -43,25 +43,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
+from training.threads import one_thread_by_default
+
+if __name__ == "__main__":  # run as a script (not imported): before NumPy loads
+    one_thread_by_default()
 
 import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
-from tdcr_twin.benchmark import training_paths  # noqa: E402
+from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
 from tdcr_twin.control import FixedGains, Gains, MTJController  # noqa: E402
 from tdcr_twin.control.baselines import COMPLIANCE_FILE, compliance_params  # noqa: E402
-from tdcr_twin.evaluation import track  # noqa: E402
-from tdcr_twin.plants import PCCPlant, TwinPlant  # noqa: E402
+from tdcr_twin.tasks.evaluation import track  # noqa: E402
+from tdcr_twin.tasks.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
-from tdcr_twin.trajectories import eq15, eq17  # noqa: E402
-from tdcr_twin.twin import Twin  # noqa: E402
+from tdcr_twin.tasks.trajectories import eq15, eq17  # noqa: E402
+from tdcr_twin.sim.twin import Twin  # noqa: E402
 from training.tune_baselines import fuzzy_from  # noqa: E402
 
 FAILURE_COST_M = 0.2  # a run that did not track [m]: well above any tracking run's RMSE

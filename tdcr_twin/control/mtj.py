@@ -52,7 +52,7 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
    moving the tip. Increments -J^T N K_I e dt added where J pointed one way lie partly in that
    null space once the arm has turned (a loop around the axis turns J by 360 degrees), where
    nothing in the error undoes them: the co-contraction grows turn by turn until a tendon is
-   at the limit (``bench/law_ablation.py`` on 36 draws of the workspace benchmark's path
+   at the limit (``bench/studies/law_ablation.py`` on 36 draws of the workspace benchmark's path
    recipe per arm: without the leak median peak tensions of 64-87 N, up to 147 N, and 7 of
    36 paths not tracked on ``default``; with it 34-52 N, up to 111 N, every path tracked;
    ``docs/workspace_control.md`` section 6). A tendon at the limit is not wound up by the

@@ -9,7 +9,7 @@ paths over the whole workspace of an arm, hold and path runs, and the workspace 
     plot_workspace(results, "workspace.png")
     train = training_paths(robot, np.random.default_rng(0), 8)   # its own stream: not these paths
 
-``bench/workspace_control.py`` runs it for every arm, plant and controller. ``training_paths``
+``bench/studies/workspace_control.py`` runs it for every arm, plant and controller. ``training_paths``
 is the reference source of the gain searches and of the gain-tuning environment: it shares the
 target recipe but never the benchmark's draws (see its docstring).
 """

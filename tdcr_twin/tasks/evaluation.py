@@ -49,7 +49,7 @@ def held_out_draws(n_tendons: int, n: int, seed: int = HELD_OUT_SEED) -> list[di
     """The transfer table's held-out twins (``Twin.set_parameters`` keywords), outside the
     training ranges (damping scale 0.5-2, tendon friction 0-2 N): damping scale in 0.25-0.5
     or 2-4 (either side equally likely), friction 2-4 N per tendon; the same ``n`` draws for
-    a seed wherever they are used (bench/transfer.py, training/sweep.py)."""
+    a seed wherever they are used (bench/studies/transfer.py, training/sweep.py)."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):

@@ -11,18 +11,21 @@ import pytest
 
 from training import tune_baselines as tb
 
-TARGET = np.log([5.0, 5.0, 3.0, 30.0, 30.0, 90.0, 0.1, 0.1, 0.0])
+TARGET = np.log(np.array([5.0, 5.0, 3.0, 30.0, 30.0, 90.0, 0.1, 0.1, 0.0]) + 1e-3)
 
 
 def bowl(robot, traj, make_tuner, use_h):
     """Cost [m] of a fixed-gain candidate: squared log distance of its gains from TARGET (+1 mm
-    without h); of a fuzzy one: the same at the middle of its ranges."""
+    without h); of a fuzzy one: the same at the middle of its ranges; a failed run's cost if
+    the gains overflow, as ``run_cost`` gives."""
     tuner = make_tuner(1.0)
     if isinstance(tuner, tb.FixedGains):
         g = tuner.gains(None, None).as_vector()
     else:
         g = np.concatenate([(tuner.low[k] + tuner.high[k]) / 2 for k in ("kp", "ki", "kd")])
-    return float(np.sum((np.log(g + 1e-3) - TARGET) ** 2) * 1e-3 + (0.0 if use_h else 1e-3))
+    with np.errstate(over="ignore", invalid="ignore"):
+        c = float(np.sum((np.log(g + 1e-3) - TARGET) ** 2) * 1e-3 + (0.0 if use_h else 1e-3))
+    return c if np.isfinite(c) else tb.FAILURE_COST_M
 
 
 @pytest.fixture
@@ -37,6 +40,7 @@ def test_grid_only_picks_the_cheapest_grid_point_and_starts_the_fuzzy_ranges_aro
     costs = {(h, kp, ki, kd): bowl(None, None, lambda k: tb.FixedGains(tb.Gains([kp] * 3, [ki] * 3, [kd] * 3)), h)
              for h, kp, ki, kd in itertools.product([False, True], [2, 4, 8], [20, 40, 80, 160], [0.0, 0.1])}
     use_h, kp, ki, kd = min(costs, key=costs.get)
+    assert sorted(costs.values())[1] > costs[use_h, kp, ki, kd]  # one best point
     assert res["fixed"] == {"use_h": use_h, "gains": [kp] * 3 + [ki] * 3 + [kd] * 3, "cost_m": costs[use_h, kp, ki, kd]}
     fuzzy = res["fuzzy"]
     assert fuzzy["use_h"] == use_h and fuzzy["cost_m"] == res["log"][-1]["cost_m"]

@@ -111,7 +111,7 @@ def test_random_targets_are_reachable_and_seeded():
 
 def test_reachability_check_names_the_first_unreachable_time():
     solver = PCCStatics(preset("long"))
-    check_reachable(eq17(), solver, max_tension_n=147, samples=4)  # reachable (bench/workspace.py)
+    check_reachable(eq17(), solver, max_tension_n=147, samples=4)  # reachable (bench/studies/workspace.py)
     with pytest.raises(UnreachablePathError, match=r"leaves the workspace at t = 0"):
         check_reachable(eq17(), PCCStatics(preset("default")), max_tension_n=147, samples=4)  # 0.4 m arm
     too_high = point_to_point(np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.7]]), move_s=2.0, dwell_s=0.0)

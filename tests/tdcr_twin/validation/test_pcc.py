@@ -1,4 +1,4 @@
-"""The settled twin against the PCC statics model on seeded tension sets (bench/validate_twin.py
+"""The settled twin against the PCC statics model on seeded tension sets (bench/studies/validate_twin.py
 has the full 200-set tables).
 
 A tendon runs straight between two disks while the rod between them bulges away from it, so

@@ -32,7 +32,7 @@ def test_reader_maps_the_file_frame_to_z_up():
 
 def test_steel_rod_tip_error_within_targets():
     """With the twin's own discretization (2 links per subsegment, no torsion joints).
-    Target: mean <= 0.3 %, max <= 1 % of the rod length (bench/cosserat_rods.py: all 500)."""
+    Target: mean <= 0.3 %, max <= 1 % of the rod length (bench/studies/cosserat_rods.py: all 500)."""
     e = rod_tip_errors("steel", shapes("steel", 30)) / SOROSIM_RODS["steel"]["length_m"]
     assert e.mean() <= 0.003
     assert e.max() <= 0.01

@@ -1,0 +1,16 @@
+"""Benchmarks and studies of the twin, its controllers and the hardware stack: scripts that
+print a table, run from the checkout as ``python -m bench.KIND.NAME``:
+
+    timing/     how fast: statics solves, the twin's real-time factor and rendering, the
+                hardware bus cycle, DDPG learner and collection throughput
+    studies/    how accurate or how good: the twin against PCC, Cosserat rods and measured
+                robots, workspace reach, tracking and transfer tables, ablations
+    common      what every one of them shares: the command line from its docstring, the
+                footer (wall time, peak memory), the saved table (``--save``)
+    readme      ``python -m bench.readme`` (``make results``): README.md's measured tables
+                from the saved tables in ``results/``
+
+Nothing here is imported by the packages below it (docs/architecture.md). The files
+``bench/NAME.py`` are the old paths, kept so that ``python bench/NAME.py`` still runs
+(``bench.common.MOVED``).
+"""

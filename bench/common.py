@@ -1,0 +1,190 @@
+"""What every bench shares: its command line, its footer and its saved table.
+
+    def main(argv=None) -> int:
+        ap = parser(__doc__)                       # the docstring is the help; adds --save
+        ap.add_argument("--quick", action="store_true")
+        args = ap.parse_args(argv)
+        with Bench("statics", args) as bench:      # times the run, prints the footer at the end
+            with bench.table():                    # what this prints is the README's table
+                print(...)
+        return 0
+
+    if __name__ == "__main__":
+        raise SystemExit(main())
+
+- Footer: ``wall time X s, peak memory Y MiB`` (this process's peak resident set), printed
+  when the ``with`` block ends, or earlier by ``bench.footer(note)`` with a note after it.
+- Saved table (``--save [DIR]``): the lines printed inside ``bench.table()`` go to
+  ``DIR/NAME.txt`` (shown as printed, in a code block), markdown handed to ``bench.keep`` to
+  ``DIR/NAME.md`` (or ``NAME_PART.md``); a bench that marks neither saves all it printed.
+  DIR is ``bench/results`` by default, from which ``python -m bench.readme`` rewrites the
+  README's measured tables.
+- Threads: nothing is set at import. ``Bench(..., torch_threads=1)`` sets torch's count in
+  the benches that use torch. NumPy's OpenBLAS pool is sized once, when NumPy is imported,
+  so the one-core figures are measured with ``OMP_NUM_THREADS=1`` in the environment: the
+  Makefile's targets and the documented commands pass it, a bench started without it says
+  so on stderr, and ``child_env()`` gives a process the bench starts one thread.
+- Old paths: ``bench/NAME.py`` runs the module it moved to (``MOVED``) after one line on
+  stderr (``forward``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import resource
+import runpy
+import sys
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+MOVED = {  # old script bench/NAME.py -> the module it is now
+    "collect_scaling": "bench.timing.collect_scaling",
+    "hardware": "bench.timing.hardware",
+    "statics": "bench.timing.statics",
+    "train_throughput": "bench.timing.train_throughput",
+    "twin_speed": "bench.timing.twin_speed",
+    "control": "bench.studies.control",
+    "cosserat_rods": "bench.studies.cosserat_rods",
+    "gain_oracle": "bench.studies.gain_oracle",
+    "law_ablation": "bench.studies.law_ablation",
+    "loop_diagnosis": "bench.studies.loop_diagnosis",
+    "measured_data": "bench.studies.measured_data",
+    "transfer": "bench.studies.transfer",
+    "validate_twin": "bench.studies.validate_twin",
+    "workspace": "bench.studies.workspace",
+    "workspace_control": "bench.studies.workspace_control",
+}
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """The bench's argument parser: its module docstring as the help, and ``--save [DIR]``."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--save", nargs="?", const=str(RESULTS), metavar="DIR",
+                    help=f"write the table the README shows to DIR/NAME.txt or .md (DIR default: {RESULTS}); "
+                         "`python -m bench.readme` then puts it into README.md")
+    return ap
+
+
+def peak_mib() -> float:
+    """This process's peak resident set so far [MiB] (Linux reports ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def child_env() -> dict[str, str]:
+    """The environment for a process a bench starts: this one's, with one BLAS/OpenMP thread
+    unless the caller's environment says otherwise."""
+    return {**{var: "1" for var in THREAD_VARS}, **os.environ}
+
+
+class _Tee(io.TextIOBase):
+    """Writes to ``out`` and keeps a copy of what a bench printed; otherwise it is ``out`` (its
+    file descriptor, terminal and encoding, for libraries that ask)."""
+
+    def __init__(self, out):
+        self.out, self.text = out, io.StringIO()
+
+    def write(self, s: str) -> int:
+        self.text.write(s)
+        return self.out.write(s)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+    def fileno(self) -> int:
+        return self.out.fileno()
+
+    def isatty(self) -> bool:
+        return self.out.isatty()
+
+    @property
+    def encoding(self) -> str:
+        return self.out.encoding
+
+
+class Bench:
+    """One run of a bench: its wall time and peak memory (the footer), and the table it keeps
+    for the README (see the module docstring). ``name``: the results file's stem."""
+
+    def __init__(self, name: str, args: argparse.Namespace, *, torch_threads: int | None = None):
+        self.name, self.save = name, getattr(args, "save", None)
+        self.tables: list[str] = []  # printed blocks (table())
+        self.markdown: dict[str, list[str]] = {}  # results file stem -> markdown blocks (keep())
+        self._footer_printed = False
+        self._torch_threads = torch_threads
+
+    def __enter__(self) -> Bench:
+        if not any(os.environ.get(v) for v in THREAD_VARS[:2]):  # OpenBLAS reads either
+            print(f"{self.name}: OMP_NUM_THREADS is not set, so NumPy's BLAS may use every core (the "
+                  "README's figures: OMP_NUM_THREADS=1)", file=sys.stderr)
+        if self._torch_threads is not None:
+            import torch
+
+            torch.set_num_threads(self._torch_threads)
+        self._stack = contextlib.ExitStack()
+        self._all = self._stack.enter_context(self._tee())
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, kind, value, tb) -> None:
+        try:
+            if kind is None and not self._footer_printed:
+                self.footer()
+        finally:
+            self._stack.close()
+        if kind is None and self.save:
+            self._write(Path(self.save))
+
+    @contextlib.contextmanager
+    def _tee(self):
+        tee = _Tee(sys.stdout)
+        with contextlib.redirect_stdout(tee):
+            yield tee
+
+    @contextlib.contextmanager
+    def table(self):
+        """The lines printed inside are (one block of) the table the README shows."""
+        with self._tee() as tee:
+            yield
+        self.tables.append(tee.text.getvalue())
+
+    def keep(self, markdown: str, part: str | None = None) -> None:
+        """Keep ``markdown`` (not printed) as the README's table ``NAME`` or ``NAME_PART``."""
+        self.markdown.setdefault(self.name + (f"_{part}" if part else ""), []).append(markdown.rstrip("\n") + "\n")
+
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self._t0
+
+    def footer(self, note: str = "") -> str:
+        """Print ``wall time X s, peak memory Y MiB`` and ``note`` after it (once per run)."""
+        line = f"wall time {self.elapsed_s():.1f} s, peak memory {peak_mib():.0f} MiB{note}"
+        print(line)
+        self._footer_printed = True
+        return line
+
+    def _write(self, folder: Path) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        written = []
+        if self.tables or not self.markdown:
+            text = "".join(self.tables) if self.tables else self._all.text.getvalue()
+            written.append(folder / f"{self.name}.txt")
+            written[-1].write_text(text.strip("\n") + "\n")
+        for stem, parts in self.markdown.items():
+            written.append(folder / f"{stem}.md")
+            written[-1].write_text("\n".join(parts))
+        print(f"saved {', '.join(str(p) for p in written)}", file=sys.stderr)
+
+
+def forward(old_path: str) -> None:
+    """Run the module the script ``old_path`` (bench/NAME.py) moved to, with its arguments,
+    after one line on stderr naming the new command."""
+    stem = Path(old_path).stem
+    new = MOVED[stem]
+    print(f"bench/{stem}.py is deprecated: run `python -m {new}` from the checkout", file=sys.stderr)
+    sys.argv[0] = new
+    runpy.run_module(new, run_name="__main__", alter_sys=True)
