@@ -25,7 +25,7 @@
   Makefile's targets and the documented commands pass it, a bench started without it says
   so on stderr, and ``child_env()`` gives a process the bench starts one thread.
 - Old paths: ``bench/NAME.py`` runs the module it moved to (``MOVED``) after one line on
-  stderr (``forward``).
+  stderr (``forward``), with one thread unless the shell sets others, as the old scripts did.
 """
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ import sys
 import time
 from pathlib import Path
 
+from training.threads import THREAD_VARS, one_thread_by_default
+
 RESULTS = Path(__file__).resolve().parent / "results"
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 MOVED = {  # old script bench/NAME.py -> the module it is now
     "collect_scaling": "bench.timing.collect_scaling",
@@ -113,6 +114,9 @@ class Bench:
 
     def __init__(self, name: str, args: argparse.Namespace, *, torch_threads: int | None = None):
         self.name, self.save = name, getattr(args, "save", None)
+        if self.save and getattr(args, "quick", False) and Path(self.save).resolve() == RESULTS:
+            raise SystemExit(f"{name}: --quick is a smoke run; its table does not go into {RESULTS} (the README's): "
+                             "drop --quick, or give --save another folder")
         self.tables: list[str] = []  # printed blocks (table())
         self.markdown: dict[str, list[str]] = {}  # results file stem -> markdown blocks (keep())
         self._footer_printed = False
@@ -186,5 +190,6 @@ def forward(old_path: str) -> None:
     stem = Path(old_path).stem
     new = MOVED[stem]
     print(f"bench/{stem}.py is deprecated: run `python -m {new}` from the checkout", file=sys.stderr)
+    one_thread_by_default()  # as the old scripts did, before NumPy loads
     sys.argv[0] = new
     runpy.run_module(new, run_name="__main__", alter_sys=True)

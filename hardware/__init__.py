@@ -23,5 +23,6 @@ behind the same serial port and cameras.
     log             the per-cycle log: its columns (the one schema), writer and readers
     emulator        python -m hardware.emulator: the twin as the robot
 
-Imports ``tdcr_twin.control`` and the NumPy policy runner, never ``training``.
+Imports ``tdcr_twin`` (the controllers, the twin for the emulator, the paths and the evaluation), never
+``sim2real``, ``training`` or ``bench`` (tests/test_layers.py).
 """

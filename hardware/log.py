@@ -4,12 +4,12 @@ quantity in ``GROUPS``) and their readers (``read_columns``, ``load_log``, ``sta
 ``camera_samples``), which the sim-to-real tools use, and ``tracking_result`` for the tables and
 plots of the paper's Figure 13 (``tdcr_twin.tasks.evaluation.TrackingResult``).
 
-Columns: wall_s (monotonic wall clock), t_s (board clock from the run's start), phase
-(pretension, preroll, track, harmonic), cycle, ref_{x,y,z}_m, tip_{x,y,z}_m (camera),
-tip_valid, reprojection_px, tip_age_s (how old the camera frames were at the cycle, in robot
-seconds: wall age / time scale), k1..k9 (eq. 14 order), Td1..Td6_n (desired), T1..T6_n (measured), goal1..6
-and pos1..6 [ticks], L1..L6_m (servo-derived lengths), sequence (load-cell sample),
-overrun (the cycle started late), flags ('|'-separated).
+Columns (``COLUMNS``, in order): wall_s (monotonic wall clock), t_s (board clock from the
+run's start), phase (pretension, preroll, track, harmonic, steps), cycle, the reference and
+the camera tip (``GROUPS`` "ref", "tip"), tip_valid, reprojection_px, tip_age_s (how old the
+camera frames were at the cycle, in robot seconds: wall age / time scale), then the groups
+gains, desired, tensions, goals, positions and lengths (names and units at ``GROUPS``),
+sequence (load-cell sample), overrun (the cycle started late), flags ('|'-separated).
 """
 
 from __future__ import annotations

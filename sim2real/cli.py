@@ -66,13 +66,13 @@ def cmd_identify(args) -> int:
     """Fit the twin's uncertain parameters to a hardware log (sim2real.identify)."""
     import time
 
-    from .identify import PARAMETERS, LogReplay, ServoDrive, identify, write_outputs
+    from .identify import LogReplay, ServoDrive, identify, write_outputs
 
     robot = load(args.robot)
     fit = [f.strip() for f in args.fit.split(",") if f.strip()]
-    bad = [f for f in fit if f not in PARAMETERS]
+    bad = [f for f in fit if f not in ID_PARAMETERS]
     if bad:
-        raise ValueError(f"--fit: unknown parameter(s) {bad}; choose from {', '.join(PARAMETERS)}")
+        raise ValueError(f"--fit: unknown parameter(s) {bad}; choose from {', '.join(ID_PARAMETERS)}")
     replay = LogReplay(robot, ServoDrive.from_rig_toml(args.rig), args.log)
     t0 = time.time()
     print(f"{len(replay.t_cam)} camera samples over {replay.t_cam[-1] - replay.t_cam[0]:.1f} s; fitting "

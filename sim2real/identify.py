@@ -37,13 +37,13 @@ fitted damping and friction in the emulator's format) and ``identify.png``.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from hardware.ax12a import TICKS_PER_RAD, moving_speed_rad_s
+from hardware.config import RigConfig, RigConfigError, read_toml
 from hardware.log import camera_samples, group, missing, read_columns, stacked
 from tdcr_twin.validation.replay import play
 
@@ -75,16 +75,18 @@ class ServoDrive:
 
     @classmethod
     def from_rig_toml(cls, path: str | Path) -> "ServoDrive":
-        d = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        s, i = d.get("servos", {}), d.get("inner", {})
-        speed_reg = int(s.get("moving_speed", 0))
-        speed = moving_speed_rad_s(speed_reg)
-        try:
-            return cls(float(s["pulley_radius_m"]), tuple(int(z) for z in s["zero_ticks"]), int(s.get("direction", 1)),
-                       float(i["series_stiffness_n_m"]), int(s.get("compliance_margin", 1)), float(speed))
-        except KeyError as exc:
-            raise ValueError(f"{path}: the rig file has no {exc.args[0]!r} ([servos] pulley_radius_m, zero_ticks; "
-                             "[inner] series_stiffness_n_m)") from None
+        """The drive of a rig file, read as ``hardware.run`` reads it (``RigConfig``); the
+        values the replay rests on must be written in the file, not taken by default."""
+        raw = read_toml(path, "rig file", RigConfigError)
+        lacking = [f"[{sec}] {key}" for sec, key in (("servos", "pulley_radius_m"), ("servos", "zero_ticks"),
+                                                     ("inner", "series_stiffness_n_m"))
+                   if key not in raw.get(sec, {})]
+        if lacking:
+            raise ValueError(f"{path}: the rig file has no {', '.join(lacking)}")
+        rig = RigConfig.from_dict(raw, source=str(path))
+        s = rig.servos
+        return cls(s.pulley_radius_m, tuple(s.zero_ticks), s.direction, rig.inner.series_stiffness_n_m,
+                   s.compliance_margin, moving_speed_rad_s(s.moving_speed))
 
     def winding_rad(self, ticks) -> np.ndarray:
         return self.direction * (np.asarray(ticks, float) - np.asarray(self.zero_ticks, float)) / TICKS_PER_RAD

@@ -19,6 +19,7 @@ from .robot import RobotDescriptionError
 EXIT_BAD_INPUT = 2  # every command: bad arguments or input files
 EXIT_NOT_SETTLED = 3  # twin-statics: the twin did not settle
 EXIT_DID_NOT_TRACK = 4  # track: pre-roll timed out, diverged or saturated (evaluation module docstring)
+SIM2REAL_COMMANDS = ("validate-kinematics", "identify", "report")  # added by sim2real.cli
 
 
 def _vector(n: int | None, what: str):
@@ -285,6 +286,12 @@ periods""")
 def main(argv=None, extensions=()) -> int:
     """Run one command; the installed ``tdcr-twin`` is ``sim2real.cli.main``, which adds the
     sim-to-real commands, and ``python -m tdcr_twin.cli`` runs the twin's alone."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    if not extensions and words and words[0] in SIM2REAL_COMMANDS:
+        print(f"tdcr-twin: {words[0]} moved to the sim-to-real commands: run `tdcr-twin {words[0]} ...` "
+              f"(python -m sim2real.cli {words[0]}); python -m tdcr_twin.cli has the twin's commands only "
+              "(a tdcr-twin that says this was installed before the move: make install)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     parser = build_parser(extensions)
     args = parser.parse_args(argv)
     try:

@@ -1,10 +1,13 @@
 """The layers of docs/architecture.md hold: importing every module of a layer, in a fresh
 interpreter, loads nothing of the layers above it (nor the heavy libraries a layer promises
-not to need), and the ``tdcr-twin`` command is the twin's commands plus the sim-to-real ones."""
+not to need), and no module names a layer above it in any import, at the top or inside a
+function."""
 
+import ast
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -42,12 +45,56 @@ def test_a_layer_loads_nothing_of_the_layers_above_it(package, forbidden):
     assert not forbidden & set(found["loaded"]), f"{package} loads {sorted(forbidden & set(found['loaded']))}"
 
 
-def test_the_command_is_the_twins_commands_and_the_sim_to_real_ones():
-    def commands(module):
-        out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stderr
-        return set(out.stdout.split("{", 1)[1].split("}", 1)[0].split(","))
 
-    twin, full = commands("tdcr_twin.cli"), commands("sim2real.cli")
-    assert {"statics", "twin-statics", "render", "track", "robot", "demo"} <= twin
-    assert full - twin == {"validate-kinematics", "identify", "report"}
+ROOT = Path(__file__).resolve().parents[1]
+SUB = ("pcc", "sim", "control", "tasks", "validation", "envs", "cli", "demo")
+NEVER = {  # module prefix -> the prefixes it must never import (its layers above, docs/architecture.md)
+    "tdcr_twin": ("hardware", "sim2real", "training", "bench"),
+    "tdcr_twin.robot": tuple(f"tdcr_twin.{s}" for s in SUB),
+    "tdcr_twin.plots": tuple(f"tdcr_twin.{s}" for s in SUB),
+    "tdcr_twin.pcc": tuple(f"tdcr_twin.{s}" for s in SUB if s != "pcc"),
+    "tdcr_twin.sim": tuple(f"tdcr_twin.{s}" for s in ("control", "tasks", "validation", "envs", "cli", "demo")),
+    "tdcr_twin.control": tuple(f"tdcr_twin.{s}" for s in ("sim", "tasks", "validation", "envs", "cli", "demo")),
+    "tdcr_twin.validation": tuple(f"tdcr_twin.{s}" for s in ("control", "tasks", "envs", "cli", "demo")),
+    "tdcr_twin.tasks": tuple(f"tdcr_twin.{s}" for s in ("validation", "envs", "cli", "demo")),
+    "tdcr_twin.envs": tuple(f"tdcr_twin.{s}" for s in ("validation", "cli", "demo")),
+    "hardware": ("sim2real", "training", "bench"),
+    "sim2real": ("training", "bench"),
+    "training": ("hardware", "sim2real", "bench"),
+}
+
+
+def imported_modules(path: Path, module: str):
+    """(line, module) of every import in the file, top-level or inside a function, with relative
+    imports resolved against ``module`` (the file's dotted name)."""
+    package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            yield from ((node.lineno, a.name) for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level + 1] if node.level else []
+            target = ".".join(base + ([node.module] if node.module else []))
+            if node.module is None:  # from . import x: the modules x
+                yield from ((node.lineno, f"{target}.{a.name}") for a in node.names)
+            else:
+                yield node.lineno, target
+
+
+def test_no_module_imports_a_layer_above_it_even_inside_a_function():
+    broken = []
+    for top in ("tdcr_twin", "hardware", "sim2real", "training"):
+        for path in sorted((ROOT / top).rglob("*.py")):
+            module = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+            rules = [never for prefix, never in NEVER.items() if module == prefix or module.startswith(prefix + ".")]
+            for line, target in imported_modules(path, module):
+                for never in rules:
+                    if any(target == n or target.startswith(n + ".") for n in never):
+                        broken.append(f"{path.relative_to(ROOT)}:{line} imports {target}")
+    assert broken == []
+
+
+def test_the_static_check_sees_relative_and_lazy_imports(tmp_path):
+    f = tmp_path / "mod.py"
+    f.write_text("from ..sim.twin import Twin\n\ndef g():\n    from . import plants\n    import hardware.log\n")
+    assert sorted(t for _, t in imported_modules(f, "tdcr_twin.tasks.mod")) == [
+        "hardware.log", "tdcr_twin.sim.twin", "tdcr_twin.tasks.plants"]

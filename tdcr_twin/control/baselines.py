@@ -4,7 +4,7 @@
 fuzzy run the compliance law by default, with the baselines of ``compliance_baselines.json``
 (per arm and plant, tuned by ``training/tune_compliance.py`` on the training path generator;
 ``compliance_gains``, ``compliance_fuzzy``); ``law="paper"`` gives the paper law's baselines
-below (``BASELINES``, ``make_tuner``), and DRL-MTJ always runs the paper law.
+below (``BASELINES``, ``make_tuner``), and DRL-MTJ runs the law its actor file names (``shipped_policy``).
 
 The paper law's baselines: each was tuned by ``python training/tune_baselines.py --robot NAME`` (seed 0) on a training
 path that is neither eq. 15 nor eq. 17: eight seeded minimum-jerk moves between random

@@ -73,3 +73,24 @@ def test_old_command_line_still_runs():
     proc = subprocess.run([sys.executable, "bench/hardware.py", "--help"], cwd=ROOT, capture_output=True, text=True,
                           env=child_env(), timeout=120)
     assert proc.returncode == 0 and "--skip-tracking" in proc.stdout, proc.stderr
+
+
+def test_a_quick_run_is_not_saved_into_the_readme_tables():
+    args = parser("doc").parse_args(["--save"])
+    args.quick = True
+    with pytest.raises(SystemExit, match="--quick is a smoke run"):
+        Bench("demo", args)
+
+
+def test_an_old_path_runs_with_one_thread_unless_the_shell_sets_others():
+    """As the old scripts did (they set OMP_NUM_THREADS etc. to 1 before NumPy loaded)."""
+    code = ("import os, sys; sys.argv = ['bench/workspace.py', '--help']; from bench.common import forward\n"
+            "try:\n    forward('bench/workspace.py')\nexcept SystemExit:\n    pass\n"
+            "print(os.environ['OMP_NUM_THREADS'], os.environ['OPENBLAS_NUM_THREADS'])")
+    env = {k: v for k, v in child_env().items() if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[-2:] == ["1", "1"]
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                          env={**env, "OMP_NUM_THREADS": "2"}, timeout=120)
+    assert proc.stdout.split()[-2:] == ["2", "1"]
