@@ -22,6 +22,9 @@ from pathlib import Path
 BACKENDS = ("auto", "local", "multiprocess", "async", "ray")
 VALIDATION = "validation"  # eval.trajectory: the validation paths of the training path generator
 
+HIDDEN = 36  # the actor's and critic's layer width (the paper's)
+LAYERS = 3  # the actor's hidden layers
+
 DEFAULT_CONFIG = {
     "seed": 0,
     "env": {"robot": "default", "plant": "twin", "randomize": True, "n_moves": 2},

@@ -19,11 +19,10 @@ from torchrl.envs import Compose, GymEnv, InitTracker, RewardSum, StepCounter, T
 from torchrl.modules import MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, TanhModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 
-from training.config import env_arguments
+from training.config import HIDDEN, LAYERS, env_arguments
 from training.threads import THREAD_VARS
 
 ENV_NAME = "tdcr_twin.envs:tdcr_twin/MTJGainTuning-v0"
-HIDDEN = 36  # the paper's layer width
 
 
 def make_env(env_kwargs: dict, seed: int | None = None) -> TransformedEnv:
@@ -106,7 +105,7 @@ def make_actor(env) -> TensorDictSequential:
     tanh and scaled to the action bounds ([-1, 1], the environment maps them to gains)."""
     n_obs = env.observation_spec["observation"].shape[-1]
     n_act = env.action_spec.shape[-1]
-    mlp = MLP(in_features=n_obs, out_features=n_act, num_cells=[HIDDEN] * 3, activation_class=nn.ReLU)
+    mlp = MLP(in_features=n_obs, out_features=n_act, num_cells=[HIDDEN] * LAYERS, activation_class=nn.ReLU)
     small_last_layer(mlp)
     return TensorDictSequential(
         TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_raw"]),

@@ -8,7 +8,7 @@ A diagnostic, not the product: it says how much better than the fixed baseline a
 s -> gains of this formulation can do on the training distribution, and so how much of that
 DDPG leaves on the table. The formulation is the gain-tuning environment's
 (``MTJGainTuningEnv(law="compliance", action_map="log_residual", observation=...)``): the
-actor is the paper's network (``training.factories.HIDDEN`` x 3 ReLU, tanh out) in NumPy, run
+actor is the paper's network (``training.config.HIDDEN`` x ``LAYERS`` ReLU, tanh out) in NumPy, run
 by ``control.drl.DRLGainTuner`` as any shipped actor; its action is a log-scale residual
 around the plant's compliance baseline, so the all-zero output layer the search starts from
 is the baseline itself.
@@ -64,10 +64,9 @@ from tdcr_twin.control.drl import DRLGainTuner, save_actor  # noqa: E402
 from tdcr_twin.envs.gain_tuning import OBSERVATIONS, MTJGainTuningEnv  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.tasks.trajectories import Trajectory  # noqa: E402
+from training.config import HIDDEN, LAYERS  # noqa: E402
 from training.tune_compliance import PlantSet, margin_cost, set_cost  # noqa: E402
 
-HIDDEN = 36  # training.factories.HIDDEN, without importing torch here
-LAYERS = 3
 
 
 def window(traj: Trajectory, seconds: float | None) -> Trajectory:
