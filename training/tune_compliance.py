@@ -45,6 +45,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from training.threads import one_thread_by_default
@@ -189,7 +190,21 @@ def install(robot_name: str, plant: str, entry: dict) -> Path:
     return COMPLIANCE_FILE
 
 
-def main(argv=None) -> int:
+@dataclass(frozen=True)
+class Task:
+    """What a search scores on: the robot, the compliance law's parameters, the training paths
+    on their plants, and the validation paths on theirs (never searched on)."""
+
+    robot: object
+    params: object
+    plants: PlantSet
+    train: list
+    val_plants: PlantSet
+    val: list
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """The command line, checked; ``args.start``: None or the six gains of ``--start``."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
     ap.add_argument("--plant", choices=("pcc", "twin"), help="the plant to tune for (needed unless --install-from)")
@@ -207,16 +222,9 @@ def main(argv=None) -> int:
     ap.add_argument("--install-from", metavar="JSON", help="no search: install the result of a finished one")
     args = ap.parse_args(argv)
     if args.install_from:
-        summary = json.loads(Path(args.install_from).read_text())
-        try:
-            entry = entry_of(summary)
-        except ValueError as exc:
-            ap.error(f"{args.install_from}: {exc}")
-        print(f"installed {summary['robot']} on {summary['plant']} into {install(summary['robot'], summary['plant'], entry)}")
-        return 0
+        return args
     if args.plant is None:
         ap.error("--plant pcc|twin is needed")
-    start = None
     if args.start is not None:
         try:
             start = np.array([float(v) for v in args.start.split(",")])
@@ -224,29 +232,35 @@ def main(argv=None) -> int:
             start = np.array([])
         if start.shape != (6,) or not np.all(np.isfinite(start)) or np.any(start < 0) or np.any(start[:4] <= 0):
             ap.error(f"--start needs six gains, K_P and K_I > 0, K_D >= 0; got {args.start!r}")
+        args.start = start
     for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
-    robot = load(args.robot)
-    params = compliance_params()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
-    train = training_paths(robot, np.random.default_rng(args.seed), args.paths)
-    val = training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths)
-    plants = PlantSet(robot, args.plant, args.twins, args.seed)
-    val_plants = PlantSet(robot, args.plant, args.twins, args.seed + 1)
-    search = Search(out / f"compliance_{robot.name}_{args.plant}.json", {
-        "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
-        "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],
-        "twins": 1 + args.twins if args.plant == "twin" else 0, "seed": args.seed})
+    return args
 
-    # 1. fixed gains
+
+def install_from(path: str) -> int:
+    """``--install-from``: install a finished search's result (no search)."""
+    summary = json.loads(Path(path).read_text())
+    try:
+        entry = entry_of(summary)
+    except ValueError as exc:
+        print(f"tune_compliance.py: error: {path}: {exc}", file=sys.stderr)  # as argparse refuses
+        raise SystemExit(2) from None
+    print(f"installed {summary['robot']} on {summary['plant']} into {install(summary['robot'], summary['plant'], entry)}")
+    return 0
+
+
+def tune_fixed(search: Search, task: Task, start, evals: int) -> tuple[Gains, float]:
+    """Stage 1: the grid (unless ``start``), Nelder-Mead from its best, then the validation
+    paths pick among the start, the search's best and its runner-up. Returns the gains and
+    their validation cost [m]."""
+    robot, params = task.robot, task.params
+
     def f_fixed(theta):
         g = to_gains(theta)
         return search.record("fixed", {"gains": g.as_vector().tolist()},
-                             candidate_cost(robot, params, lambda k: FixedGains(g.scaled(k)), plants, train))
+                             candidate_cost(robot, params, lambda k: FixedGains(g.scaled(k)), task.plants, task.train))
 
     if start is None:
         for kp in GRID["kp"]:
@@ -258,41 +272,73 @@ def main(argv=None) -> int:
     theta0 = to_theta(start)
     simplex = np.vstack([theta0] + [theta0 + np.log(2.0) * np.eye(6)[i] for i in range(6)])
     minimize(f_fixed, theta0, method="Nelder-Mead",
-             options={"maxfev": args.fixed_evals, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6})
-    # validation picks among the start, the search's best and its runner-up on the training set
+             options={"maxfev": evals, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6})
     ranked = sorted((r for r in search.log if r["stage"] == "fixed"), key=lambda r: r["cost_m"])
     candidates = [ranked[0]["gains"], ranked[1]["gains"] if len(ranked) > 1 else ranked[0]["gains"],
                   to_gains(theta0).as_vector().tolist()]
-    val_costs = [set_cost(robot, params, lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), val_plants, val)
-                 for g in candidates]
+    val_costs = [set_cost(robot, params, lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), task.val_plants,
+                          task.val) for g in candidates]
     fixed = Gains.from_vector(candidates[int(np.argmin(val_costs))])
     search.save(fixed={"gains": fixed.as_vector().tolist(), "validation_m": min(val_costs),
                        "validation_candidates": [{"gains": g, "validation_m": c} for g, c in zip(candidates, val_costs)]})
     print(f"fixed: {np.round(fixed.as_vector(), 4).tolist()}  validation {min(val_costs) * 1e3:.2f} mm", file=sys.stderr)
+    return fixed, min(val_costs)
 
-    # 2. fuzzy ranges around the tuned fixed gains
-    gf = fixed.as_vector()
+
+def tune_fuzzy(search: Search, task: Task, fixed: Gains, evals: int) -> tuple[np.ndarray, float]:
+    """Stage 2: Nelder-Mead on the Fuzzy-MTJ's log-coordinates around the tuned fixed gains
+    (``tune_baselines.fuzzy_from``). Returns them and their validation cost [m]."""
+    robot, params, gf = task.robot, task.params, fixed.as_vector()
     kd_hi = float(max(np.max(gf[6:9]), 0.005))
 
     def f_fuzzy(theta):
         return search.record("fuzzy", fuzzy_params(fuzzy_from(theta, gf)),
-                             candidate_cost(robot, params, lambda k: fuzzy_from(theta, gf, k), plants, train))
+                             candidate_cost(robot, params, lambda k: fuzzy_from(theta, gf, k), task.plants, task.train))
 
     fz0 = np.log([0.8, 1.2, 0.8, 1.2, 0.01, kd_hi + 0.01, 0.005, 0.05])
-    res = minimize(f_fuzzy, fz0, method="Nelder-Mead", options={"maxfev": args.fuzzy_evals, "xatol": 0.02, "fatol": 1e-6})
-    fuzzy_theta = res.x
-    fuzzy_val = set_cost(robot, params, lambda k: fuzzy_from(fuzzy_theta, gf, k), val_plants, val)
-    fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, gf))
+    theta = minimize(f_fuzzy, fz0, method="Nelder-Mead",
+                     options={"maxfev": evals, "xatol": 0.02, "fatol": 1e-6}).x
+    return theta, set_cost(robot, params, lambda k: fuzzy_from(theta, gf, k), task.val_plants, task.val)
 
-    # reports only: the paper's paths, never searched on
+
+def report_runs(task: Task, plant: str, seed: int, fixed: Gains, fuzzy_theta) -> dict:
+    """The paper's paths, never searched on: each tuner's run cost on a fresh first plant [m]."""
     report = {}
-    for name, traj in () if args.no_report else (("eq15", eq15()), ("eq17", eq17())):
-        p = PlantSet(robot, args.plant, 0, args.seed).plants(params.dt_s)[0]
-        report[name] = {"fixed_m": run_cost(robot, params, FixedGains(fixed), p, traj)}
-        p = PlantSet(robot, args.plant, 0, args.seed).plants(params.dt_s)[0]
-        report[name]["fuzzy_m"] = run_cost(robot, params, fuzzy_from(fuzzy_theta, gf), p, traj)
+    for name, traj in (("eq15", eq15()), ("eq17", eq17())):
+        costs = {}
+        for key, tuner in (("fixed_m", FixedGains(fixed)), ("fuzzy_m", fuzzy_from(fuzzy_theta, fixed.as_vector()))):
+            p = PlantSet(task.robot, plant, 0, seed).plants(task.params.dt_s)[0]
+            costs[key] = run_cost(task.robot, task.params, tuner, p, traj)
+        report[name] = costs
+    return report
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.install_from:
+        return install_from(args.install_from)
+    robot = load(args.robot)
+    params = compliance_params()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
+    task = Task(robot, params,
+                PlantSet(robot, args.plant, args.twins, args.seed),
+                training_paths(robot, np.random.default_rng(args.seed), args.paths),
+                PlantSet(robot, args.plant, args.twins, args.seed + 1),
+                training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths))
+    search = Search(out / f"compliance_{robot.name}_{args.plant}.json", {
+        "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
+        "training_paths": [p.name for p in task.train], "validation_paths": [p.name for p in task.val],
+        "twins": 1 + args.twins if args.plant == "twin" else 0, "seed": args.seed})
+
+    fixed, fixed_val = tune_fixed(search, task, args.start, args.fixed_evals)
+    fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
+    report = {} if args.no_report else report_runs(task, args.plant, args.seed, fixed, fuzzy_theta)
+    fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, fixed.as_vector()))
     search.save(fuzzy={**fuzzy, "validation_m": fuzzy_val}, report_only=report, wall_s=time.perf_counter() - search.t0)
-    print(f"fixed gains {np.round(fixed.as_vector(), 4).tolist()}: validation {min(val_costs) * 1e3:.2f} mm\n"
+    print(f"fixed gains {np.round(fixed.as_vector(), 4).tolist()}: validation {fixed_val * 1e3:.2f} mm\n"
           f"fuzzy {fuzzy}: validation {fuzzy_val * 1e3:.2f} mm\n"
           f"report only (not searched on): " + ", ".join(f"{k} fixed {v['fixed_m'] * 1e3:.2f} mm fuzzy "
                                                          f"{v['fuzzy_m'] * 1e3:.2f} mm" for k, v in report.items())
