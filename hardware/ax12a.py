@@ -46,3 +46,14 @@ def moving_speed_rad_s(register):
     speed = np.where(reg == 0, NO_LOAD_SPEED_RAD_S,
                      np.minimum(reg * RPM_PER_SPEED_UNIT * 2 * math.pi / 60, NO_LOAD_SPEED_RAD_S))
     return float(speed) if speed.ndim == 0 else speed
+
+
+def position_loop_move(error, margin, max_step):
+    """One step of the AX-12A's position loop as the project models it (the emulator's servos
+    and the log replay's ``ServoDrive``): the shaft holds still while its goal is within the
+    compliance margin, and otherwise moves towards it by at most ``max_step`` (its speed times
+    the step). ``error`` = goal - shaft; the three in one unit (ticks or rad); arrays broadcast."""
+    import numpy as np
+
+    e = np.asarray(error, dtype=float)
+    return np.where(np.abs(e) > margin, np.clip(e, -np.asarray(max_step), np.asarray(max_step)), 0.0)

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.ax12a import TICKS_PER_RAD, moving_speed_rad_s
+from hardware.ax12a import TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
 from hardware.config import RigConfig, RigConfigError, read_toml
 from hardware.log import camera_samples, group, missing, read_columns, stacked
 from tdcr_twin.validation.replay import play
@@ -97,6 +97,8 @@ class ServoDrive:
         step of length dt, from the first goal (the AX-12A position loop)::
 
             e = goal - shaft;  shaft += clip(e, -v dt, v dt)  if |e| > margin  else 0
+
+        (``hardware.ax12a.position_loop_move``, the emulator's servo model too).
         """
         t_goal_s, goals, times_s = np.asarray(t_goal_s, float), np.asarray(goals, float), np.asarray(times_s, float)
         k = np.clip(np.searchsorted(t_goal_s, times_s, side="right") - 1, 0, len(t_goal_s) - 1)
@@ -110,7 +112,7 @@ class ServoDrive:
         for j in range(len(times_s)):
             e = held[j] - shaft
             step = self.speed_rad_s * TICKS_PER_RAD * dt[j]
-            shaft = shaft + np.where(np.abs(e) > margin, np.clip(e, -step, step), 0.0)
+            shaft = shaft + position_loop_move(e, margin, step)
             out[j] = shaft
         return out
 

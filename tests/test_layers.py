@@ -98,3 +98,33 @@ def test_the_static_check_sees_relative_and_lazy_imports(tmp_path):
     f.write_text("from ..sim.twin import Twin\n\ndef g():\n    from . import plants\n    import hardware.log\n")
     assert sorted(t for _, t in imported_modules(f, "tdcr_twin.tasks.mod")) == [
         "hardware.log", "tdcr_twin.sim.twin", "tdcr_twin.tasks.plants"]
+
+
+# Another object's private members, read or written from outside its class: a reach-around
+# that the layout cannot show. The allowed ones, each with its reason:
+PRIVATE_ALLOWED = {
+    "torch._foreach_lerp_",  # training.factories: the target-network update TorchRL's own updaters use
+    "server._handle",  # hardware.emulator.video: the request handler is a class inside its server's method
+}
+
+
+def foreign_private_members(path: Path):
+    """(line, expression) of every ``x._name`` in the file whose ``x`` is not ``self`` or ``cls``."""
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
+                and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
+            yield node.lineno, ast.unparse(node)
+
+
+def test_no_module_uses_another_objects_private_members():
+    found = [f"{path.relative_to(ROOT)}:{line}: {expr}"
+             for top in ("tdcr_twin", "hardware", "sim2real", "training", "bench")
+             for path in sorted((ROOT / top).rglob("*.py"))
+             for line, expr in foreign_private_members(path) if expr not in PRIVATE_ALLOWED]
+    assert found == []
+
+
+def test_the_private_member_check_sees_reads_and_writes(tmp_path):
+    f = tmp_path / "mod.py"
+    f.write_text("def g(twin, self):\n    twin._d.qpos[:] = 0\n    x = self._m\n    return twin.body._frames, y.__class__\n")
+    assert sorted(e for _, e in foreign_private_members(f)) == ["twin._d", "twin.body._frames"]

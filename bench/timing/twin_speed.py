@@ -81,7 +81,7 @@ def main(argv=None) -> int:
         real_time_factor(twin, rng, seconds=rtf_s / 10)  # warm-up
         runs = sorted(real_time_factor(twin, rng, seconds=rtf_s) for _ in range(3))
         rtf, per_step = runs[1]  # the median of three 20 s runs
-        dof = twin._m.nv
+        dof = twin.physics.model.nv
         print(f"default twin: {opts.links_per_subsegment} links per subsegment, {dof} dof, dt {opts.timestep_s} s")
         print(f"  real-time factor {rtf:.0f}x ({per_step * 1e6:.0f} us per step; runs "
               f"{', '.join(f'{r:.0f}x' for r, _ in runs)}), target >= 100x")

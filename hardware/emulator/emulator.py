@@ -162,7 +162,7 @@ class Emulator:
         """Write the virtual cameras' exact calibration files (what a checkerboard calibration
         of a perfect camera gives) and return their paths; the cameras must be running."""
         self.out.mkdir(parents=True, exist_ok=True)
-        models = self.body._frames.models
+        models = self.body.camera_models
         return [models[name].save(self.out / f"{name}.json", info={"source": "hardware.emulator"})
                 for name in CAMERAS]
 
@@ -188,14 +188,12 @@ class Emulator:
         return info
 
     def alive(self) -> bool:
-        t = self.body._thread
-        return t is not None and t.is_alive()
+        return self.body.alive()
 
     @property
     def error(self) -> BaseException | None:
         """What stopped the physics or the cameras, if anything did."""
-        frames = self.body._frames
-        return self.body.error or (frames.error if frames is not None else None)
+        return self.body.error or self.body.camera_error
 
     def stop(self) -> None:
         self.body.stop()

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..ax12a import TICKS_MAX, TICKS_PER_RAD, moving_speed_rad_s
+from ..ax12a import TICKS_MAX, TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
 from ..config import RigConfig, read_toml
 
 __all__ = ["EmulatorConfig", "Faults", "RobotBody"]
@@ -175,7 +175,7 @@ class RobotBody:
         speed = moving_speed_rad_s(speed_reg)
         winding_sign = s.direction  # +1: increasing angle winds
         err = goal - self.shaft
-        move = np.where(np.abs(err) > margin / TICKS_PER_RAD, np.clip(err, -speed * dt, speed * dt), 0.0)
+        move = position_loop_move(err, margin / TICKS_PER_RAD, speed * dt)
         stalled = self.tension * self.r >= AX12A_STALL_TORQUE_NM * torque_frac  # the torque-limit register
         move = np.where(stalled & (np.sign(move) == winding_sign), 0.0, move)
         self.shaft = np.where(torque, self.shaft + move, self.shaft)
@@ -197,7 +197,7 @@ class RobotBody:
         self._publish_registers()
         if self._frames is not None and self.twin.time_s >= self._next_frame_s - 1e-9:
             self._next_frame_s += 1.0 / self.cfg.camera_fps
-            self._frames.request(self.twin._d.qpos.copy(), set(self.faults.camera_dropout))
+            self._frames.request(self.twin.qpos, set(self.faults.camera_dropout))
 
     def _publish_registers(self) -> None:
         cfg = self.cfg
@@ -275,6 +275,22 @@ class RobotBody:
         self._thread = threading.Thread(target=self.run, args=(duration_s,), name="emulator-physics", daemon=True)
         self._thread.start()
 
+    def alive(self) -> bool:
+        """Whether the physics thread is running."""
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def camera_models(self) -> dict:
+        """The rendered cameras' exact pinhole models by name (the cameras must be started)."""
+        if self._frames is None:
+            raise RuntimeError("this emulator runs without cameras")
+        return self._frames.models
+
+    @property
+    def camera_error(self) -> BaseException | None:
+        """What stopped the camera thread, if anything did."""
+        return self._frames.error if self._frames is not None else None
+
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
@@ -334,8 +350,7 @@ class _RenderThread:
                         return
                     qpos, dropout = self._pending
                     self._pending = None
-                view._d.qpos[:] = qpos
-                view._stale = True
+                view.show_pose(qpos)
                 for name, image in cams.render().items():
                     if name not in dropout:
                         self.server.publish(name, image)

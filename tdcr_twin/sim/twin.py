@@ -291,6 +291,20 @@ class Twin:
             raise FloatingPointError(f"the simulation diverged at t = {self._d.time:.3f} s")
         self._stale = True
 
+    @property
+    def qpos(self) -> np.ndarray:
+        """The joint positions (a copy): the whole pose, e.g. for a viewer twin (``show_pose``)."""
+        return self._d.qpos.copy()
+
+    def show_pose(self, qpos) -> None:
+        """Put the bodies at ``qpos`` (a ``qpos`` of a twin of the same robot) without stepping:
+        for a twin that only renders another's motion. Velocities are left as they are."""
+        q = np.asarray(qpos, dtype=float)
+        if q.shape != (self._m.nq,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"qpos must be {self._m.nq} finite numbers, got shape {q.shape}")
+        self._d.qpos[:] = q
+        self._stale = True
+
     def fresh_data(self):
         """The MjData with disk frames, tip and tendon lengths of the state just reached
         (mj_step leaves positions as they were before its last integration; brought up to date

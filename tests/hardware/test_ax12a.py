@@ -22,6 +22,14 @@ def test_the_moving_speed_register_in_closed_form():
     assert isinstance(ax12a.moving_speed_rad_s(5), float)
 
 
+def test_the_position_loop_holds_inside_its_margin_and_moves_at_most_its_speed():
+    move = ax12a.position_loop_move(np.array([0.5, -1.0, 1.5, -40.0, 3.0]), 1.0, 2.0)
+    # |e| <= margin: still (the margin's edge included); beyond it the whole error, up to the step
+    np.testing.assert_array_equal(move, [0.0, 0.0, 1.5, -2.0, 2.0])
+    # per-servo margins and steps broadcast; margin 0 and an infinite step: an ideal servo
+    np.testing.assert_array_equal(ax12a.position_loop_move([5.0, 5.0], [0.0, 6.0], [np.inf, 1.0]), [5.0, 0.0])
+
+
 def test_the_ax12a_facts_live_in_one_sdk_free_module_that_every_copy_agrees_with():
     from hardware.bus import servos
     from sim2real import identify

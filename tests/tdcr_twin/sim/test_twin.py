@@ -509,3 +509,22 @@ def test_series_twin_refuses_tension_commands_and_bad_rest_lengths():
     for bad in (np.full(5, 0.3), np.array([0.3, 0.3, np.nan, 0.3, 0.3, 0.3]), np.full(6, -0.1)):
         with pytest.raises(ValueError, match="rest lengths"):
             twin.set_rest_lengths(bad)
+
+
+def test_a_viewer_twin_shown_another_twins_pose_has_its_frames_and_tendon_lengths():
+    robot = preset("default")
+    moving, viewer = Twin(robot), Twin(robot)
+    moving.set_tensions(one_tendon(6, 0, 3.0))
+    moving.step(200)
+    q = moving.qpos
+    q[0] += 1.0  # a copy: changing it leaves the twin alone
+    assert moving.qpos[0] != q[0]
+    viewer.show_pose(moving.qpos)
+    assert np.linalg.norm(viewer.tip_position() - Twin(robot).tip_position()) > 1e-3  # it did move
+    np.testing.assert_array_equal(viewer.tip_position(), moving.tip_position())
+    np.testing.assert_array_equal(viewer.disk_positions(), moving.disk_positions())
+    np.testing.assert_array_equal(viewer.tendon_lengths(), moving.tendon_lengths())
+    assert viewer.time_s == 0.0  # shown, not stepped
+    for bad in (moving.qpos[:-1], np.full_like(moving.qpos, np.nan)):
+        with pytest.raises(ValueError, match="qpos must be"):
+            viewer.show_pose(bad)
