@@ -38,6 +38,12 @@ class RigConfigError(ValueError):
     """A rig file that cannot describe a rig (the message names the file and the key)."""
 
 
+def winding_rad(ticks, zero_ticks, direction: int) -> np.ndarray:
+    """Winding angle [rad] of servo positions [ticks]: 0 at ``zero_ticks`` (the taut-straight
+    position), positive in the winding ``direction`` (+1: increasing ticks wind)."""
+    return direction * (np.asarray(ticks, float) - np.asarray(zero_ticks, float)) / TICKS_PER_RAD
+
+
 @dataclass(frozen=True)
 class ServoSetup:
     """The six AX-12A servos that wind the tendons (IDs in tendon order 1..6).
@@ -65,7 +71,7 @@ class ServoSetup:
 
     def winding_rad(self, ticks) -> np.ndarray:
         """Winding angle [rad] from servo positions [ticks] (0 at the taut-straight position)."""
-        return self.direction * (np.asarray(ticks, float) - np.asarray(self.zero_ticks, float)) / TICKS_PER_RAD
+        return winding_rad(ticks, self.zero_ticks, self.direction)
 
     def ticks(self, winding_rad) -> np.ndarray:
         """Servo goal positions [ticks] (integers, within the angle limits) for winding angles."""

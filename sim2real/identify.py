@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from hardware.ax12a import TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
-from hardware.config import RigConfig, RigConfigError, read_toml
+from hardware.config import RigConfig, RigConfigError, read_toml, winding_rad
 from hardware.log import camera_samples, group, missing, read_columns, stacked
 from tdcr_twin.validation.replay import play
 
@@ -89,7 +89,7 @@ class ServoDrive:
                    s.compliance_margin, moving_speed_rad_s(s.moving_speed))
 
     def winding_rad(self, ticks) -> np.ndarray:
-        return self.direction * (np.asarray(ticks, float) - np.asarray(self.zero_ticks, float)) / TICKS_PER_RAD
+        return winding_rad(ticks, self.zero_ticks, self.direction)
 
     def shaft_ticks(self, t_goal_s, goals, times_s) -> np.ndarray:
         """The shaft angles [ticks] (n, 6) at the starts ``times_s`` (n,) of the physics steps,

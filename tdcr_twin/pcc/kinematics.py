@@ -111,15 +111,7 @@ def arc_functions_array(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def segment_transform(s: float, tx: float, ty: float) -> tuple[np.ndarray, np.ndarray]:
     """Rotation (3, 3) and translation (3,) from a segment's base frame to its end frame."""
     a, b, _, _ = arc_functions(tx * tx + ty * ty)
-    R = np.array(
-        [
-            [1.0 - b * tx * tx, -b * tx * ty, a * tx],
-            [-b * tx * ty, 1.0 - b * ty * ty, a * ty],
-            [-a * tx, -a * ty, 1.0 - b * (tx * tx + ty * ty)],
-        ]
-    )
-    p = np.array([s * b * tx, s * b * ty, s * a])
-    return R, p
+    return np.array(_rotation(a, b, tx, ty)).reshape(3, 3), np.array([s * b * tx, s * b * ty, s * a])
 
 
 def _rotation(a, b, tx, ty):
