@@ -520,9 +520,11 @@ def test_missing_camera_fails_fast_with_a_clear_message():
     assert time.monotonic() - t0 < timeout_s  # all three together in less than one timeout
 
 
-def test_calibration_of_a_mujoco_camera_matches_from_mujoco():
+@pytest.fixture(scope="module")
+def rendered_board():
     """Checkerboard views rendered by MuJoCo (a test-only scene: dark box squares on a white
-    plate, on a mocap body) calibrate to the camera that ``from_mujoco`` describes."""
+    plate, on a mocap body): (board, the camera's exact model, 9 images, the board's 9 poses
+    in the base frame)."""
     board = calib.Board(9, 6, 0.025)
     s = board.square_m
     squares = "".join(f'<geom type="box" size="{s / 2} {s / 2} 0.0005" pos="{(i + 0.5) * s} {(j + 0.5) * s} -0.0005" '
@@ -557,6 +559,12 @@ def test_calibration_of_a_mujoco_camera_matches_from_mujoco():
             poses.append((board_R, board_t))
     finally:
         renderer.close()
+    return board, truth, images, poses
+
+
+def test_calibration_of_a_mujoco_camera_matches_from_mujoco(rendered_board):
+    """Rendered checkerboard views calibrate to the camera that ``from_mujoco`` describes."""
+    board, truth, images, poses = rendered_board
     result = calib.calibrate(images[1:], images[0], board, *poses[0], max_rms_px=0.5)
     model = result.model
     # measured: fx 0.26 %, principal point 0.9 px, camera centre 2.4 mm, rotation 0.12 deg
@@ -570,6 +578,46 @@ def test_calibration_of_a_mujoco_camera_matches_from_mujoco():
     pts = (0.5 * rays - truth.t) @ truth.R  # p_base = R^T (p_cam - t)
     np.testing.assert_allclose(truth.project(pts), uv, atol=1e-9)
     np.testing.assert_allclose(model.project(pts), uv, atol=1.0)
+
+
+def test_the_cameras_command_calibrates_a_folder_of_views_and_refuses_bad_input(rendered_board, tmp_path, capsys):
+    """``python -m hardware.calibrate cameras --images DIR`` (its ``main``) on the rendered views:
+    the model it writes is the one ``calibrate`` gives, within the same bounds of the truth; a
+    folder without its pose view, a malformed board pose and a bad board are refused with a
+    message, and nothing is written."""
+    from hardware.calibrate import main
+
+    board, truth, images, poses = rendered_board
+    views = tmp_path / "views"
+    views.mkdir()
+    for k, image in enumerate(images[1:]):
+        cv2.imwrite(str(views / f"view_{k:02d}.png"), image)
+    cv2.imwrite(str(views / "pose.png"), images[0])
+    pose = tmp_path / "board_pose.json"
+    pose.write_text(json.dumps({"R": poses[0][0].tolist(), "t_m": poses[0][1].tolist()}))
+    out = tmp_path / "cam.json"
+    args = ["cameras", "--images", str(views), "--board", "9x6", "--square-m", "0.025", "--board-pose", str(pose)]
+    assert main([*args, "--max-rms-px", "0.5", "--out", str(out)]) == 0
+    assert f"wrote {out}: 640x480" in capsys.readouterr().out
+    model = CameraModel.load(out)
+    direct = calib.calibrate(images[1:], images[0], board, *poses[0], max_rms_px=0.5).model
+    np.testing.assert_allclose(model.K, direct.K, rtol=1e-9)  # PNG is lossless: the same corners
+    np.testing.assert_allclose(model.centre_m, direct.centre_m, atol=1e-9)
+    assert np.linalg.norm(model.centre_m - truth.centre_m) < 5e-3
+
+    (views / "pose.png").rename(tmp_path / "elsewhere.png")
+    bad = tmp_path / "bad.json"
+    assert main([*args, "--out", str(bad)]) == 1
+    assert "no pose.png/pose.jpg" in capsys.readouterr().err
+    pose.write_text(json.dumps({"R": [[1, 0], [0, 1]], "t_m": [0, 0, 0]}))
+    for argv, message in (([*args, "--out", str(bad)], "R must be 3x3"),
+                          ([*args[:4], "9-6", *args[5:], "--out", str(bad)], "board must be COLSxROWS"),
+                          (["cameras", *args[3:], "--out", str(bad)], "one of the arguments --camera --images")):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2 and message in capsys.readouterr().err, argv
+    assert not bad.exists()
+    assert main([]) == 2 and "usage: python -m hardware.calibrate {cameras,loadcells}" in capsys.readouterr().err
 
 
 def test_the_vision_package_hands_on_its_names_and_loads_mujoco_only_when_asked():
