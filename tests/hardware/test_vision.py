@@ -382,7 +382,9 @@ def test_calibration_recovers_known_intrinsics_and_extrinsics(synthetic_views, t
     with pytest.raises(calib.CalibrationError, match="board was found in 0 of"):
         calib.calibrate_intrinsics(images, calib.Board(8, 5, 0.025))
 
-    # the command line, from saved images
+    # the command line (python -m hardware.calibrate cameras), from saved images
+    from hardware.calibrate import main
+
     shots = tmp_path / "shots"
     shots.mkdir()
     for k, img in enumerate(images[1:]):
@@ -391,11 +393,40 @@ def test_calibration_recovers_known_intrinsics_and_extrinsics(synthetic_views, t
     pose_file = tmp_path / "pose.json"
     pose_file.write_text(json.dumps({"R": board_R.tolist(), "t_m": board_t.tolist()}))
     out = tmp_path / "cam.json"
-    assert calib.main(["--images", str(shots), "--board", "9x6", "--square-m", "0.025", "--board-pose",
-                       str(pose_file), "--out", str(out)]) == 0
+    args = ["cameras", "--images", str(shots), "--board", "9x6", "--square-m", "0.025", "--board-pose", str(pose_file)]
+    assert main([*args, "--out", str(out)]) == 0
     saved = CameraModel.load(out)
     np.testing.assert_allclose(saved.K, model.K, rtol=1e-9)
     assert json.loads(out.read_text())["info"]["n_views"] == 9
+
+
+def test_the_cameras_command_refuses_bad_input_and_writes_nothing(synthetic_views, tmp_path, capsys):
+    """A folder without its pose view (exit 1), a malformed board pose, a bad board, no image
+    source (exit 2, argparse's message) and no subcommand at all: each said, no file written."""
+    from hardware.calibrate import main
+
+    board, _, _, _, images = synthetic_views
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    for k, img in enumerate(images[1:4]):
+        cv2.imwrite(str(shots / f"view_{k:02d}.png"), img)
+    pose_file = tmp_path / "pose.json"
+    pose_file.write_text(json.dumps({"R": np.eye(3).tolist(), "t_m": [0.0, 0.0, 0.3]}))
+    out = tmp_path / "cam.json"
+    args = ["cameras", "--images", str(shots), "--board", "9x6", "--square-m", "0.025", "--board-pose", str(pose_file)]
+    assert main([*args, "--out", str(out)]) == 1
+    assert "no pose.png/pose.jpg; name the pose view with --pose-image" in capsys.readouterr().err
+    for argv, message in (([*args[:4], "9-6", *args[5:]], "board must be COLSxROWS inner corners"),
+                          (["cameras", *args[3:]], "one of the arguments --camera --images is required")):
+        with pytest.raises(SystemExit) as exc:
+            main([*argv, "--out", str(out)])
+        assert exc.value.code == 2 and message in capsys.readouterr().err, argv
+    pose_file.write_text(json.dumps({"R": [[1, 0], [0, 1]], "t_m": [0, 0, 0]}))
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--out", str(out)])
+    assert exc.value.code == 2 and "R must be 3x3" in capsys.readouterr().err
+    assert not out.exists()
+    assert main([]) == 2 and "usage: python -m hardware.calibrate {cameras,loadcells}" in capsys.readouterr().err
 
 
 def test_board_frame_does_not_flip_with_the_view(synthetic_views):
@@ -520,11 +551,9 @@ def test_missing_camera_fails_fast_with_a_clear_message():
     assert time.monotonic() - t0 < timeout_s  # all three together in less than one timeout
 
 
-@pytest.fixture(scope="module")
-def rendered_board():
+def test_calibration_of_a_mujoco_camera_matches_from_mujoco():
     """Checkerboard views rendered by MuJoCo (a test-only scene: dark box squares on a white
-    plate, on a mocap body): (board, the camera's exact model, 9 images, the board's 9 poses
-    in the base frame)."""
+    plate, on a mocap body) calibrate to the camera that ``from_mujoco`` describes."""
     board = calib.Board(9, 6, 0.025)
     s = board.square_m
     squares = "".join(f'<geom type="box" size="{s / 2} {s / 2} 0.0005" pos="{(i + 0.5) * s} {(j + 0.5) * s} -0.0005" '
@@ -559,12 +588,6 @@ def rendered_board():
             poses.append((board_R, board_t))
     finally:
         renderer.close()
-    return board, truth, images, poses
-
-
-def test_calibration_of_a_mujoco_camera_matches_from_mujoco(rendered_board):
-    """Rendered checkerboard views calibrate to the camera that ``from_mujoco`` describes."""
-    board, truth, images, poses = rendered_board
     result = calib.calibrate(images[1:], images[0], board, *poses[0], max_rms_px=0.5)
     model = result.model
     # measured: fx 0.26 %, principal point 0.9 px, camera centre 2.4 mm, rotation 0.12 deg
@@ -578,46 +601,6 @@ def test_calibration_of_a_mujoco_camera_matches_from_mujoco(rendered_board):
     pts = (0.5 * rays - truth.t) @ truth.R  # p_base = R^T (p_cam - t)
     np.testing.assert_allclose(truth.project(pts), uv, atol=1e-9)
     np.testing.assert_allclose(model.project(pts), uv, atol=1.0)
-
-
-def test_the_cameras_command_calibrates_a_folder_of_views_and_refuses_bad_input(rendered_board, tmp_path, capsys):
-    """``python -m hardware.calibrate cameras --images DIR`` (its ``main``) on the rendered views:
-    the model it writes is the one ``calibrate`` gives, within the same bounds of the truth; a
-    folder without its pose view, a malformed board pose and a bad board are refused with a
-    message, and nothing is written."""
-    from hardware.calibrate import main
-
-    board, truth, images, poses = rendered_board
-    views = tmp_path / "views"
-    views.mkdir()
-    for k, image in enumerate(images[1:]):
-        cv2.imwrite(str(views / f"view_{k:02d}.png"), image)
-    cv2.imwrite(str(views / "pose.png"), images[0])
-    pose = tmp_path / "board_pose.json"
-    pose.write_text(json.dumps({"R": poses[0][0].tolist(), "t_m": poses[0][1].tolist()}))
-    out = tmp_path / "cam.json"
-    args = ["cameras", "--images", str(views), "--board", "9x6", "--square-m", "0.025", "--board-pose", str(pose)]
-    assert main([*args, "--max-rms-px", "0.5", "--out", str(out)]) == 0
-    assert f"wrote {out}: 640x480" in capsys.readouterr().out
-    model = CameraModel.load(out)
-    direct = calib.calibrate(images[1:], images[0], board, *poses[0], max_rms_px=0.5).model
-    np.testing.assert_allclose(model.K, direct.K, rtol=1e-9)  # PNG is lossless: the same corners
-    np.testing.assert_allclose(model.centre_m, direct.centre_m, atol=1e-9)
-    assert np.linalg.norm(model.centre_m - truth.centre_m) < 5e-3
-
-    (views / "pose.png").rename(tmp_path / "elsewhere.png")
-    bad = tmp_path / "bad.json"
-    assert main([*args, "--out", str(bad)]) == 1
-    assert "no pose.png/pose.jpg" in capsys.readouterr().err
-    pose.write_text(json.dumps({"R": [[1, 0], [0, 1]], "t_m": [0, 0, 0]}))
-    for argv, message in (([*args, "--out", str(bad)], "R must be 3x3"),
-                          ([*args[:4], "9-6", *args[5:], "--out", str(bad)], "board must be COLSxROWS"),
-                          (["cameras", *args[3:], "--out", str(bad)], "one of the arguments --camera --images")):
-        with pytest.raises(SystemExit) as exc:
-            main(argv)
-        assert exc.value.code == 2 and message in capsys.readouterr().err, argv
-    assert not bad.exists()
-    assert main([]) == 2 and "usage: python -m hardware.calibrate {cameras,loadcells}" in capsys.readouterr().err
 
 
 def test_the_vision_package_hands_on_its_names_and_loads_mujoco_only_when_asked():
