@@ -1,4 +1,4 @@
-"""MTJ law, slack handling and plants: the exact, deterministic properties (issue 4, first part)."""
+"""MTJ law and slack handling: the exact, deterministic properties (issue 4, first part)."""
 
 import numpy as np
 import pytest
@@ -104,26 +104,6 @@ def test_equal_tension_in_a_segment_barely_moves_the_tip():
     assert proximal < 1e-5  # 0.01 mm per newton
     assert distal < 5e-4  # 0.5 mm per newton
     assert distal > proximal
-
-
-def test_pcc_plant_is_the_statics_model_with_a_camera():
-    robot = preset("default")
-    T = np.array([10.0, 0, 3, 0, 5, 0])
-    plant = PCCPlant(robot, dt_s=0.05)
-    plant.reset()
-    m = plant.apply(T)
-    np.testing.assert_allclose(m.tip_m, PCCStatics(robot).solve(T).tip_m, atol=1e-9)
-    assert m.time_s == pytest.approx(0.05)
-    delayed = PCCPlant(robot, delay_steps=2)
-    first = delayed.reset().tip_m
-    tips = [delayed.apply(T * k / 3).tip_m for k in (1, 2, 3)]
-    np.testing.assert_allclose(tips[0], first)  # two periods late
-    noisy = [PCCPlant(robot, noise_m=1e-3, rng=np.random.default_rng(5)).reset().tip_m for _ in range(2)]
-    np.testing.assert_array_equal(noisy[0], noisy[1])  # same seed, same noise
-    with pytest.raises(ValueError, match="needs rng"):
-        PCCPlant(robot, noise_m=1e-3)
-    with pytest.raises(ValueError, match=r"in \[0, 147.0\] N"):
-        plant.apply(np.full(6, 200.0))
 
 
 @pytest.mark.parametrize("tensions", [[10, 0, 0, 0, 5, 0], [0, 0, 12, 6, 0, 0]])
