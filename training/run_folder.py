@@ -186,7 +186,8 @@ def plot_training(out: Path) -> Path | None:
 
     from tdcr_twin.plots import subplots
 
-    rows = list(csv.DictReader(open(out / "log.csv")))
+    with open(out / "log.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
     if not rows:
         return None
     ep = np.array([int(r["episode"]) for r in rows])
@@ -222,7 +223,8 @@ def plot_training(out: Path) -> Path | None:
     label = "validation paths, mean RMSE" if trajectory == VALIDATION else f"{trajectory} RMSE"
     evals = out / "eval.csv"
     if evals.exists():
-        er = list(csv.DictReader(open(evals)))
+        with open(evals, newline="") as f:
+            er = list(csv.DictReader(f))
         if er:
             twin = ax[0].twinx()
             twin.plot([int(r["episode"]) for r in er], [float(r["rmse_mm"]) for r in er], "k.-", label=label)

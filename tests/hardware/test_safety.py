@@ -1,17 +1,12 @@
-"""The safety layer and the I/O-free cascade: every trip condition on hand-made samples, the
-clamps, and the servo-derived tendon lengths against their closed form."""
-
-from dataclasses import replace
+"""hardware/safety.py: every trip condition of the safety monitor on hand-made samples, and
+its clamps of the desired tensions."""
 
 import numpy as np
 import pytest
 
 from hardware.bus.loadcells import LoadCellSample
-from hardware.cascade import Cascade, straight_tendon_lengths
-from hardware.config import TICKS_PER_RAD, RigConfig, RigConfigError, SafetyLimits
+from hardware.config import SafetyLimits
 from hardware.safety import SafetyMonitor, Trip
-from tdcr_twin.control.baselines import baseline_params, make_tuner
-from tdcr_twin.robot import preset
 
 
 def sample(T, seq=1, **flags):
@@ -84,41 +79,3 @@ def test_a_tension_loop_stuck_at_its_angle_limit_trips(monitor):
     monitor.check_tension_loop(at, np.full(6, 5.0), 0.8)
     with pytest.raises(Trip, match="tendon 3: its servo has been at its angle limit"):
         monitor.check_tension_loop(at, np.full(6, 5.0), 1.0)
-
-
-def test_servo_derived_lengths_follow_pulley_angle_and_stretch():
-    rig = RigConfig.load()
-    robot = preset(rig.robot)
-    c = Cascade(robot, rig, make_tuner("fixed", robot.name), baseline_params(dt_s=rig.outer_period_s))
-    straight = straight_tendon_lengths(robot)
-    assert np.allclose(straight, [0.254] * 3 + [0.508] * 3)
-    ticks = np.array(rig.servos.zero_ticks) + np.array([0, 100, -100, 50, 0, 0])
-    T = np.array([0, 3, 0, 6, 0, 0.0])
-    L = c.tendon_lengths(ticks, T)
-    rho, k = rig.servos.pulley_radius_m, rig.inner.series_stiffness_n_m
-    expect = straight - rho * np.array([0, 100, -100, 50, 0, 0]) / TICKS_PER_RAD + T / k
-    assert np.allclose(L, expect, atol=1e-12)
-    with pytest.raises(ValueError, match="outer period"):
-        Cascade(robot, rig, make_tuner("fixed", robot.name), baseline_params(dt_s=0.1))
-
-
-def test_winding_angles_map_to_ticks_within_the_limits():
-    s = RigConfig.load().servos
-    assert np.array_equal(s.ticks(s.winding_rad(np.array([500, 600, 50, 1000, 700, 123]))),
-                          [500, 600, 50, 1000, 700, 123])
-    assert np.all(s.ticks(np.full(6, 100.0)) == s.max_ticks) and np.all(s.ticks(np.full(6, -100.0)) == s.min_ticks)
-    flipped = replace(s, direction=-1)
-    assert np.allclose(flipped.winding_rad(flipped.ticks(np.full(6, 0.5))), 0.5, atol=1 / TICKS_PER_RAD)
-
-
-@pytest.mark.parametrize("table, message", [
-    ({"safety": {"soft_limit_n": 70.0}}, "min_pretension_n < soft_limit_n < trip_limit_n"),
-    ({"servos": {"zero_ticks": [1, 2, 3]}}, "6 entries"),
-    ({"servos": {"pulley_radius": 0.01}}, "unknown key 'pulley_radius'"),
-    ({"board_id": 3}, "not a servo ID"),
-    ({"inner": {"period_s": "fast"}}, "period_s must be float"),
-    ({"robots": "long"}, "unknown key 'robots'"),
-])
-def test_bad_rig_files_are_refused_with_the_key(table, message):
-    with pytest.raises(RigConfigError, match=message):
-        RigConfig.from_dict(table, source="test.toml")
