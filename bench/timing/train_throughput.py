@@ -6,7 +6,8 @@
    losses, one backward pass of loss_actor + loss_value, two Adam steps, the soft target
    update), one torch thread, for 12 observations (the gain-tuning environment) and for
    Pendulum-v1 (3), through TorchRL's DDPGLoss and through ``DirectDDPG`` (the same maths,
-   tested equal). Target: >= 500 per second.
+   tested equal), the two in turn on one replay buffer (the median of five rounds). Target:
+   >= 500 per second.
 2. The whole loop on Pendulum-v1 (environment steps plus one update per step, after 1000
    random frames) in frames per second: ours (training.factories, the loop of
    train_ddpg.py) and Stable-Baselines3's DDPG with the same networks and batch size, if
@@ -23,6 +24,7 @@ test: ``--updates 20 --frames 200 --random-frames 100 --paths 1``.
 """
 
 import json
+import statistics
 import time
 from pathlib import Path
 
@@ -42,16 +44,26 @@ def build(env, kind: str):
     return actor, updater
 
 
-def updates_per_second(env, n: int, kind: str, fill: int = 1000) -> float:
-    _, updater = build(env, kind)
+def updates_per_second(env, n: int, kinds=("torchrl", "direct"), fill: int = 1000, rounds: int = 5) -> dict:
+    """Updates per second of each of ``kinds`` on one replay buffer of ``fill`` frames of
+    ``env``: after 50 warm-up updates each, ``rounds`` rounds in turn (kind A, kind B, A, B, ...)
+    of ``n / rounds`` updates; the median round. Taking turns keeps the comparison fair when
+    other work on the machine comes and goes."""
     rb = make_replay_buffer(10_000, 64)
     rb.extend(env.rollout(fill, break_when_any_done=False))
-    for _ in range(50):
-        updater.update(rb.sample())
-    t0 = time.perf_counter()
-    for _ in range(n):
-        updater.update(rb.sample())
-    return n / (time.perf_counter() - t0)
+    updaters = {kind: build(env, kind)[1] for kind in kinds}
+    for updater in updaters.values():
+        for _ in range(50):
+            updater.update(rb.sample())
+    per_round = max(1, n // rounds)
+    rates = {kind: [] for kind in kinds}
+    for _ in range(rounds):
+        for kind, updater in updaters.items():
+            t0 = time.perf_counter()
+            for _ in range(per_round):
+                updater.update(rb.sample())
+            rates[kind].append(per_round / (time.perf_counter() - t0))
+    return {kind: statistics.median(r) for kind, r in rates.items()}
 
 
 def _timed_loop(env, make_collector, frames: int, kind: str, random_frames: int, updates: bool,
@@ -142,9 +154,10 @@ def main(argv=None) -> int:
     with Bench("train_throughput", args, torch_threads=1):
         tuning = make_env({"plant": "twin"}, seed=0)
         print("DDPG updates per second, batch 64, paper networks, 1 torch thread (target >= 500):")
+        rates = {"tuning": updates_per_second(tuning, n, fill=rf), "pendulum": updates_per_second(pendulum(), n, fill=rf)}
         for kind in ("torchrl", "direct"):
-            print(f"  {kind:<8} gain-tuning observations (12): {updates_per_second(tuning, n, kind, rf):6.0f} /s   "
-                  f"Pendulum-v1 (3): {updates_per_second(pendulum(), n, kind, rf):6.0f} /s")
+            print(f"  {kind:<8} gain-tuning observations (12): {rates['tuning'][kind]:6.0f} /s   "
+                  f"Pendulum-v1 (3): {rates['pendulum'][kind]:6.0f} /s")
         print("Whole loop, one update per environment step, frames per second:")
         print("  collection alone (no updates), Pendulum-v1:  "
               f"{loop_frames_per_second(pendulum(), frames, random_frames=rf, updates=False):7.0f}")
