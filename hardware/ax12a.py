@@ -1,7 +1,9 @@
 """The Dynamixel AX-12A's facts the project uses, without the SDK: its control table
-addresses (see hardware/PROTOCOL.md) and its position geometry (ticks 0..1023 over 0..300
-degrees). ``hardware.bus.servos`` (the bus, through the Dynamixel SDK), ``hardware.config`` and
-the emulator read them from here."""
+addresses (see hardware/PROTOCOL.md), its position geometry (ticks 0..1023 over 0..300
+degrees), its moving-speed register, and the model of its position loop that the emulator's
+servos and the log replay share (``position_loop_move``). ``hardware.bus.servos`` (the bus,
+through the Dynamixel SDK), ``hardware.config``, the emulator and ``sim2real.identify`` read
+them from here."""
 
 import math
 

@@ -1,7 +1,7 @@
 """The layers of docs/architecture.md hold: importing every module of a layer, in a fresh
 interpreter, loads nothing of the layers above it (nor the heavy libraries a layer promises
-not to need), and no module names a layer above it in any import, at the top or inside a
-function."""
+not to need), no module names a layer above it in any import, at the top or inside a
+function, and no module uses the private members of anything but itself (``self``, ``cls``)."""
 
 import ast
 import json
@@ -100,8 +100,9 @@ def test_the_static_check_sees_relative_and_lazy_imports(tmp_path):
         "hardware.log", "tdcr_twin.sim.twin", "tdcr_twin.tasks.plants"]
 
 
-# Another object's private members, read or written from outside its class: a reach-around
-# that the layout cannot show. The allowed ones, each with its reason:
+# Private members (``x._name``) of anything but ``self`` or ``cls``: another object's, another
+# module's, even another instance of the same class. A reach-around that the layout cannot
+# show; a member another module needs gets a public name. The allowed ones, each with its reason:
 PRIVATE_ALLOWED = {
     "torch._foreach_lerp_",  # training.factories: the target-network update TorchRL's own updaters use
     "server._handle",  # hardware.emulator.video: the request handler is a class inside its server's method

@@ -204,7 +204,8 @@ class Task:
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    """The command line, checked; ``args.start``: None or the six gains of ``--start``."""
+    """The command line, checked; ``args.start``: None or the six gains of ``--start``;
+    ``args.summary``: with ``--install-from``, the finished search it names."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
     ap.add_argument("--plant", choices=("pcc", "twin"), help="the plant to tune for (needed unless --install-from)")
@@ -221,7 +222,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--no-report", action="store_true", help="skip the report-only runs along eq. 15 and eq. 17")
     ap.add_argument("--install-from", metavar="JSON", help="no search: install the result of a finished one")
     args = ap.parse_args(argv)
-    if args.install_from:
+    if args.install_from:  # the finished search's summary, checked here so that a refusal is argparse's
+        args.summary = json.loads(Path(args.install_from).read_text())
+        try:
+            entry_of(args.summary)
+        except ValueError as exc:
+            ap.error(f"{args.install_from}: {exc}")
         return args
     if args.plant is None:
         ap.error("--plant pcc|twin is needed")
@@ -239,14 +245,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def install_from(path: str) -> int:
+def install_from(summary: dict) -> int:
     """``--install-from``: install a finished search's result (no search)."""
-    summary = json.loads(Path(path).read_text())
-    try:
-        entry = entry_of(summary)
-    except ValueError as exc:
-        print(f"tune_compliance.py: error: {path}: {exc}", file=sys.stderr)  # as argparse refuses
-        raise SystemExit(2) from None
+    entry = entry_of(summary)
     print(f"installed {summary['robot']} on {summary['plant']} into {install(summary['robot'], summary['plant'], entry)}")
     return 0
 
@@ -316,7 +317,7 @@ def report_runs(task: Task, plant: str, seed: int, fixed: Gains, fuzzy_theta) ->
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.install_from:
-        return install_from(args.install_from)
+        return install_from(args.summary)
     robot = load(args.robot)
     params = compliance_params()
     out = Path(args.out)

@@ -99,6 +99,9 @@ def camera_accuracy(n: int = 20, seed: int = 0) -> list[tuple]:
     return rows
 
 
+DEFAULT_TIME_SCALE = 1.5  # wall seconds per robot second of the tracking runs
+
+
 def tracking(controller: str, time_scale: float, duration: float | None, out: Path) -> dict:
     rig = RigConfig.load()
     with Emulator(rig, EmulatorConfig.load(time_scale=time_scale), out=out / "emulator") as emu:
@@ -129,7 +132,7 @@ def short_status(status: str) -> str:
 
 def main(argv=None) -> int:
     ap = parser(__doc__)
-    ap.add_argument("--time-scale", type=float, default=1.5)
+    ap.add_argument("--time-scale", type=float, default=DEFAULT_TIME_SCALE)
     ap.add_argument("--duration", type=float, help="track only the first SECONDS of eq. 17")
     ap.add_argument("--skip-tracking", action="store_true")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="tracking runs, comma-separated")

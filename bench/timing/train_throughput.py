@@ -6,7 +6,8 @@
    losses, one backward pass of loss_actor + loss_value, two Adam steps, the soft target
    update), one torch thread, for 12 observations (the gain-tuning environment) and for
    Pendulum-v1 (3), through TorchRL's DDPGLoss and through ``DirectDDPG`` (the same maths,
-   tested equal), the two in turn on one replay buffer (the median of five rounds). Target:
+   tested equal), the two in turn on one replay buffer (the median of five rounds; measured so
+   since December 22, the saved table before). Target:
    >= 500 per second.
 2. The whole loop on Pendulum-v1 (environment steps plus one update per step, after 1000
    random frames) in frames per second: ours (training.factories, the loop of
@@ -20,7 +21,7 @@
 
 Thread counts: torch uses one thread (set here), the BLAS libraries too with OMP_NUM_THREADS=1.
 ``--save`` keeps the printout (bench/results/train_throughput.txt, the README's block); a smoke
-test: ``--updates 20 --frames 200 --random-frames 100 --paths 1``.
+test: ``--updates 150 --frames 200 --random-frames 100 --paths 1``.
 """
 
 import json
@@ -46,8 +47,8 @@ def build(env, kind: str):
 
 def updates_per_second(env, n: int, kinds=("torchrl", "direct"), fill: int = 1000, rounds: int = 5) -> dict:
     """Updates per second of each of ``kinds`` on one replay buffer of ``fill`` frames of
-    ``env``: after 50 warm-up updates each, ``rounds`` rounds in turn (kind A, kind B, A, B, ...)
-    of ``n / rounds`` updates; the median round. Taking turns keeps the comparison fair when
+    ``env``: after 50 warm-up updates each, ``rounds`` rounds of ``n / rounds`` updates of each
+    kind in turn (A B, then B A, ...); the median round. Taking turns keeps the comparison fair when
     other work on the machine comes and goes."""
     rb = make_replay_buffer(10_000, 64)
     rb.extend(env.rollout(fill, break_when_any_done=False))
@@ -57,8 +58,8 @@ def updates_per_second(env, n: int, kinds=("torchrl", "direct"), fill: int = 100
             updater.update(rb.sample())
     per_round = max(1, n // rounds)
     rates = {kind: [] for kind in kinds}
-    for _ in range(rounds):
-        for kind, updater in updaters.items():
+    for r in range(rounds):  # A B, B A, A B, ...: neither kind always goes first
+        for kind, updater in (list(updaters.items()) if r % 2 == 0 else list(updaters.items())[::-1]):
             t0 = time.perf_counter()
             for _ in range(per_round):
                 updater.update(rb.sample())

@@ -162,7 +162,7 @@ class Emulator:
         """Write the virtual cameras' exact calibration files (what a checkerboard calibration
         of a perfect camera gives) and return their paths; the cameras must be running."""
         self.out.mkdir(parents=True, exist_ok=True)
-        models = self.body.camera_models
+        models = self.body.camera_pinholes
         return [models[name].save(self.out / f"{name}.json", info={"source": "hardware.emulator"})
                 for name in CAMERAS]
 

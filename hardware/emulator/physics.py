@@ -280,11 +280,15 @@ class RobotBody:
         return self._thread is not None and self._thread.is_alive()
 
     @property
-    def camera_models(self) -> dict:
-        """The rendered cameras' exact pinhole models by name (the cameras must be started)."""
+    def camera_pinholes(self) -> dict:
+        """The rendered cameras' exact pinhole models (``CameraModel``) by name, once the
+        camera thread renders (``start_cameras``)."""
         if self._frames is None:
             raise RuntimeError("this emulator runs without cameras")
-        return self._frames.models
+        models = self._frames.models  # empty until the camera thread renders
+        if not models:
+            raise RuntimeError("the cameras are not rendering (RobotBody.start_cameras; camera_error)")
+        return models
 
     @property
     def camera_error(self) -> BaseException | None:

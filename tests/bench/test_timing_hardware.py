@@ -1,24 +1,28 @@
 """Smoke test of bench/timing/hardware.py (``--quick``, one short tracking run): the bus
 cycle through the dynamixel-sdk on the emulator, camera triangulation, and hardware.run."""
 
-import sys
-
-from bench.timing.hardware import main
+from bench.timing.hardware import DEFAULT_TIME_SCALE, main
 from hardware.bus.servos import BusError
 from tests.bench.bench_output import rows_after, run_bench
 
-# The emulator, the controller and the test share two cores. On a loaded machine the emulator
-# answers late (the CI run that added this saw 24 ms per position read instead of 3 ms), and
-# hardware.run then trips, rightly: a bus timeout, a stale load-cell sample, a servo still
-# short of its command when the stuck check looks, or a write in the bench's own bus cycle that
-# is not acknowledged twice. Such a run did not get to what this test is about, so it is tried
-# again slower than real time (the emulated_runs.py policy in tests/hardware: 2x, 4x the wall
-# time per robot second); the last attempt is judged as it is.
-# The first attempt runs the bench's default time scale, the one users run.
-ATTEMPT_TIME_SCALES = (1.5, 3.0, 6.0)
+# The run this test makes is timing-sensitive, and not only through late answers. The
+# emulator, the controller and the test share two cores; on a slow or loaded machine each bus
+# transaction takes longer in robot time (the CI run that added this saw 24 ms per position
+# read instead of 3 ms). hardware.run then trips, rightly: a bus timeout, a stale load-cell
+# sample, or - the commonest - the compliance law's fixed gains swinging the arm away in the
+# pre-roll of eq. 17 until tendon 6's servo sits at its angle limit short of 40 N (those
+# gains have little margin for the cascade's latency: at time scale 1.5 they diverged in 3 of
+# 3 pre-rolls on this machine on December 22, at 4 they converged in 3 s; the issue note
+# says more). None of that is what this smoke test is about, so a tripped run is tried again
+# slower than real time (the emulated_runs.py policy in tests/hardware: 2x, 4x the wall time
+# per robot second), and a write of the bench's own bus cycle that is not acknowledged twice
+# is simply tried again (that part runs at time scale 1). The last attempt is judged as it
+# is; the first runs the bench's default time scale, the one users run.
+ATTEMPT_TIME_SCALES = (DEFAULT_TIME_SCALE, 2 * DEFAULT_TIME_SCALE, 4 * DEFAULT_TIME_SCALE)
 
 
 def test_hardware_quick(capsys, tmp_path):
+    earlier = []  # what the attempts before the last said (shown if the last one fails)
     for attempt, scale in enumerate(ATTEMPT_TIME_SCALES, 1):
         argv = ["--quick", "--controllers", "fixed", "--duration", "0.5", "--time-scale", f"{scale:g}",
                 "--out", tmp_path / f"attempt{attempt}"]
@@ -28,12 +32,13 @@ def test_hardware_quick(capsys, tmp_path):
             if attempt == len(ATTEMPT_TIME_SCALES):
                 raise
             capsys.readouterr()  # what the failed attempt printed
-            print(f"attempt {attempt}: {e}", file=sys.stderr)
+            earlier.append(f"attempt {attempt}: {e}")
             continue
         run = rows_after(lines, "gains")[0]
         if run[-1] != "tripped":
             break
-        print(f"attempt {attempt} (time scale {scale:g}) tripped:", *[ln for ln in lines if "tripped" in ln], file=sys.stderr)
+        earlier.append(f"attempt {attempt} (time scale {scale:g}): " + " | ".join(ln for ln in lines if "tripped" in ln))
+    lines = earlier + lines
     cycle = {" ".join(r[:-2]): [float(v.removesuffix("ms")) for v in r[-2:]]
              for r in rows_after(lines, "transaction")[:4]}
     assert list(cycle) == ["sync-write 6 goals", "read 6 positions", "read board", "whole cycle"]

@@ -1,6 +1,7 @@
 """training/run_folder.py: what a training run keeps in its folder. The per-episode rows from
-collected batches against their closed form (returns, discounted returns, the critic's Q at
-the first transition, episodes that span batches and workers, one begun before a resume),
+collected batches (discounted returns against their closed form, the critic's Q at the
+episode's first transition, episodes that span batches and workers, one begun before a
+resume),
 the logs appended across a resume with one header, the trim that a resume makes, the
 finished-run check and the training figure."""
 
@@ -28,7 +29,7 @@ def batch(rewards, dones, inits, obs, episode_rewards, step_counts):
 
 
 class Rows:
-    """The rows and scalars that ``EpisodeLog`` hands to its log."""
+    """The rows that ``EpisodeLog`` hands to its log, and how often it flushed."""
 
     def __init__(self):
         self.rows, self.flushes = [], 0
@@ -65,16 +66,29 @@ def test_episodes_spanning_batches_get_their_closed_form_returns_and_the_first_q
     assert state["episodes"] == 2
 
 
-def test_two_workers_rows_are_separate_episodes():
-    rows, state = Rows(), {"episodes": 0, "frames": 3}
-    log = rf.EpisodeLog(critic, 0.5, rows, state)
-    a = batch([1.0, 1.0, 1.0], [0, 0, 1], [1, 0, 0], [0.1, 0.2, 0.3], [1, 2, 3], [1, 2, 3])
-    b = batch([2.0, 2.0, 2.0], [0, 1, 0], [1, 0, 1], [0.4, 0.5, 0.6], [2, 4, 2], [1, 2, 1])
+def test_two_workers_episodes_are_carried_on_row_by_row():
+    """Each worker's row (the batch's leading dimension) keeps its own episode under way from
+    one batch to the next: a mix-up of the rows would sum the wrong rewards and ask the critic
+    about the other worker's first transition."""
+    rows, state, gamma = Rows(), {"episodes": 0, "frames": 4}, 0.5
+    log = rf.EpisodeLog(critic, gamma, rows, state)
+    # worker 0: an episode from its step 0 that ends at step 1, then one begun at step 2 that
+    # goes on; worker 1: one begun at step 0 that goes on through the whole batch
+    a = batch([1.0, 2.0, 3.0], [0, 1, 0], [1, 0, 1], [0.1, 0.2, 0.3], [1, 3, 3], [1, 2, 1])
+    b = batch([10.0, 20.0, 30.0], [0, 0, 0], [1, 0, 0], [0.4, 0.5, 0.6], [10, 30, 60], [1, 2, 3])
     log.add(torch.stack([a, b]), 0.0)
-    # in worker order: worker 0's episode (three steps), then worker 1's (two; its next one goes on)
-    assert [(r[2], r[3]) for r in rows.rows] == [(3.0, 3), (4.0, 2)]
-    assert rows.rows[0][4] == pytest.approx(1 + 0.5 + 0.25) and rows.rows[1][4] == pytest.approx(2 + 1)
-    assert [r[5] for r in rows.rows] == pytest.approx([1.0, 4.0])
+    assert len(rows.rows) == 1 and rows.rows[0][4] == pytest.approx(1 + gamma * 2) and rows.rows[0][5] == pytest.approx(1.0)
+    # the next batch: both episodes under way end, worker 1's first
+    a = batch([4.0, 5.0], [0, 1], [0, 0], [0.7, 0.8], [7, 12], [2, 3])
+    b = batch([40.0, 1.0], [1, 0], [0, 1], [0.9, 0.95], [100, 1], [4, 1])
+    log.add(torch.stack([a, b]), 1.0)
+    # row by row: worker 0's second episode (ends at the batch's step 1), then worker 1's (step 0)
+    by_q = {round(r[5], 6): r for r in rows.rows[1:]}
+    assert set(by_q) == {3.0, 4.0}  # the critic saw each episode's own first transition (obs 0.3, 0.4)
+    assert by_q[3.0][4] == pytest.approx(3 + gamma * 4 + gamma**2 * 5)
+    assert by_q[4.0][4] == pytest.approx(10 + gamma * 20 + gamma**2 * 30 + gamma**3 * 40)
+    assert [r[3] for r in rows.rows] == [2, 3, 4] and [r[5] for r in rows.rows[1:]] == pytest.approx([3.0, 4.0])
+    assert state["episodes"] == 3
 
 
 def test_the_logs_keep_one_header_across_a_resume_and_the_trim_drops_what_the_checkpoint_lacks(tmp_path):

@@ -19,12 +19,12 @@ VISIBLE_SHAPES = [
 WIDTH, HEIGHT = 1280, 960  # the scene's offscreen buffer: about 0.9 mm per pixel at the tip
 
 
-def _shape(twin, tensions):
+def shape(twin, tensions):
     twin.set_tensions(np.asarray(tensions, dtype=float))
     assert twin.settle().converged
 
 
-def _cover(image, model, centre_m, radius_m, fraction):
+def cover(image, model, centre_m, radius_m, fraction):
     """Paint the background over the lower ``fraction`` of the ball's image (something in front
     of it), returning a copy."""
     uv = model.project(centre_m[None])[0]

@@ -20,7 +20,7 @@ from hardware.vision import (
     detect_marker,
     triangulate,
 )
-from tests.hardware.vision.scenes import HEIGHT, VISIBLE_SHAPES, WIDTH, _cover, _shape
+from tests.hardware.vision.scenes import HEIGHT, VISIBLE_SHAPES, WIDTH, cover, shape
 
 
 class Frames:
@@ -39,7 +39,7 @@ def test_triangulated_marker_within_a_millimetre(rig):
     m = [models["cam_xz"], models["cam_yz"]]
     errors = []
     for T in VISIBLE_SHAPES:
-        _shape(twin, T)
+        shape(twin, T)
         images = cams.render()
         truth = cams.marker_position()
         np.testing.assert_allclose(truth, twin.fresh_data().geom_xpos[cams.marker_geom])
@@ -66,11 +66,11 @@ def test_hidden_or_missing_marker_gives_no_position(rig):
     twin, cams = rig
     models = cams.models()
     m = [models["cam_xz"], models["cam_yz"]]
-    _shape(twin, VISIBLE_SHAPES[1])
+    shape(twin, VISIBLE_SHAPES[1])
     images = cams.render()
     centre = cams.marker_position()
     radius = float(twin.physics.model.ptr.geom_size[cams.marker_geom, 0])
-    hidden = _cover(images["cam_xz"], m[0], centre, radius, 0.85)  # only a sliver left: refused
+    hidden = cover(images["cam_xz"], m[0], centre, radius, 0.85)  # only a sliver left: refused
     now = time.monotonic()
     r = StereoTracker((Frames(Frame(hidden, now, 1)), Frames(Frame(images["cam_yz"], now, 1))), m).read()
     assert not r.valid and "marker not found" in r.reason and np.isnan(r.tip_m).all()
@@ -91,7 +91,7 @@ def test_tracker_refuses_inconsistent_late_or_missing_frames(rig):
     twin, cams = rig
     models = cams.models()
     m = [models["cam_xz"], models["cam_yz"]]
-    _shape(twin, VISIBLE_SHAPES[2])
+    shape(twin, VISIBLE_SHAPES[2])
     images = cams.render()
     a, b = images["cam_xz"], images["cam_yz"]
     now = time.monotonic()
@@ -120,7 +120,7 @@ def test_tracker_refuses_inconsistent_late_or_missing_frames(rig):
 def test_stereo_tracker_end_to_end_through_the_emulator(rig):
     """Rendered frames -> JPEG over HTTP -> Camera -> StereoTracker: the tip within 1.5 mm."""
     twin, cams = rig
-    _shape(twin, VISIBLE_SHAPES[3])
+    shape(twin, VISIBLE_SHAPES[3])
     images = cams.render()
     truth = cams.marker_position()
     models = cams.models()

@@ -32,19 +32,26 @@ def test_pcc_plant_is_the_statics_model_with_a_camera():
 
 def test_twin_plant_holds_each_command_for_its_period_and_sees_the_twins_tip():
     robot = preset("default")
-    T = np.array([4.0, 0, 1, 0, 2, 0])
     twin = Twin(robot)
     plant = TwinPlant(robot, dt_s=4 * twin.timestep_s, delay_steps=1)
     assert plant.steps == 4
     first = plant.reset().tip_m
-    seen = [plant.apply(T) for _ in range(3)]
-    for _ in range(3):  # the same commands on a bare twin: the plant adds no physics of its own
+    commands = [np.array([4.0, 0, 1, 0, 2, 0]) * k for k in (1, 2, 3)]
+    truth = []
+    for T in commands:  # each command on a bare twin for four physics steps: the plant adds no physics
         twin.set_tensions(T)
-        twin.step(plant.steps)
-    np.testing.assert_array_equal(plant.true_tip_m, twin.tip_position())
-    np.testing.assert_array_equal(seen[-1].tendon_lengths_m, twin.tendon_lengths())
-    assert seen[-1].time_s == pytest.approx(12 * twin.timestep_s)
-    np.testing.assert_allclose(seen[0].tip_m, first)  # one period late
-    assert np.linalg.norm(seen[-1].tip_m - first) > 1e-4  # and it moved
+        twin.step(4)
+        truth.append((twin.tip_position(), twin.tendon_lengths()))
+    seen = []
+    for k, T in enumerate(commands):
+        seen.append(plant.apply(T))
+        assert seen[k].time_s == pytest.approx((k + 1) * 4 * twin.timestep_s)
+        np.testing.assert_array_equal(plant.true_tip_m, truth[k][0])
+        np.testing.assert_array_equal(seen[k].tendon_lengths_m, truth[k][1])
+    # the camera one period late: the first measurement is the reset's tip, then each the one before
+    np.testing.assert_allclose(seen[0].tip_m, first)
+    for k in (1, 2):
+        np.testing.assert_allclose(seen[k].tip_m, truth[k - 1][0])
+    assert np.linalg.norm(truth[2][0] - truth[0][0]) > 1e-4  # the commands moved it
     with pytest.raises(ValueError, match="positive multiple of the twin's timestep"):
         TwinPlant(robot, dt_s=1.5 * twin.timestep_s)
