@@ -43,6 +43,8 @@ from pathlib import Path
 from training.threads import THREAD_VARS, one_thread_by_default
 
 RESULTS = Path(__file__).resolve().parent / "results"
+# the --quick runs of the studies on the workspace benchmark's paths: two of its BENCHMARK_PATH_SLOTS
+QUICK_SLOTS = (("ellipse", "fast", "high"), ("lissajous", "fast", "low"))
 
 MOVED = {  # old script bench/NAME.py -> the module it is now
     "collect_scaling": "bench.timing.collect_scaling",
@@ -72,9 +74,10 @@ def parser(doc: str) -> argparse.ArgumentParser:
     return ap
 
 
-def peak_mib() -> float:
-    """This process's peak resident set so far [MiB] (Linux reports ru_maxrss in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+def peak_mib(who: int = resource.RUSAGE_SELF) -> float:
+    """This process's peak resident set so far [MiB] (Linux reports ru_maxrss in KiB); with
+    ``resource.RUSAGE_CHILDREN``, the largest of its reaped child processes'."""
+    return resource.getrusage(who).ru_maxrss / 1024
 
 
 def child_env() -> dict[str, str]:
@@ -161,15 +164,10 @@ class Bench:
         """Keep ``markdown`` (not printed) as the README's table ``NAME`` or ``NAME_PART``."""
         self.markdown.setdefault(self.name + (f"_{part}" if part else ""), []).append(markdown.rstrip("\n") + "\n")
 
-    def elapsed_s(self) -> float:
-        return time.perf_counter() - self._t0
-
-    def footer(self, note: str = "") -> str:
+    def footer(self, note: str = "") -> None:
         """Print ``wall time X s, peak memory Y MiB`` and ``note`` after it (once per run)."""
-        line = f"wall time {self.elapsed_s():.1f} s, peak memory {peak_mib():.0f} MiB{note}"
-        print(line)
+        print(f"wall time {time.perf_counter() - self._t0:.1f} s, peak memory {peak_mib():.0f} MiB{note}")
         self._footer_printed = True
-        return line
 
     def _write(self, folder: Path) -> None:
         folder.mkdir(parents=True, exist_ok=True)

@@ -57,5 +57,5 @@ def position_loop_move(error, margin, max_step):
     the step). ``error`` = goal - shaft; the three in one unit (ticks or rad); arrays broadcast."""
     import numpy as np
 
-    e = np.asarray(error, dtype=float)
-    return np.where(np.abs(e) > margin, np.clip(e, -np.asarray(max_step), np.asarray(max_step)), 0.0)
+    e, step = np.asarray(error, dtype=float), np.asarray(max_step, dtype=float)
+    return np.where(np.abs(e) > margin, np.clip(e, -step, step), 0.0)

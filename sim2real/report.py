@@ -35,7 +35,6 @@ import signal
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -159,13 +158,14 @@ def _mm(v) -> str:
 
 def _hidden() -> dict:
     """The emulator's hidden parameters the kinematics recording ran with (its default
-    configuration, which ``step_kinematics`` starts it with)."""
-    from hardware.emulator.physics import DEFAULT_EMULATOR
+    configuration, which ``step_kinematics`` starts it with), as the emulator reads them."""
+    from dataclasses import asdict
+
+    from hardware.emulator.physics import EmulatorConfig
 
     try:
-        with open(DEFAULT_EMULATOR, "rb") as f:
-            return tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError):
+        return asdict(EmulatorConfig.load())
+    except (OSError, ValueError):
         return {}
 
 

@@ -261,12 +261,7 @@ def validate_config(cfg: dict) -> dict:
     if new["eval"]["margin"] and new["eval"]["trajectory"] != VALIDATION:
         raise ConfigError(f"eval.margin needs eval.trajectory={VALIDATION!r} (the margin cost is the validation "
                           f"paths'), got {new['eval']['trajectory']!r}")
-    try:
-        check_backend(c)
-    except ConfigError:
-        raise
-    except SystemExit as exc:
-        raise ConfigError(str(exc.code)) from None
+    check_backend(c)
     if any(k not in SCHEMA["env"] for k in new["env"]):
         check_env(new["env"])
     return new
@@ -306,20 +301,20 @@ def resolve_backend(cc: dict) -> tuple[str, int]:
     """(backend, workers) from the collector config, checked."""
     backend, workers = cc.get("backend", "auto"), int(cc.get("workers", 1))
     if backend not in BACKENDS:
-        raise SystemExit(f"collector.backend must be one of {list(BACKENDS)}, got {backend!r}")
+        raise ConfigError(f"collector.backend must be one of {list(BACKENDS)}, got {backend!r}")
     if workers < 1:
-        raise SystemExit(f"collector.workers must be >= 1, got {workers}")
+        raise ConfigError(f"collector.workers must be >= 1, got {workers}")
     if backend == "auto":
         backend = "local" if workers == 1 else "multiprocess"
     if cc.get("ray_address") and backend != "ray":
-        raise SystemExit(f"--ray-address is for --collector ray (the collector is {backend})")
+        raise ConfigError(f"--ray-address is for --collector ray (the collector is {backend})")
     if backend == "async" and workers != 1:
-        raise SystemExit(f"--collector async runs one worker process beside the learner, not {workers}")
+        raise ConfigError(f"--collector async runs one worker process beside the learner, not {workers}")
     if backend == "local" and workers != 1:
-        raise SystemExit(f"--collector local runs one environment in this process; for {workers} workers "
+        raise ConfigError(f"--collector local runs one environment in this process; for {workers} workers "
                          "use --collector multiprocess or ray")
     if backend != "local" and int(cc["frames_per_batch"]) % workers:
-        raise SystemExit(f"collector.frames_per_batch ({cc['frames_per_batch']}) must be a multiple of the "
+        raise ConfigError(f"collector.frames_per_batch ({cc['frames_per_batch']}) must be a multiple of the "
                          f"number of workers ({workers}): every worker collects an equal share of each batch")
     return backend, workers
 
@@ -338,13 +333,13 @@ def require_ray():
 
 
 def check_backend(cc: dict) -> tuple[str, int]:
-    """``resolve_backend``, and for Ray the import check: a SystemExit that names the extra."""
+    """``resolve_backend``, and for Ray the import check: a ConfigError that names the extra."""
     backend, workers = resolve_backend(cc)
     if backend == "ray":
         try:
             require_ray()
         except ImportError as exc:
-            raise SystemExit(f"--collector ray: {exc}") from exc
+            raise ConfigError(f"--collector ray: {exc}") from exc
     return backend, workers
 
 

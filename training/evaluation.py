@@ -56,37 +56,36 @@ def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory
     return res.metrics
 
 
-_VALIDATION_SETS: dict = {}
+_VALIDATION_PLANTS: dict = {}
 
 
 def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: int, margin: bool = False) -> dict:
     """The exported actor's mean RMSE over the validation paths of the training path generator
-    (``benchmark.training_paths`` with ``seed``, redrawn up to 30 times as the environment's
-    pool is, so that more than six can be drawn; the environment trains on ``seed - 1``'s) on
+    (``gain_tuning.training_pool`` with ``seed``: ``benchmark.training_paths`` redrawn up to 30
+    times, so that more than six can be drawn; the environment trains on ``seed - 1``'s) on
     its plant: the PCC plant, or the nominal twin and one randomized twin of ``seed``
     (``tune_compliance.PlantSet``), a failed run costing ``tune_compliance.FAILURE_COST_M``:
     the compliance baselines' validation cost, so the two compare. ``margin``: ``mean_m`` is
     the baselines' margin cost instead (``tune_compliance.candidate_cost``: the worse of that
     and the first two paths with every gain x1.5), ``nominal_m`` the mean RMSE."""
-    import numpy as np
-
-    from tdcr_twin.tasks.benchmark import training_paths
     from tdcr_twin.control import ScaledGains
     from tdcr_twin.control.drl import DRLGainTuner
+    from tdcr_twin.envs.gain_tuning import training_pool
     from tdcr_twin.robot import load
     from training.tune_compliance import PlantSet, margin_cost, run_cost
 
     robot = load(robot_name)
     tuner = DRLGainTuner.load(actor_file)
     plant = "pcc" if tuner.config.get("plant") == "pcc" else "twin"
+    paths = training_pool(robot, n_paths, seed)  # made once per process, like the environment's
     key = (robot_name, n_paths, seed, plant)
-    if key not in _VALIDATION_SETS:  # paths and twins made once per run, not at every evaluation
-        _VALIDATION_SETS[key] = (training_paths(robot, np.random.default_rng(seed), n_paths, attempts=30),
-                                 PlantSet(robot, plant, 1, seed))
-    paths, plants = _VALIDATION_SETS[key]
+    if key not in _VALIDATION_PLANTS:  # the twins made once per run, not at every evaluation
+        _VALIDATION_PLANTS[key] = PlantSet(robot, plant, 1, seed)
+    plants = _VALIDATION_PLANTS[key]
     params = actor_params(tuner)
     costs = [run_cost(robot, params, tuner, p, traj) for traj in paths for p in plants.plants(params.dt_s)]
-    out = {"mean_m": sum(costs) / len(costs), "max_m": max(costs), "runs": len(costs), "nominal_m": sum(costs) / len(costs)}
+    nominal = sum(costs) / len(costs)
+    out = {"mean_m": nominal, "max_m": max(costs), "runs": len(costs), "nominal_m": nominal}
     if margin:  # tune_compliance.candidate_cost, from the nominal runs above and the x1.5 ones
         out["margin_m"] = margin_cost(robot, params, lambda k: ScaledGains(tuner, k), plants, paths)
         out["mean_m"] = max(out["nominal_m"], out["margin_m"])

@@ -166,7 +166,6 @@ def interrupted_note(out: Path, saved: dict, resume: bool) -> str:
 def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) -> int:
     """Train with the checked ``cfg`` into ``out`` (``resume``: from its checkpoint.pt). Keeps
     ``saved["frames"]`` at the frame count of the checkpoint on disk. Returns 0 when done."""
-    resolve_backend(cfg["collector"])  # checked before anything is made
     from training.factories import (Agent, make_env, make_exploration, make_networks, make_replay_buffer,
                                     make_updater, set_up_torch)  # torch: only now
 

@@ -176,23 +176,34 @@ def grid_search(robot, traj, log: SearchLog) -> dict:
     return {"use_h": best["params"]["use_h"], "gains": best["params"]["gains"], "cost_m": best["cost_m"]}
 
 
+KD_OFFSET_S = 0.01  # [s]: K_D + this is searched in log-coordinates, so that K_D = 0 is reachable
+
+
+def to_gains(theta) -> Gains:
+    """theta: log of K_P xy, K_P z, K_I xy, K_I z, K_D xy + offset, K_D z + offset (x and y
+    share theirs, the arm being symmetric about its axis to within its tendon pattern)."""
+    v = np.exp(np.asarray(theta, dtype=float))
+    v[4:6] = np.maximum(v[4:6] - KD_OFFSET_S, 0.0)
+    return Gains.from_vector(v[[0, 0, 1, 2, 2, 3, 4, 4, 5]])
+
+
+def to_theta(six) -> np.ndarray:
+    """The log-coordinates of six gains (K_P xy, K_P z, K_I xy, K_I z, K_D xy, K_D z): ``to_gains``' inverse."""
+    six = np.asarray(six, dtype=float)
+    return np.log(np.where(np.arange(6) >= 4, six + KD_OFFSET_S, six))
+
+
 def tune_fixed(robot, traj, log: SearchLog, start: dict) -> dict:
     """2. Nelder-Mead on the logarithms of six gains from ``start`` (the grid's best; its
     ``use_h`` kept): the result (``use_h``, ``gains``, ``cost_m``)."""
     use_h, g0 = start["use_h"], np.array(start["gains"])
-
-    def to_gains(theta):
-        # theta: log of K_P xy, K_P z, K_I xy, K_I z, K_D xy + 0.01, K_D z + 0.01
-        v = np.exp(theta)
-        v[4:6] = np.maximum(v[4:6] - 0.01, 0.0)
-        return Gains.from_vector(v[[0, 0, 1, 2, 2, 3, 4, 4, 5]])
 
     def f_fixed(theta):
         g = to_gains(theta)
         return log.record("fixed", {"use_h": use_h, "gains": g.as_vector().tolist()},
                           cost(robot, traj, lambda k: FixedGains(g.scaled(k)), use_h))
 
-    theta0 = np.log(np.where(np.arange(6) >= 4, g0[[0, 2, 3, 5, 6, 8]] + 0.01, g0[[0, 2, 3, 5, 6, 8]]))
+    theta0 = to_theta(g0[[0, 2, 3, 5, 6, 8]])
     res = minimize(f_fixed, theta0, method="Nelder-Mead", options={"maxfev": 150, "xatol": 0.02, "fatol": 1e-5})
     print(file=sys.stderr)
     return {"use_h": use_h, "gains": to_gains(res.x).as_vector().tolist(), "cost_m": float(res.fun)}

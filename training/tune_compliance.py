@@ -23,7 +23,7 @@ quasi-static plant alone rewards gains at its stability edge).
 
 1. Fixed gains: a grid of one K_P, K_I and K_D for all axes (``GRID``, 27 candidates), then
    Nelder-Mead on the logarithms of six gains (x and y share theirs, the arm being symmetric
-   about its axis to within its tendon pattern; K_D + ``KD_OFFSET_S`` so that zero is
+   about its axis to within its tendon pattern; K_D + ``tune_baselines.KD_OFFSET_S`` so that zero is
    reachable) from the best grid point with a simplex of a factor 2 per gain,
    ``--fixed-evals``. The grid spans K_D up to 0.15 s: on the dynamic twin the derivative
    term is mostly a feed-forward of the reference velocity (edot = v_ref - v), which a
@@ -64,12 +64,11 @@ from tdcr_twin.tasks.plants import PCCPlant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.tasks.trajectories import eq15, eq17  # noqa: E402
 from tdcr_twin.sim.twin import Twin  # noqa: E402
-from training.tune_baselines import fuzzy_from  # noqa: E402
+from training.tune_baselines import fuzzy_from, to_gains, to_theta  # noqa: E402
 
 FAILURE_COST_M = 0.2  # a run that did not track [m]: well above any tracking run's RMSE
 GAIN_MARGIN = 1.5
 MARGIN_PATHS = 2
-KD_OFFSET_S = 0.01  # [s]
 GRID = {"kp": (0.25, 0.5, 1.0), "ki": (5.0, 10.0, 20.0), "kd": (0.0, 0.05, 0.15)}  # [-], [1/s], [s]
 
 
@@ -122,18 +121,6 @@ def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
 def candidate_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     """The cost the baselines are tuned on: the worse of ``set_cost`` and ``margin_cost``."""
     return max(set_cost(robot, params, make_tuner, plants, paths), margin_cost(robot, params, make_tuner, plants, paths))
-
-
-def to_gains(theta) -> Gains:
-    """theta: log of K_P xy, K_P z, K_I xy, K_I z, K_D xy + offset, K_D z + offset."""
-    v = np.exp(np.asarray(theta, dtype=float))
-    v[4:6] = np.maximum(v[4:6] - KD_OFFSET_S, 0.0)
-    return Gains.from_vector(v[[0, 0, 1, 2, 2, 3, 4, 4, 5]])
-
-
-def to_theta(six) -> np.ndarray:
-    six = np.asarray(six, dtype=float)
-    return np.log(np.where(np.arange(6) >= 4, six + KD_OFFSET_S, six))
 
 
 def fuzzy_params(tuner) -> dict:
@@ -205,7 +192,8 @@ class Task:
 
 def parse_args(argv=None) -> argparse.Namespace:
     """The command line, checked; ``args.start``: None or the six gains of ``--start``;
-    ``args.summary``: with ``--install-from``, the finished search it names."""
+    ``args.summary``, ``args.entry``: with ``--install-from``, the finished search it names and
+    its baselines-file entry."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
     ap.add_argument("--plant", choices=("pcc", "twin"), help="the plant to tune for (needed unless --install-from)")
@@ -225,7 +213,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.install_from:  # the finished search's summary, checked here so that a refusal is argparse's
         args.summary = json.loads(Path(args.install_from).read_text())
         try:
-            entry_of(args.summary)
+            args.entry = entry_of(args.summary)
         except ValueError as exc:
             ap.error(f"{args.install_from}: {exc}")
         return args
@@ -245,9 +233,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def install_from(summary: dict) -> int:
-    """``--install-from``: install a finished search's result (no search)."""
-    entry = entry_of(summary)
+def install_from(summary: dict, entry: dict) -> int:
+    """``--install-from``: install a finished search's ``entry`` (``entry_of(summary)``; no search)."""
     print(f"installed {summary['robot']} on {summary['plant']} into {install(summary['robot'], summary['plant'], entry)}")
     return 0
 
@@ -302,13 +289,14 @@ def tune_fuzzy(search: Search, task: Task, fixed: Gains, evals: int) -> tuple[np
     return theta, set_cost(robot, params, lambda k: fuzzy_from(theta, gf, k), task.val_plants, task.val)
 
 
-def report_runs(task: Task, plant: str, seed: int, fixed: Gains, fuzzy_theta) -> dict:
-    """The paper's paths, never searched on: each tuner's run cost on a fresh first plant [m]."""
+def report_runs(task: Task, fixed: Gains, fuzzy_theta) -> dict:
+    """The paper's paths, never searched on: each tuner's run cost on a fresh first plant (the
+    PCC plant or the nominal twin) [m]."""
     report = {}
     for name, traj in (("eq15", eq15()), ("eq17", eq17())):
         costs = {}
         for key, tuner in (("fixed_m", FixedGains(fixed)), ("fuzzy_m", fuzzy_from(fuzzy_theta, fixed.as_vector()))):
-            p = PlantSet(task.robot, plant, 0, seed).plants(task.params.dt_s)[0]
+            p = PlantSet(task.robot, task.plants.plant, 0, 0).plants(task.params.dt_s)[0]  # no randomized twin
             costs[key] = run_cost(task.robot, task.params, tuner, p, traj)
         report[name] = costs
     return report
@@ -317,7 +305,7 @@ def report_runs(task: Task, plant: str, seed: int, fixed: Gains, fuzzy_theta) ->
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.install_from:
-        return install_from(args.summary)
+        return install_from(args.summary, args.entry)
     robot = load(args.robot)
     params = compliance_params()
     out = Path(args.out)
@@ -336,7 +324,7 @@ def main(argv=None) -> int:
 
     fixed, fixed_val = tune_fixed(search, task, args.start, args.fixed_evals)
     fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
-    report = {} if args.no_report else report_runs(task, args.plant, args.seed, fixed, fuzzy_theta)
+    report = {} if args.no_report else report_runs(task, fixed, fuzzy_theta)
     fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, fixed.as_vector()))
     search.save(fuzzy={**fuzzy, "validation_m": fuzzy_val}, report_only=report, wall_s=time.perf_counter() - search.t0)
     print(f"fixed gains {np.round(fixed.as_vector(), 4).tolist()}: validation {fixed_val * 1e3:.2f} mm\n"

@@ -21,8 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import Bench, parser
-from bench.studies.workspace_control import QUICK_SLOTS
+from bench.common import QUICK_SLOTS, Bench, parser
 from tdcr_twin.control.baselines import COMPLIANCE_LAW, compliance_params, make_controller
 from tdcr_twin.control.mtj import MTJController
 from tdcr_twin.robot import preset

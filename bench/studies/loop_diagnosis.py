@@ -132,9 +132,10 @@ def ablation(robot, n):
     }
     out = {}
     wl = robot.tendons.working_limit_n
+    targets = hold_targets(robot, n)  # the same seeded targets for every variant
     for name, (cls, params, tuner) in variants.items():
         finals, ran_away = [], 0
-        for _, tip in hold_targets(robot, n):
+        for _, tip in targets:
             path = point_to_point(np.array([straight, tip]), move_s=3.0, dwell_s=4.0)
             res = track(cls(robot, params), tuner, PCCPlant(robot), path, preroll_timeout_s=0.05)
             e = np.linalg.norm(res.reference_m - res.tip_m, axis=1)

@@ -85,7 +85,6 @@ def main(argv=None) -> int:
                 for d in draws:
                     twin.set_parameters(**d)
                     held.append(rmse(robot, on_twin, TwinPlant(twin), traj))
-                twin.nominal()
                 results[name] = (pcc, nominal, np.array(held), laws)
             for name in NAMES:
                 pcc, nominal, held, laws = results[name]

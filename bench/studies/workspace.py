@@ -10,7 +10,7 @@ from bench.common import Bench, parser
 from tdcr_twin.pcc.inverse import reach
 from tdcr_twin.pcc.statics import PCCStatics
 from tdcr_twin.robot import load
-from tdcr_twin.tasks.trajectories import eq15_path, eq17_circle
+from tdcr_twin.tasks.trajectories import load as load_path
 
 
 def main(argv=None) -> int:
@@ -25,9 +25,10 @@ def main(argv=None) -> int:
         budget = robot.tendons.load_cell_range_n / 2
         print(f"robot {robot.name}: tension budget {budget:.0f} N (half the load-cell range)")
         print(f"{'path':<6} {'points':>6} {'unreachable':>11} {'max tension [N]':>16} {'at t [s]':>9} {'tip':>24}")
-        for name, t in (("eq15", np.linspace(0, 2 * np.pi, args.points)),
-                        ("eq17", np.linspace(0, 20 * np.pi, args.circle_points))):
-            pts = eq15_path(t) if name == "eq15" else eq17_circle(t)
+        for name, n in (("eq15", args.points), ("eq17", args.circle_points)):
+            traj = load_path(name)
+            t = np.linspace(0, traj.duration_s, n)
+            pts = traj.position(t)
             worst, where, missing = 0.0, None, 0
             for ti, p in zip(t, pts):
                 out = reach(solver, p, max_tension_n=budget, lowest=True)  # the lowest tensions, not the first found

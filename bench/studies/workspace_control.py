@@ -25,14 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import Bench, parser, peak_mib
+from bench.common import QUICK_SLOTS, Bench, parser, peak_mib
 from tdcr_twin.pcc.statics import PCCStatics
 from tdcr_twin.robot import preset
 from tdcr_twin.tasks.benchmark import (BENCHMARK_PATH_SLOTS, CONTROLLER_SPECS, HELD_TOL_M, benchmark_paths,
                                        benchmark_targets, hold_run, path_run, plot_workspace)
 from tdcr_twin.tasks.trajectories import UnreachablePathError, check_reachable, point_to_point
-
-QUICK_SLOTS = (("ellipse", "fast", "high"), ("lissajous", "fast", "low"))
 
 
 def progress(msg: str) -> None:

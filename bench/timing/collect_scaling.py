@@ -32,7 +32,7 @@ import time
 
 import torch
 
-from bench.common import Bench, parser
+from bench.common import Bench, parser, peak_mib
 from training.factories import (
     make_env,
     make_exploration,
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
                 import ray
 
                 ray.shutdown()
-            child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            child = peak_mib(resource.RUSAGE_CHILDREN)
             bench.footer(f" (learner), {child:.0f} MiB (largest worker process reaped); load average at the end "
                          f"{os.getloadavg()[0]:.1f} (other work on the machine shares the cores)")
     return 0

@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CONTROLLERS = ("fixed", "fuzzy", "drl")
 
 
-def bus_cycle(rig: RigConfig, n: int = 300, out: Path = Path("runs/bench_hardware")) -> dict:
+def bus_cycle(rig: RigConfig, n: int, out: Path) -> dict:
     from hardware.bus.loadcells import LoadCellBoard
     from hardware.bus.servos import ServoBus
 
@@ -102,8 +102,7 @@ def camera_accuracy(n: int = 20, seed: int = 0) -> list[tuple]:
 DEFAULT_TIME_SCALE = 1.5  # wall seconds per robot second of the tracking runs
 
 
-def tracking(controller: str, time_scale: float, duration: float | None, out: Path) -> dict:
-    rig = RigConfig.load()
+def tracking(rig: RigConfig, controller: str, time_scale: float, duration: float | None, out: Path) -> dict:
     with Emulator(rig, EmulatorConfig.load(time_scale=time_scale), out=out / "emulator") as emu:
         info = emu.start()
         cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
@@ -163,7 +162,7 @@ def main(argv=None) -> int:
             print(f"{'gains':<7} {'RMSE':>8} {'max':>8} {'cycles':>7} {'overruns':>9} {'emu lag':>8} {'wall':>7}  "
                   "status")
             for controller in controllers:
-                r = tracking(controller, args.time_scale, args.duration, out)
+                r = tracking(rig, controller, args.time_scale, args.duration, out)
                 print(f"{controller:<7} {r['rmse_mm']:6.1f}mm {r['max_mm']:6.1f}mm {r['cycles'] or 0:7d} "
                       f"{r['overruns'] or 0:9d} {r['lag_s'] * 1e3:6.0f}ms {r['wall_s']:6.0f}s  "
                       f"{short_status(r['status'])}", flush=True)
