@@ -62,12 +62,16 @@ def test_triangulated_marker_within_a_millimetre(rig):
     assert err.max() < 1.5e-3
 
 
+def rendered(twin, cams, tensions):
+    """The two cameras' models (xz first) and their frames of the twin settled under ``tensions``."""
+    models = cams.models()
+    shape(twin, tensions)
+    return [models["cam_xz"], models["cam_yz"]], cams.render()
+
+
 def test_hidden_or_missing_marker_gives_no_position(rig):
     twin, cams = rig
-    models = cams.models()
-    m = [models["cam_xz"], models["cam_yz"]]
-    shape(twin, VISIBLE_SHAPES[1])
-    images = cams.render()
+    m, images = rendered(twin, cams, VISIBLE_SHAPES[1])
     centre = cams.marker_position()
     radius = float(twin.physics.model.ptr.geom_size[cams.marker_geom, 0])
     hidden = cover(images["cam_xz"], m[0], centre, radius, 0.85)  # only a sliver left: refused
@@ -89,10 +93,7 @@ def test_hidden_or_missing_marker_gives_no_position(rig):
 
 def test_tracker_refuses_inconsistent_late_or_missing_frames(rig):
     twin, cams = rig
-    models = cams.models()
-    m = [models["cam_xz"], models["cam_yz"]]
-    shape(twin, VISIBLE_SHAPES[2])
-    images = cams.render()
+    m, images = rendered(twin, cams, VISIBLE_SHAPES[2])
     a, b = images["cam_xz"], images["cam_yz"]
     now = time.monotonic()
     # one view shifted by 15 px: the two rays miss each other
