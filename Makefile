@@ -39,10 +39,11 @@ ONE_CORE := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 bench: $(STAMP)
 	$(ONE_CORE) $(PY) -m bench.timing.statics
 
-# README.md's measured tables from the benches' saved tables (bench/results/, written by a
-# bench run with --save, e.g. `OMP_NUM_THREADS=1 .venv/bin/python -m bench.studies.control --save`).
+# The generated blocks of README.md and docs/: the measured tables from the benches' saved tables
+# (bench/results/, written by a bench run with --save, e.g.
+# `OMP_NUM_THREADS=1 .venv/bin/python -m bench.studies.control --save`) and every command's --help.
 results: $(STAMP)
-	$(PY) -m bench.readme
+	$(PY) -m bench.pages
 
 # Re-resolve the dependencies of pyproject.toml into constraints.txt.
 lock:

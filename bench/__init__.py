@@ -7,10 +7,9 @@ print a table, run from the checkout as ``python -m bench.KIND.NAME``:
                 robots, workspace reach, tracking and transfer tables, ablations
     common      what every one of them shares: the command line from its docstring, the
                 footer (wall time, peak memory), the saved table (``--save``)
-    readme      ``python -m bench.readme`` (``make results``): README.md's measured tables
-                from the saved tables in ``results/``
+    pages       ``python -m bench.pages`` (``make results``): the generated blocks of
+                README.md and docs/ (the measured tables from the saved tables in
+                ``results/``, every command's ``--help``)
 
-Nothing here is imported by the packages below it (docs/architecture.md). The files
-``bench/NAME.py`` are the old paths, kept so that ``python bench/NAME.py`` still runs
-(``bench.common.MOVED``).
+Nothing here is imported by the packages below it (docs/architecture.md).
 """

@@ -17,15 +17,13 @@
 - Saved table (``--save [DIR]``): the lines printed inside ``bench.table()`` go to
   ``DIR/NAME.txt`` (shown as printed, in a code block), markdown handed to ``bench.keep`` to
   ``DIR/NAME.md`` (or ``NAME_PART.md``); a bench that marks neither saves all it printed.
-  DIR is ``bench/results`` by default, from which ``python -m bench.readme`` rewrites the
-  README's measured tables.
+  DIR is ``bench/results`` by default, from which ``python -m bench.pages`` rewrites the
+  measured tables of README.md and docs/results.md.
 - Threads: nothing is set at import. ``Bench(..., torch_threads=1)`` sets torch's count in
   the benches that use torch. NumPy's OpenBLAS pool is sized once, when NumPy is imported,
   so the one-core figures are measured with ``OMP_NUM_THREADS=1`` in the environment: the
   Makefile's targets and the documented commands pass it, a bench started without it says
   so on stderr, and ``child_env()`` gives a process the bench starts one thread.
-- Old paths: ``bench/NAME.py`` runs the module it moved to (``MOVED``) after one line on
-  stderr (``forward``), with one thread unless the shell sets others, as the old scripts did.
 """
 
 from __future__ import annotations
@@ -35,34 +33,15 @@ import contextlib
 import io
 import os
 import resource
-import runpy
 import sys
 import time
 from pathlib import Path
 
-from training.threads import THREAD_VARS, one_thread_by_default
+from training.threads import THREAD_VARS
 
 RESULTS = Path(__file__).resolve().parent / "results"
 # the --quick runs of the studies on the workspace benchmark's paths: two of its BENCHMARK_PATH_SLOTS
 QUICK_SLOTS = (("ellipse", "fast", "high"), ("lissajous", "fast", "low"))
-
-MOVED = {  # old script bench/NAME.py -> the module it is now
-    "collect_scaling": "bench.timing.collect_scaling",
-    "hardware": "bench.timing.hardware",
-    "statics": "bench.timing.statics",
-    "train_throughput": "bench.timing.train_throughput",
-    "twin_speed": "bench.timing.twin_speed",
-    "control": "bench.studies.control",
-    "cosserat_rods": "bench.studies.cosserat_rods",
-    "gain_oracle": "bench.studies.gain_oracle",
-    "law_ablation": "bench.studies.law_ablation",
-    "loop_diagnosis": "bench.studies.loop_diagnosis",
-    "measured_data": "bench.studies.measured_data",
-    "transfer": "bench.studies.transfer",
-    "validate_twin": "bench.studies.validate_twin",
-    "workspace": "bench.studies.workspace",
-    "workspace_control": "bench.studies.workspace_control",
-}
 
 
 def parser(doc: str) -> argparse.ArgumentParser:
@@ -70,7 +49,7 @@ def parser(doc: str) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--save", nargs="?", const=str(RESULTS), metavar="DIR",
                     help=f"write the table the README shows to DIR/NAME.txt or .md (DIR default: {RESULTS}); "
-                         "`python -m bench.readme` then puts it into README.md")
+                         "`python -m bench.pages` then puts it into the pages")
     return ap
 
 
@@ -181,13 +160,3 @@ class Bench:
             written[-1].write_text("\n".join(parts))
         print(f"saved {', '.join(str(p) for p in written)}", file=sys.stderr)
 
-
-def forward(old_path: str) -> None:
-    """Run the module the script ``old_path`` (bench/NAME.py) moved to, with its arguments,
-    after one line on stderr naming the new command."""
-    stem = Path(old_path).stem
-    new = MOVED[stem]
-    print(f"bench/{stem}.py is deprecated: run `python -m {new}` from the checkout", file=sys.stderr)
-    one_thread_by_default()  # as the old scripts did, before NumPy loads
-    sys.argv[0] = new
-    runpy.run_module(new, run_name="__main__", alter_sys=True)

@@ -26,9 +26,3 @@ def test_the_twins_command_line_says_where_the_sim_to_real_commands_went():
     assert out.returncode == 2 and out.stdout == ""
     assert "run `tdcr-twin identify ...` (python -m sim2real.cli identify)" in out.stderr
 
-
-def test_the_old_model_command_says_it_moved_and_still_writes(tmp_path):
-    out = run("tdcr_twin.model", "--out", str(tmp_path))
-    assert out.returncode == 0, out.stderr
-    assert "python -m tdcr_twin.model is deprecated: use python -m tdcr_twin.sim.model" in out.stderr
-    assert (tmp_path / "tdcr.xml").is_file() and (tmp_path / "scene.xml").is_file()

@@ -11,6 +11,7 @@ from hardware.log import COLUMNS
 from sim2real import cli
 from hardware.run import step_windings
 from sim2real.identify import PARAMETERS, TICKS_PER_RAD, LogReplay, ServoDrive, identify
+from tdcr_twin.control.baselines import COMPLIANCE_BASELINES, make_controller
 from tdcr_twin.validation.replay import play
 from tdcr_twin.robot import load, preset
 
@@ -116,7 +117,7 @@ def test_play_operator_on_a_triangle():
     np.testing.assert_array_equal(play(x, 0.0, initial=x[0]), x)
 
 
-def test_identify_command_writes_files_the_twin_loads(tmp_path):
+def test_identify_command_writes_files_the_twin_loads(tmp_path, capsys):
     path = synthetic(tmp_path, {"stiffness_scale": 0.8}, seconds=4.0)
     rig = tmp_path / "rig.toml"
     rig.write_text("[servos]\npulley_radius_m = 0.015\nzero_ticks = [500, 500, 500, 500, 500, 500]\n"
@@ -130,6 +131,16 @@ def test_identify_command_writes_files_the_twin_loads(tmp_path):
     assert fitted.backbone.youngs_modulus_pa == pytest.approx(0.8 * preset("long").backbone.youngs_modulus_pa,
                                                               rel=0.03)
     assert "stiffness_scale" in (out / "emulator.toml").read_text() and (out / "identify.png").exists()
+    # the fitted robot says it was identified from long, and the controllers take long's baselines
+    assert fitted.name == "long_identified" and "Identified from robot 'long'" in fitted.notes
+    capsys.readouterr()
+    for plant in ("pcc", "twin"):
+        tuner, _ = make_controller("fixed", fitted.name, plant)
+        own = tuner.gains(np.zeros(12), np.zeros(3)).as_vector()
+        np.testing.assert_array_equal(own, COMPLIANCE_BASELINES["long"][plant]["fixed"])
+        assert not np.array_equal(own, COMPLIANCE_BASELINES["default"][plant]["fixed"])
+    err = capsys.readouterr().err
+    assert "robot 'long_identified' was identified from 'long'" in err and "default arm" not in err
 
 
 def test_bad_inputs_are_refused(tmp_path):

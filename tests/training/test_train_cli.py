@@ -86,7 +86,8 @@ def test_every_bad_set_value_is_refused_with_what_is_allowed(tmp_path, capsys, i
 
 
 @pytest.mark.parametrize("item, says", [
-    ("ddpg.gama=0.9", "unknown key 'gama' (keys: action_l2, actor_delay_frames, batch_size, buffer_size, gamma,"),
+    ("ddpg.gama=0.9", "unknown key 'gama' (keys: action_l2, actor_delay_frames, allow_no_updates, batch_size, "
+                      "buffer_size, gamma,"),
     ("ddpgs.gamma=0.9", "no config group 'ddpgs'"),
     ("ddpg=1", "'ddpg' is a group of keys"),
     ("ddpg.gamma", "--set needs group.key=value, got 'ddpg.gamma'"),
@@ -105,10 +106,39 @@ def test_unknown_keys_and_malformed_items_are_refused(tmp_path, capsys, item, sa
     (["collector.backend=local", "collector.workers=2"], "--collector local runs one environment"),
     (["collector.ray_address=auto"], "--ray-address is for --collector ray"),
     (["eval.margin=true"], "eval.margin needs eval.trajectory='validation'"),
+    (["collector.total_frames=100"], "collector.total_frames (100) must be > collector.init_random_frames (100): "
+                                     "the run would make no DDPG update"),
+    (["ddpg.batch_size=256", "collector.total_frames=200"],
+     "collector.total_frames (200) must be >= ddpg.batch_size (256): the run would make no DDPG update"),
+    (["ddpg.updates_per_frame=0.005"], "ddpg.updates_per_frame x collector.frames_per_batch (0.005 x 100) must be >= 1"),
 ])
 def test_keys_that_depend_on_each_other_are_checked_together(tmp_path, capsys, sets, says):
     line = refused(capsys, tmp_path / "run", *TINY, *[a for s in sets for a in ("--set", s)])
     assert says in line, line
+
+
+def test_a_run_that_would_make_no_update_is_refused_unless_allowed(tmp_path, capsys):
+    """The issue's command: the default config's 2000 random frames and 1000 frames in all would
+    train nothing and ship an untrained actor_best.npz; ddpg.allow_no_updates lets it through."""
+    line = refused(capsys, tmp_path / "run", "--set", "collector.total_frames=1000")
+    assert line == ("train_ddpg.py: error: collector.total_frames (1000) must be > collector.init_random_frames "
+                    "(2000): the run would make no DDPG update and export an untrained actor (set "
+                    "ddpg.allow_no_updates=true for a run that only collects)")
+    allowed = validate_config(apply_overrides(DEFAULT_CONFIG, ["collector.total_frames=1000",
+                                                              "ddpg.allow_no_updates=true"]))
+    assert allowed["collector"]["total_frames"] == 1000
+    # the boundary: one batch past the random frames is a run with updates
+    assert validate_config(apply_overrides(DEFAULT_CONFIG, ["collector.total_frames=2200"]))
+
+
+def test_an_allowed_run_without_updates_says_so(tmp_path, capsys):
+    """ddpg.allow_no_updates (a run that only collects): 0 updates, exit 0 and a line saying so.
+    (The check's boundary is the loop's: one batch more, 200 frames, updates: the next tests.)"""
+    out = tmp_path / "collect_only"
+    assert main(["--out", str(out), "--no-progress", *TINY, "--set", "collector.total_frames=100",
+                 "--set", "ddpg.allow_no_updates=true"]) == 0
+    assert json.loads((out / "summary.json").read_text())["updates"] == 0
+    assert "train_ddpg.py: note: the run made no DDPG update (100 frames" in capsys.readouterr().err
 
 
 def test_options_and_config_files_are_checked_like_set(tmp_path, capsys):
@@ -245,7 +275,8 @@ def test_resume_of_a_finished_run_has_nothing_to_do_and_finishes_an_interrupted_
     out = tmp_path / "run"
     assert main(["--out", str(out), "--no-progress", *TINY, "--set", "collector.total_frames=200"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    capsys.readouterr()
+    assert summary["updates"] == 100  # one batch past the random frames: updates (config.no_update_problem)
+    assert "no DDPG update" not in capsys.readouterr().err
     assert main(["--out", str(out), "--no-progress", "--resume"]) == 0
     assert "nothing left to do" in capsys.readouterr().err
     (out / "summary.json").unlink()  # as if Ctrl-C came in the final evaluation

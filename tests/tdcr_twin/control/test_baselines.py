@@ -85,6 +85,37 @@ def test_a_robot_without_tuned_baselines_gets_the_default_arms_with_a_note(capsy
     assert "no tuned baseline for robot 'my-arm'" in capsys.readouterr().err
 
 
+def test_a_robot_identified_from_an_arm_gets_that_arms_baselines_with_a_note(capsys):
+    """tdcr-twin identify names its robot ARM_identified (sim2real.identify.identified_name):
+    every table (compliance law per plant, paper law, shipped actors) gives it ARM's entry;
+    an identified robot of an untuned arm still gets the default arm's."""
+    from tdcr_twin.control.baselines import (COMPLIANCE_BASELINES, POLICIES, baseline_arm, compliance_fuzzy,
+                                             compliance_gains, shipped_policy)
+
+    assert baseline_arm("long_identified", COMPLIANCE_BASELINES) == "long"
+    assert baseline_arm("long_identified_identified", BASELINES) == "long"
+    assert baseline_arm("long", BASELINES) == "long"
+    assert baseline_arm("my-arm_identified", BASELINES) is None and baseline_arm("_identified", BASELINES) is None
+    for plant in ("pcc", "twin"):
+        np.testing.assert_array_equal(compliance_gains("long_identified", plant).as_vector(),
+                                      COMPLIANCE_BASELINES["long"][plant]["fixed"])
+        mine, long = compliance_fuzzy("long_identified", plant), compliance_fuzzy("long", plant)
+        for k in ("kp", "ki", "kd"):
+            np.testing.assert_array_equal(mine.high[k], long.high[k])
+    err = capsys.readouterr().err
+    assert err.count("note: robot 'long_identified' was identified from 'long' (tdcr-twin identify): using the "
+                     "'long' arm's compliance-law baseline on the") == 4 and "default arm" not in err
+    paper = make_tuner("fixed", "long_identified").gains(np.zeros(12), np.zeros(3)).as_vector()
+    np.testing.assert_array_equal(paper, BASELINES["long"]["fixed"])
+    assert not np.array_equal(paper, BASELINES["default"]["fixed"])
+    assert "using the 'long' arm's paper-law baselines" in capsys.readouterr().err
+    assert shipped_policy("long_identified", "twin") == POLICIES / "drl_mtj_long.npz"
+    np.testing.assert_array_equal(compliance_gains("my-arm_identified", "twin").as_vector(),
+                                  COMPLIANCE_BASELINES["default"]["twin"]["fixed"])
+    assert "no compliance-law baseline for robot 'my-arm_identified' on the twin plant; using the default" in (
+        capsys.readouterr().err)
+
+
 def test_run_tracking_writes_its_files_and_matches_track(tmp_path):
     from tdcr_twin.tasks.evaluation import track
 

@@ -69,6 +69,27 @@ def test_bad_csv_is_refused(tmp_path, text, message):
         from_csv(path)
 
 
+@pytest.mark.parametrize("text, line, column", [
+    ("t,x,y,z\n0,0,0,0.5\n\n1,0,nan,0.4\n2,inf,0,0.4\n", 4, "y"),  # header and a blank line counted
+    ("0,0,0,0.5\n1,0,0,0.4\n2,0,0,0.3\ninf,-inf,0,0.3\n", 4, "t"),  # the first bad column of the row
+    ("0,0,0,0.5\n1,0,0,-nan\n", 2, "z"),
+])
+def test_a_non_finite_value_is_refused_with_its_line_and_column(tmp_path, text, line, column):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(ValueError) as err:
+        from_csv(path)
+    assert str(err.value).startswith(f"{path}:{line}: non-finite value ")
+    assert f"in column {column} " in str(err.value)
+
+
+def test_times_that_do_not_increase_are_refused_with_their_line(tmp_path):
+    path = tmp_path / "bad.csv"
+    path.write_text("# t,x,y,z\n\n0,0,0,0.5\n1,0,0,0.4\n\n1,0,0,0.3\n")  # a header not starting with a letter
+    with pytest.raises(ValueError, match=r"bad.csv:6: times must increase strictly \(t = 1 s after 1 s on line 4\)"):
+        from_csv(path)
+
+
 def test_load_knows_the_built_in_paths_and_reads_csv_files(tmp_path, monkeypatch):
     assert set(BUILT_IN) == {"eq15", "eq17"}
     for name, make in (("eq15", eq15), ("eq17", eq17)):
