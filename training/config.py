@@ -30,7 +30,7 @@ DEFAULT_CONFIG = {
     "env": {"robot": "default", "plant": "twin", "randomize": True, "n_moves": 2},
     "ddpg": {"gamma": 0.95, "tau": 0.005, "lr_actor": 1e-4, "lr_critic": 1e-3, "batch_size": 64,
              "buffer_size": 100_000, "updates_per_frame": 1, "update": "direct", "actor_delay_frames": 0,
-             "action_l2": 0.0, "twin_q": False, "target_noise": 0.0},
+             "action_l2": 0.0, "twin_q": False, "target_noise": 0.0, "allow_no_updates": False},
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
     "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1,
                   "backend": "auto", "ray_address": None, "ray_cpus_per_worker": 1},
@@ -139,7 +139,7 @@ SCHEMA = {
              "lr_critic": Key(float, "> 0"), "batch_size": Key(int, ">= 1"), "buffer_size": Key(int, ">= 1"),
              "updates_per_frame": Key(float, "> 0"), "update": Key(str, choices=("direct", "torchrl")),
              "actor_delay_frames": Key(int, ">= 0"), "action_l2": Key(float, ">= 0"),
-             "twin_q": Key(bool), "target_noise": Key(float, ">= 0")},
+             "twin_q": Key(bool), "target_noise": Key(float, ">= 0"), "allow_no_updates": Key(bool)},
     "exploration": {"kind": Key(str, choices=("gaussian", "ou")), "sigma_init": Key(float, ">= 0"),
                     "sigma_end": Key(float, ">= 0"), "annealing_fraction": Key(float, "[0, 1]")},
     "collector": {"total_frames": Key(int, ">= 1"), "frames_per_batch": Key(int, ">= 1"),
@@ -152,7 +152,8 @@ SCHEMA = {
     "threads": Key(int, ">= 1"),
 }
 # Cross-key rules (validate_config): ddpg.buffer_size >= ddpg.batch_size; exploration.sigma_end
-# <= sigma_init (> 0 for "ou"); collector.total_frames a multiple of frames_per_batch; and the
+# <= sigma_init (> 0 for "ou"); collector.total_frames a multiple of frames_per_batch; a run
+# that makes DDPG updates (``no_update_problem``) unless ddpg.allow_no_updates; and the
 # collector's (resolve_backend): frames_per_batch a multiple of workers for process and Ray
 # workers, one worker for "local", ray_address only for "ray", Ray installed for "ray".
 
@@ -258,6 +259,9 @@ def validate_config(cfg: dict) -> dict:
     if c["total_frames"] % c["frames_per_batch"]:
         raise ConfigError(f"collector.total_frames ({c['total_frames']}) must be a multiple of "
                           f"collector.frames_per_batch ({c['frames_per_batch']}): the collector gathers whole batches")
+    if not d["allow_no_updates"] and (problem := no_update_problem(new)):
+        raise ConfigError(f"{problem}: the run would make no DDPG update and export an untrained actor "
+                          "(set ddpg.allow_no_updates=true for a run that only collects)")
     if new["eval"]["margin"] and new["eval"]["trajectory"] != VALIDATION:
         raise ConfigError(f"eval.margin needs eval.trajectory={VALIDATION!r} (the margin cost is the validation "
                           f"paths'), got {new['eval']['trajectory']!r}")
@@ -265,6 +269,28 @@ def validate_config(cfg: dict) -> dict:
     if any(k not in SCHEMA["env"] for k in new["env"]):
         check_env(new["env"])
     return new
+
+
+def no_update_problem(cfg: dict) -> str | None:
+    """Why a run of ``cfg`` would end without a single DDPG update, or None if it makes some.
+
+    ``train_ddpg.update`` updates after a batch once the run has more than
+    ``collector.init_random_frames`` frames and the replay buffer holds ``ddpg.batch_size``
+    of them, ``int(ddpg.updates_per_frame x frames)`` times. The last batch ends at
+    ``collector.total_frames`` with min(total_frames, buffer_size) frames stored (buffer_size
+    >= batch_size is checked first), so the run updates if and only if total_frames >
+    init_random_frames, total_frames >= batch_size and updates_per_frame x frames_per_batch
+    >= 1."""
+    c, d = cfg["collector"], cfg["ddpg"]
+    if c["total_frames"] <= c["init_random_frames"]:
+        return (f"collector.total_frames ({c['total_frames']}) must be > collector.init_random_frames "
+                f"({c['init_random_frames']})")
+    if c["total_frames"] < d["batch_size"]:
+        return f"collector.total_frames ({c['total_frames']}) must be >= ddpg.batch_size ({d['batch_size']})"
+    if int(d["updates_per_frame"] * c["frames_per_batch"]) < 1:
+        return (f"ddpg.updates_per_frame x collector.frames_per_batch ({d['updates_per_frame']:g} x "
+                f"{c['frames_per_batch']}) must be >= 1")
+    return None
 
 
 def check_env(env_cfg: dict) -> None:

@@ -30,21 +30,32 @@ return, steps, average discounted return and the critic's estimate at the start 
 PCC plant for an actor trained there, every ``eval.every_episodes``; ``eval.trajectory=
 "validation"``: the mean RMSE over ``eval.paths`` validation paths of the training path
 generator, seed ``env.paths_seed + 1``, scored as the compliance baselines were
-(``evaluate_validation``), the selection of ``actor_best.npz`` then never sees eq. 15 or 17,
-which ``summary.json`` reports at the end as ``report_only_rmse_mm``; with ``eval.margin``
+(``evaluate_validation``), the selection of ``actor_best.npz`` then never sees the paper's
+paths, and ``summary.json`` reports the arm's own at the end as ``report_only_rmse_mm``
+(``evaluation.report_paths``: eq. 15 for ``default``, eq. 17 for ``long``); with ``eval.margin``
 the baselines' margin cost instead: then ``eval.csv``'s ``rmse_mm`` and ``summary.json``'s
 ``eval_rmse_mm_*`` are that cost (``summary.json``: ``"eval_cost": "margin"``), ``max_mm`` the
 worst nominal run, and the mean RMSE is in TensorBoard's ``eval/nominal_rmse_mm``),
 ``checkpoint.pt`` (networks, optimizers, replay buffer, RNG states, counters; every
 ``checkpoint.every_episodes`` and at the end), ``actor_best.npz`` (the best evaluated actor,
-for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed) and ``training.png``.
+for ``tdcr_twin.control.drl.DRLGainTuner``, no torch needed), ``training.png`` and
+``summary.json`` (counters; ``wall_s``, the run's wall time [s] including its final
+evaluation, which ``final_eval_s`` is; the last and the best evaluation).
+
+The final evaluation (of the last actor, then, for ``eval.trajectory="validation"``, the
+report paths of the best) prints a line per run on stderr, with or without ``--no-progress``
+(``final evaluation: validation path 3/6, PCC plant: 1.56 mm (1.9 s)``): it can take a minute
+or more (validation paths not drawn yet in the process take about 3.5 s each; eq. 17 is 63 s
+of simulated time).
 
 Config values (``--set group.key=value``: JSON, or a bare string such as ``env.plant=pcc``;
 ``--config FILE.json``; a resumed run's ``config.json``; ``--seed``, ``--workers``) are checked
 against ``SCHEMA`` (type and range of every key, e.g. ``ddpg.gamma`` in (0, 1),
 ``collector.total_frames`` an integer >= 1; an integral number such as ``1e5`` counts as an
 integer) and the rules between keys (``ddpg.buffer_size >= ddpg.batch_size``,
-``collector.total_frames`` a multiple of ``frames_per_batch``, ...) before anything is written.
+``collector.total_frames`` a multiple of ``frames_per_batch``, a run that makes DDPG updates:
+``collector.total_frames`` > ``init_random_frames`` and >= ``ddpg.batch_size``, unless
+``ddpg.allow_no_updates=true`` for a run that only collects, ...) before anything is written.
 Further ``env.KEY`` values are keyword arguments of the environment, which checks them.
 
 Ctrl-C stops training: the workers are shut down, the checkpoint is written (a second Ctrl-C
@@ -55,7 +66,8 @@ of a run interrupted in its final evaluation, it does that evaluation.
 
 Exit status: 0 done (also: nothing left to do); 2 bad command line or config (one line
 ``train_ddpg.py: error: ...``, no run folder made); 130 interrupted by Ctrl-C (checkpoint
-saved); 1 crashed (a traceback; the checkpoint is saved if the weights are finite).
+saved); 1 crashed (a traceback; the checkpoint is saved if the weights are finite), or ended
+without a DDPG update where ``ddpg.allow_no_updates`` does not allow that (a line says so).
 
 Hyperparameters (the paper's table is not available; each value's source):
 
@@ -70,6 +82,7 @@ Hyperparameters (the paper's table is not available; each value's source):
 | ddpg.action_l2 | 0 | weight of the mean squared action mu(s) in the actor's loss: a pull towards the action 0, the baseline of a residual map |
 | ddpg.twin_q / target_noise | false / 0 | TD3's (Fujimoto et al. 2018) clipped double Q and target-action noise, against the critic's overestimation (the first actors' critic estimated Q(s0, a0) 2-4 times too high) |
 | ddpg.actor_delay_frames | 0 | frames in which only the critic learns (``configs/ddpg_compliance.json``: 5000): an actor moved by an untrained critic leaves the baseline's stable region at once |
+| ddpg.allow_no_updates | false | a run that would end without an update is refused (a smoke test that only collects sets it) |
 | ddpg.update | direct | `training.factories.DirectDDPG`: TorchRL's DDPGLoss maths written on the modules (tested equal), 3x faster; `torchrl` runs DDPGLoss itself |
 | exploration | Gaussian, sigma 0.3 -> 0.05 over the first 60 % of frames | TorchRL default kind; sigma in action units of [-1, 1] |
 | collector.init_random_frames | 2000 | fill the buffer before the first update (about 25 episodes) |
@@ -102,7 +115,7 @@ from pathlib import Path
 from training.collectors import start_collector, stop_collector
 from training.config import (BACKENDS, VALIDATION, ConfigError, actor_config, configure, exploration_config,
                              resolve_backend)
-from training.evaluation import evaluate_path, evaluate_run, export_actor
+from training.evaluation import evaluate_run, export_actor, report_paths, report_runs
 from training.interrupts import ctrl_c_held
 from training.run_folder import Checkpoint, EpisodeLog, RunLog, finished, plot_training, trim_log, write_config
 from training.threads import one_thread_by_default
@@ -184,12 +197,47 @@ def train(cfg: dict, out: Path, *, resume: bool, progress: bool, saved: dict) ->
     with RunLog(out) as log:
         evaluate = functools.partial(evaluate_actor, cfg, out, agent.actor, actor_config(cfg["env"]), state, log)
         finite = learn(cfg, agent, rb, env, state, log, evaluate, checkpoint, progress=progress)
-        final = evaluate()
+        final, report, final_eval_s = final_evaluation(cfg, out, evaluate)
+    state["wall_s"] += final_eval_s  # the run's wall time includes its final evaluation
     if finite:
         checkpoint.save(state)  # with the final evaluation's best actor
     plot_training(out)
-    write_summary(out, cfg, state, final)
+    write_summary(out, cfg, state, final, report, final_eval_s)
+    if state["updates"] == 0:
+        allowed = cfg["ddpg"]["allow_no_updates"]
+        print(f"train_ddpg.py: {'note' if allowed else 'error'}: the run made no DDPG update "
+              f"({state['frames']} frames, collector.init_random_frames={cfg['collector']['init_random_frames']}): "
+              f"actor_best.npz is the untrained actor{'' if allowed else ' (ddpg.allow_no_updates is false)'}",
+              file=sys.stderr)
+        return 0 if allowed else 1
     return 0
+
+
+def final_note(line: str) -> None:
+    """One line of the final evaluation on stderr, at once."""
+    print(f"final evaluation: {line}", file=sys.stderr, flush=True)
+
+
+def final_evaluation(cfg: dict, out: Path, evaluate) -> tuple[float, dict | None, float]:
+    """The last actor evaluated (``evaluate``, as during training) and, for an actor chosen on
+    the validation paths, the best one's RMSE on the arm's paper paths (``report_runs``: reports
+    only), each run noted on stderr (``final_note``). Returns (the last actor's score [mm], the
+    report ``{path: RMSE [mm]}`` or None, the wall time of it all [s])."""
+    t0 = time.perf_counter()
+    e = cfg["eval"]
+    validation = e["trajectory"] == VALIDATION
+    what = f"{e['paths']} validation path{'s' * (e['paths'] != 1)}" if validation else str(e["trajectory"])
+    if validation:
+        paths = report_paths(cfg["env"]["robot"])
+        what += f", then the best actor on {', '.join(paths) or 'no paper path (none in its workspace)'}"
+    final_note(f"the last actor on {what}")
+    final = evaluate(note=final_note)
+    report = None
+    if validation and (out / "actor_best.npz").exists():
+        report = report_runs(out / "actor_best.npz", cfg["env"]["robot"], paths, note=final_note)
+    seconds = time.perf_counter() - t0
+    final_note(f"done in {seconds:.1f} s")
+    return final, report, seconds
 
 
 def new_state() -> dict:
@@ -308,13 +356,15 @@ def update(agent, rb, state: dict, cfg: dict, frames: int) -> None:
             state["updates"] += 1
 
 
-def evaluate_actor(cfg: dict, out: Path, actor, env_config: dict, state: dict, log: RunLog) -> float:
+def evaluate_actor(cfg: dict, out: Path, actor, env_config: dict, state: dict, log: RunLog,
+                   note=None) -> float:
     """Export the actor (``actor_last.npz``, with the environment's ``env_config``), evaluate
-    it as ``cfg["eval"]`` says (``evaluate_run``), log the result (``eval.csv``, TensorBoard)
-    and keep the best actor so far as ``actor_best.npz``. Returns its score [mm]."""
+    it as ``cfg["eval"]`` says (``evaluate_run``; ``note``: given a line per run), log the
+    result (``eval.csv``, TensorBoard) and keep the best actor so far as ``actor_best.npz``.
+    Returns its score [mm]."""
     path = export_actor(actor, env_config, out / "actor_last.npz",
                         {"seed": int(cfg["seed"]), "episodes": state["episodes"], "frames": state["frames"]})
-    result = evaluate_run(path, cfg)
+    result = evaluate_run(path, cfg, note=note)
     if "nominal_mm" in result:  # the validation paths' mean RMSE, whatever the cost
         log.scalar("eval/nominal_rmse_mm", result["nominal_mm"], state["frames"])
     r = result["rmse_mm"]
@@ -326,18 +376,18 @@ def evaluate_actor(cfg: dict, out: Path, actor, env_config: dict, state: dict, l
     return r["norm"]
 
 
-def write_summary(out: Path, cfg: dict, state: dict, final: float) -> None:
-    """``summary.json`` (also printed): counters, wall time, the last and the best evaluation
-    and, for an actor chosen on the validation paths, its eq. 15 and eq. 17 RMSE (reports only)."""
+def write_summary(out: Path, cfg: dict, state: dict, final: float, report: dict | None, final_eval_s: float) -> None:
+    """``summary.json`` (also printed): counters, wall time [s] (``wall_s``, the whole run's;
+    ``final_eval_s``, its final evaluation's), the last and the best evaluation [mm] and, for
+    an actor chosen on the validation paths, its RMSE on the arm's paper paths (``report``:
+    reports only)."""
     summary = {"episodes": state["episodes"], "frames": state["frames"], "updates": state["updates"],
-               "wall_s": round(state["wall_s"], 1), "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),
+               "wall_s": round(state["wall_s"], 1), "final_eval_s": round(final_eval_s, 1),
+               "eval_trajectory": cfg["eval"].get("trajectory", "eq15"),
                "eval_cost": "margin" if cfg["eval"].get("margin") else "rmse",
                "eval_rmse_mm_last": final, "eval_rmse_mm_best": state["best_rmse_mm"]}
-    if cfg["eval"]["trajectory"] == VALIDATION and (out / "actor_best.npz").exists():
-        # reports only: the paper's paths with the actor chosen on the validation paths
-        summary["report_only_rmse_mm"] = {
-            name: round(evaluate_path(out / "actor_best.npz", cfg["env"]["robot"], None, name)["rmse_m"]["norm"] * 1e3, 3)
-            for name in ("eq15", "eq17")}
+    if report is not None:  # the arm's paper paths with the actor chosen on the validation paths
+        summary["report_only_rmse_mm"] = report
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))
 

@@ -51,7 +51,9 @@ def test_the_final_evaluation_prints_each_run_counts_in_wall_s_and_reports_the_a
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("final evaluation: ")]
     assert lines[0] == "final evaluation: the last actor on 1 validation path, then the best actor on eq15"
     assert re.fullmatch(r"final evaluation: done in \d+\.\d s", lines[-1]), lines[-1]
-    runs = [LINE.match(ln) for ln in lines[1:-1]]
+    drawn = re.fullmatch(r"final evaluation: 1 validation path of seed 1 ready \((\d+\.\d) s\)", lines[1])
+    assert drawn, lines
+    runs = [LINE.match(ln) for ln in lines[2:-1]]
     assert all(runs), lines
     assert [m.group(1) for m in runs] == ["validation path 1/1, PCC plant", "eq15 (report only)"]
     # the lines' numbers are the summary's
@@ -60,6 +62,7 @@ def test_the_final_evaluation_prints_each_run_counts_in_wall_s_and_reports_the_a
     assert float(runs[1].group(2)) == pytest.approx(summary["report_only_rmse_mm"]["eq15"], abs=0.006)
     # the time: the runs' within final_eval_s, which is within the span after training and in wall_s
     span = marks["summary"] - marks["learned"]
-    assert sum(float(m.group(3)) for m in runs) - 0.1 <= summary["final_eval_s"] <= span + 0.05
+    noted_s = float(drawn.group(1)) + sum(float(m.group(3)) for m in runs)
+    assert noted_s - 0.15 <= summary["final_eval_s"] <= span + 0.05
     assert summary["final_eval_s"] > 0.2  # two real tracking runs
     assert summary["wall_s"] >= marks["learn_wall_s"] + summary["final_eval_s"] - 0.1
