@@ -14,6 +14,8 @@ from tdcr_twin.robot import load
 
 from .identify import PARAMETERS as ID_PARAMETERS
 
+PROGRESS_EVERY = 10  # identify: a progress line after every this many replays (about 16 s on one core)
+
 
 def cmd_validate_kinematics(args) -> int:
     """Section 5.3: harmonic inputs on the robot or the emulator (with --port), or an existing
@@ -80,7 +82,8 @@ def cmd_identify(args) -> int:
     if "camera_delay_s" in fit and "damping_scale" in fit and "steps" not in replay.phases:
         print("note: the log has no step inputs; on harmonic inputs alone the camera delay and the damping "
               "trade off (record with python -m hardware.run --steps)", file=sys.stderr)
-    ident = identify(replay, fit=fit, train_fraction=args.train_fraction, max_nfev=args.max_nfev)
+    ident = identify(replay, fit=fit, train_fraction=args.train_fraction, max_nfev=args.max_nfev,
+                     progress_every=0 if args.no_progress else PROGRESS_EVERY)
     summary = write_outputs(ident, replay, args.out, command="tdcr-twin " + " ".join(sys.argv[1:]))
     v, r = summary["values"], summary["rmse_m"]
     for name in fit:
@@ -135,11 +138,21 @@ def add_commands(sub) -> None:
     idf.add_argument("--max-nfev", type=int, default=60,
                      help="most least-squares evaluations; the finite-difference Jacobian's replays come on top")
     idf.add_argument("--out", required=True, help="output folder")
+    idf.add_argument("--no-progress", action="store_true",
+                     help=f"no progress line on stderr every {PROGRESS_EVERY} replays of the fit")
     idf.set_defaults(func=cmd_identify)
 
-    rp = sub.add_parser("report", help="the transfer report: kinematics, identification, measured data, transfer")
+    from .report import PROGRESS_S, durations
+
+    rp = sub.add_parser("report", help="the transfer report: kinematics, identification, measured data, transfer "
+                                       "(about 20 min)",
+                        description="The transfer report: runs the steps, each in its own process, and writes "
+                                    f"OUT/report.md. Steps: {durations()}. Progress goes to stderr: each command "
+                                    f"as it starts and ends, and while it runs a line every {PROGRESS_S:g} s with "
+                                    "the seconds elapsed and its latest output line.")
     rp.add_argument("--out", required=True, help="output folder (report.md, plots, parts/)")
-    rp.add_argument("--only", help="re-run only these steps (kinematics,identify,measured,transfer)")
+    rp.add_argument("--only", metavar="STEPS", help=f"re-run only these steps, comma-separated, from: {durations()}; "
+                                                    "the others' saved outputs are kept")
     rp.set_defaults(func=cmd_report)
 
 

@@ -31,7 +31,8 @@ RMSE on the held-out part is reported for the nominal and the fitted twin.
     tdcr-twin identify --log runs/hw/log.csv --robot long --out runs/id
 
 writes ``identified.json`` (values, RMSE, command), ``robot.toml`` (the description with the
-fitted Young's modulus: the twin and the environment load it), ``emulator.toml`` (the
+fitted Young's modulus: the twin and the environment load it; named ``ARM_identified``, for
+which ``tdcr-twin track`` and ``hardware.run`` take ``ARM``'s tuned baselines), ``emulator.toml`` (the
 fitted damping and friction in the emulator's format) and ``identify.png``.
 """
 
@@ -45,6 +46,7 @@ import numpy as np
 from hardware.ax12a import TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
 from hardware.config import RigConfig, RigConfigError, read_toml, winding_rad
 from hardware.log import camera_samples, group, missing, read_columns, stacked
+from tdcr_twin.control.baselines import IDENTIFIED_SUFFIX
 from tdcr_twin.validation.replay import play
 
 __all__ = ["PARAMETERS", "ServoDrive", "Identification", "LogReplay", "identify"]
@@ -203,10 +205,21 @@ class Identification:
 
 
 def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "tendon_friction_n", "camera_delay_s"),
-             train_fraction: float = 0.7, max_nfev: int = 60) -> Identification:
+             train_fraction: float = 0.7, max_nfev: int = 60, progress_every: int = 0) -> Identification:
     """Fit the parameters named in ``fit`` (others stay nominal) on the first
-    ``train_fraction`` of the camera samples; RMSE of the tip-error norm on both parts."""
+    ``train_fraction`` of the camera samples; RMSE of the tip-error norm on both parts.
+
+    ``progress_every`` > 0: a line on stderr after every that many replays of the fit (the
+    least-squares evaluations and the finite-difference Jacobian's; each replays the whole
+    training part, about 1.6 s for the report's 28 s recording on one core): replays so far,
+    the best training tip RMSE [mm] and the seconds elapsed."""
+    import sys
+    import time
+
     from scipy.optimize import least_squares
+
+    if isinstance(progress_every, bool) or not isinstance(progress_every, int) or progress_every < 0:
+        raise ValueError(f"progress_every must be an integer >= 0 (0: no progress lines), got {progress_every!r}")
 
     unknown = [f for f in fit if f not in PARAMETERS]
     if unknown:
@@ -223,8 +236,16 @@ def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "ten
         theta[free] = x
         return theta
 
+    t0, done, best = time.monotonic(), [0], [np.inf]
+
     def residuals(x):
-        return (replay.tips(full(x))[:split] - replay.tip[:split]).ravel()
+        r = replay.tips(full(x))[:split] - replay.tip[:split]
+        done[0] += 1
+        best[0] = min(best[0], float(np.sqrt(np.mean(np.sum(r**2, axis=1)))))
+        if progress_every and done[0] % progress_every == 0:
+            print(f"identify: {done[0]} replays, best training tip RMSE {best[0] * 1e3:.2f} mm, "
+                  f"{time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+        return r.ravel()
 
     scale = np.array([{0: 0.1, 1: 0.1, 2: 0.2, 12: 0.02, 13: 0.002}.get(i, 1e-3) for i in free])
     res = least_squares(residuals, nominal[free], x_scale=scale, diff_step=1e-2, max_nfev=max_nfev, method="trf")
@@ -240,6 +261,21 @@ def identify(replay: LogReplay, *, fit=("stiffness_scale", "damping_scale", "ten
                           list(PARAMETERS), train_fraction, tips)
 
 
+def identified_name(name: str) -> str:
+    """The name of the robot identified from robot ``name``: ``NAME_identified``, which the
+    baselines lookup (``tdcr_twin.control.baselines.baseline_arm``) reads as "NAME's tuned
+    baselines apply"; an identified robot identified again keeps its name."""
+    return name if name.endswith(IDENTIFIED_SUFFIX) else name + IDENTIFIED_SUFFIX
+
+
+def identified_notes(robot, stiffness_scale: float) -> str:
+    """The identified robot's ``notes``: where it came from, which baselines it runs with."""
+    arm = robot.name.removesuffix(IDENTIFIED_SUFFIX) or robot.name
+    return (f"Identified from robot {robot.name!r} by tdcr-twin identify (Young's modulus x{stiffness_scale:.4g}); "
+            f"named {identified_name(robot.name)!r}, so the controllers take the {arm!r} arm's tuned baselines "
+            f"(the default arm's if it has none). {robot.name}: {robot.notes}").strip()
+
+
 def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, command: str = "") -> dict:
     """identified.json, robot.toml (Young's modulus scaled), emulator.toml, identify.png."""
     import json
@@ -253,7 +289,7 @@ def write_outputs(ident: Identification, replay: LogReplay, out: str | Path, *, 
     out.mkdir(parents=True, exist_ok=True)
     v = ident.values()
     robot = replay.robot
-    fitted_robot = replace(robot, name=f"{robot.name}_identified",
+    fitted_robot = replace(robot, name=identified_name(robot.name), notes=identified_notes(robot, v["stiffness_scale"]),
                            backbone=replace(robot.backbone,
                                             youngs_modulus_pa=robot.backbone.youngs_modulus_pa * v["stiffness_scale"]))
     save_toml(fitted_robot, out / "robot.toml")

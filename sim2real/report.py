@@ -1,7 +1,7 @@
 """The transfer report (issue 7, deliverable 4): one Markdown page with plots gathering the
 sim-to-real checks.
 
-    tdcr-twin report --out docs/report          # runs every step (about 20 minutes here)
+    tdcr-twin report --out docs/report          # runs every step (about 20 minutes on 2 cores)
     tdcr-twin report --out docs/report --only kinematics,identify
 
 Steps, each a command of the project run in its own process (on purpose: a step that
@@ -24,6 +24,10 @@ from (an editable install, as ``make`` makes).
 
 A step that fails is reported on the page with its exit status and the end of its output;
 the others still run. ``--only`` re-runs some steps and keeps the others' saved outputs.
+
+Progress goes to stderr: each command of a step as it starts and ends (with its exit status
+and seconds), and while it runs a line every ``PROGRESS_S`` seconds with the seconds elapsed
+and the command's latest output line. ``MINUTES`` says about how long each step takes.
 """
 
 from __future__ import annotations
@@ -40,24 +44,75 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = ("kinematics", "identify", "measured", "transfer")
 TIME_SCALE = 4.0  # of the emulator for the kinematics/identification recording
+# About how long each step takes on a 2-core machine [min], from the "[exit 0, N s]" lines
+# of the December 15 report (docs/report/parts/): kinematics 116 s, identify 92 s, measured
+# 300 s (ftdcr_v4) + 174 s (ftdcr_v6), transfer 130 s (bench.studies.transfer) + 333 s
+# (bench.timing.hardware): 19 minutes in all. Timed again on December 23 with the machine
+# shared (load 3 on 2 cores): kinematics 122 s, identify 171 s.
+MINUTES = {"kinematics": 2, "identify": 2, "measured": 8, "transfer": 8}
+PROGRESS_S = 30.0  # while a command runs, a progress line on stderr this often [s]
+MEASURED_ROBOTS = ("ftdcr_v4", "ftdcr_v6")  # the measured step: one bench.studies.measured_data run each
+MEASURED_OPTIONS = ("--twin-nfev", "25")  # ... with these options
 TITLES = {"kinematics": "Kinematics and Jacobian against the camera (emulator, harmonic inputs)",
           "identify": "Identification of the twin from the recording",
           "measured": "The twin against real robots (FTDCR v4 and v6 motion capture)",
           "transfer": "Transfer of fixed, fuzzy and DRL gains"}
 
 
-def _run(cmd, log: Path, *, timeout_s: float = 3600) -> int:
+def durations() -> str:
+    """The steps with about how long each takes (``MINUTES``), for ``--help``:
+    "kinematics (about 2 min), ..., transfer (about 8 min); all about 20 min on 2 cores"."""
+    steps = ", ".join(f"{s} (about {MINUTES[s]:g} min)" for s in STEPS)
+    return f"{steps}; all four about {5 * round(sum(MINUTES.values()) / 5):g} min on a 2-core machine"
+
+
+def _latest_line(log: Path, start: int) -> str:
+    """The last non-empty line (or carriage-return piece, "eq17:  40.0 %") written to ``log``
+    after byte ``start``, at most 100 characters; "" if none."""
+    with open(log, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        f.seek(max(start, f.tell() - 4096))
+        tail = f.read().decode("utf-8", errors="replace")
+    pieces = [p.strip() for p in tail.replace("\r", "\n").split("\n") if p.strip()]
+    return pieces[-1][:100] if pieces else ""
+
+
+def _run(cmd, log: Path, *, step: str, label: str, timeout_s: float = 3600) -> int:
+    """Run ``cmd`` from ``ROOT``, its output appended to ``log``; its exit status (-1 when it
+    was stopped at ``timeout_s`` [s]). On stderr: "report: STEP: LABEL ..." when it starts,
+    every ``PROGRESS_S`` seconds the seconds elapsed and its latest output line, and its exit
+    status and seconds when it ends."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    t0 = time.time()
+    t0 = time.monotonic()
+    print(f"report: {step}: {label} ...", file=sys.stderr, flush=True)
     with open(log, "a", encoding="utf-8") as f:
         f.write(f"$ {' '.join(str(c) for c in cmd)}\n")
         f.flush()
+        start = f.tell()
+        proc = subprocess.Popen([str(c) for c in cmd], cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+        next_line = t0 + PROGRESS_S
         try:
-            code = subprocess.call([str(c) for c in cmd], cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT,
-                                   timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            code = -1
-        f.write(f"[exit {code}, {time.time() - t0:.0f} s]\n\n")
+            while True:
+                try:
+                    code = proc.wait(timeout=max(0.05, min(next_line, t0 + timeout_s) - time.monotonic()))
+                    break
+                except subprocess.TimeoutExpired:
+                    pass
+                now = time.monotonic()
+                if now - t0 >= timeout_s:
+                    code = -1
+                    break
+                if now >= next_line:
+                    latest = _latest_line(log, start)
+                    print(f"report: {step}: {label}, {now - t0:.0f} s; latest output: {latest or '(none yet)'}",
+                          file=sys.stderr, flush=True)
+                    next_line += PROGRESS_S
+        finally:  # timed out, or the report was stopped (Ctrl-C): the command stops too
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        f.write(f"[exit {code}, {time.monotonic() - t0:.0f} s]\n\n")
+    print(f"report: {step}: {label} exit {code} in {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
     return code
 
 
@@ -84,12 +139,14 @@ def step_kinematics(out: Path, parts: Path) -> int:
     log = parts / "kinematics.txt"
     # Time scale 4: the virtual cameras' latency is wall-clock time, and its jitter in robot
     # seconds (which biases the damping fitted from the steps) shrinks with the time scale.
+    print("report: kinematics: starting the emulator ...", file=sys.stderr, flush=True)
     proc, info = _emulator(out / "emulator", log, TIME_SCALE)
     try:
         return _run([sys.executable, "-m", "sim2real.cli", "validate-kinematics", "--robot", info["robot"],
                      "--port", info["port"], "--cameras", ",".join(info["cameras"]),
                      "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(TIME_SCALE),
-                     "--harmonic", "5,4,2", "--steps", "4,0.8,20", "--out", str(out / "kinematics")], log)
+                     "--harmonic", "5,4,2", "--steps", "4,0.8,20", "--out", str(out / "kinematics")], log,
+                    step="kinematics", label="validate-kinematics on the emulator (harmonic inputs, then steps)")
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=30)
@@ -97,26 +154,38 @@ def step_kinematics(out: Path, parts: Path) -> int:
 
 def step_identify(out: Path, parts: Path) -> int:
     return _run([sys.executable, "-m", "sim2real.cli", "identify", "--log", str(out / "kinematics" / "log.csv"),
-                 "--robot", "long", "--out", str(out / "identify")], parts / "identify.txt")
+                 "--robot", "long", "--out", str(out / "identify")], parts / "identify.txt",
+                step="identify", label="identify on the kinematics recording")
 
 
 def step_measured(out: Path, parts: Path) -> int:
     log = parts / "measured.txt"
     code = 0
-    for robot in ("ftdcr_v4", "ftdcr_v6"):
-        code |= _run([sys.executable, "-m", "bench.studies.measured_data", "--robots", robot, "--twin-nfev", "25"], log)
+    for k, robot in enumerate(MEASURED_ROBOTS, start=1):
+        code |= _run([sys.executable, "-m", "bench.studies.measured_data", "--robots", robot, *MEASURED_OPTIONS], log,
+                     step="measured", label=f"{robot} ({k} of {len(MEASURED_ROBOTS)})")
     return code
 
 
 def step_transfer(out: Path, parts: Path) -> int:
     log = parts / "transfer.txt"
-    code = _run([sys.executable, "-m", "bench.studies.transfer"], log)
+    code = _run([sys.executable, "-m", "bench.studies.transfer"], log, step="transfer",
+                label="bench.studies.transfer, PCC, twin and 20 held-out twins (1 of 2)")
     return code | _run([sys.executable, "-m", "bench.timing.hardware", "--time-scale", "1.5", "--out",
-                        str(out / "hardware")], log)
+                        str(out / "hardware")], log, step="transfer",
+                       label="bench.timing.hardware, eq. 17 on the emulated hardware (2 of 2)")
 
 
 RUNNERS = {"kinematics": step_kinematics, "identify": step_identify, "measured": step_measured,
            "transfer": step_transfer}
+
+
+def _progress(line: str) -> bool:
+    """Whether a line of a step's output is progress, which the page leaves out: tracking's
+    ("eq17:  40.0 %") and identify's ("identify: 20 replays, best training tip RMSE ...")."""
+    ln = line.strip()
+    return (ln.startswith(("eq15:", "eq17:")) and ln.endswith("%")) or (
+        ln.startswith("identify: ") and " replays, best training tip RMSE " in ln)
 
 
 def _section(step: str, out: Path, parts: Path, status: dict) -> str:
@@ -131,8 +200,7 @@ def _section(step: str, out: Path, parts: Path, status: dict) -> str:
         return "\n".join(lines)
     if not text:
         return "\n".join(lines + ["Not run.", ""])
-    keep = [ln for ln in text.splitlines()  # progress pieces ("eq17:  40.0 %") dropped
-            if not (ln.strip().startswith(("eq15:", "eq17:")) and ln.strip().endswith("%"))]
+    keep = [ln for ln in text.splitlines() if not _progress(ln)]
     lines += ["```", *keep, "```", ""]
     images = {"kinematics": ["kinematics/kinematics.png"], "identify": ["identify/identify.png"],
               "transfer": [f"hardware/{c}/tracking.png" for c in ("fixed", "fuzzy", "drl")]}.get(step, [])
@@ -251,7 +319,7 @@ def main(out: str | Path, only=None) -> int:
     status = json.loads(status_path.read_text()) if status_path.exists() else {}
     for step in steps:
         (parts / f"{step}.txt").unlink(missing_ok=True)
-        print(f"report: {step} ...", file=sys.stderr, flush=True)
+        print(f"report: {step} (about {MINUTES[step]:g} min on 2 cores) ...", file=sys.stderr, flush=True)
         t0 = time.time()
         try:
             status[step] = RUNNERS[step](out, parts)

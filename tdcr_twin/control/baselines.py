@@ -13,6 +13,11 @@ and the PCC plant with 1.5x the gains. The search records are ``training/results
 ``docs/baselines.md`` describes them. The search chose the plain transpose Jacobian (h off):
 with h the best grid cost was worse. Gains depend on the arm (its compliance sets the loop
 gain): tune your own robot with ``training/tune_baselines.py --robot FILE.toml``.
+
+Every table is looked up by the robot's name (``Robot.name``): a robot that ``tdcr-twin identify``
+fitted from an arm is named ``ARM_identified`` and gets ``ARM``'s baselines and actors
+(``baseline_arm``, with a note on stderr saying whose); any other robot without an entry gets
+the default arm's, with a note.
 """
 
 from __future__ import annotations
@@ -25,9 +30,9 @@ from .fuzzy import FuzzyGainTuner
 from .mtj import LAWS, Gains, MTJParams
 from .tuners import FixedGains
 
-__all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS", "DEFAULT_POLICY", "LAWS",
-           "baseline_params", "compliance_fuzzy", "compliance_gains", "compliance_params", "default_law",
-           "make_controller", "make_tuner", "shipped_policy"]
+__all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS", "DEFAULT_POLICY",
+           "IDENTIFIED_SUFFIX", "LAWS", "baseline_arm", "baseline_params", "compliance_fuzzy", "compliance_gains",
+           "compliance_params", "default_law", "identified_from", "make_controller", "make_tuner", "shipped_policy"]
 
 # The paper law's baselines, per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z;
 # K_D x, y, z), and the fuzzy tuner's per-axis [low, high] of each gain and its input scales;
@@ -42,7 +47,8 @@ CONTROLLERS = ("fixed", "fuzzy", "drl")
 # and a Fuzzy-MTJ, tuned by training/tune_compliance.py on the training path generator
 # (tdcr_twin.tasks.benchmark.training_paths), with the command and validation cost of each. An arm
 # without an entry for the plant gets the default arm's for that plant, with a note (and
-# PROVISIONAL_COMPLIANCE, the hold runs of docs/workspace_control.md, if that is missing too).
+# PROVISIONAL_COMPLIANCE, the hold runs of docs/workspace_control.md, if that is missing too);
+# a robot identified from an arm (ARM_identified, IDENTIFIED_SUFFIX below) gets that arm's.
 COMPLIANCE_FILE = Path(__file__).with_name("compliance_baselines.json")
 PROVISIONAL_COMPLIANCE = [0.2, 0.2, 0.2, 8.0, 8.0, 8.0, 0.0, 0.0, 0.0]
 
@@ -61,12 +67,52 @@ POLICIES = Path(__file__).resolve().parents[1] / "policies"
 DEFAULT_POLICY = POLICIES / "drl_mtj_default.npz"
 
 
+# ``tdcr-twin identify`` names the robot it fits ARM_identified (sim2real/identify.py): the
+# same arm with a fitted Young's modulus, so ARM's tuned baselines and actors are the ones
+# for it. A robot whose own name has no entry takes those of the arm it was identified from.
+IDENTIFIED_SUFFIX = "_identified"
+
+
+def identified_from(robot_name: str) -> str | None:
+    """The robot ``robot_name`` was identified from (``"long"`` for ``"long_identified"``;
+    one level: ``"long_identified"`` for ``"long_identified_identified"``), or None if the
+    name is not an identified robot's."""
+    base = robot_name[:-len(IDENTIFIED_SUFFIX)] if robot_name.endswith(IDENTIFIED_SUFFIX) else ""
+    return base or None
+
+
+def baseline_arm(robot_name: str, tuned) -> str | None:
+    """The name under which ``robot_name``'s baselines are found among ``tuned`` (names of
+    tuned arms): its own if tuned, else that of the arm it was identified from (through
+    ``identified_from``, as many levels as it takes), else None."""
+    name = robot_name
+    while name is not None:
+        if name in tuned:
+            return name
+        name = identified_from(name)
+    return None
+
+
+def _lookup(robot_name: str, table: dict, what: str):
+    """``table``'s entry for ``robot_name`` (``baseline_arm``) or None; a note on stderr when
+    the entry is that of the arm the robot was identified from."""
+    arm = baseline_arm(robot_name, table)
+    if arm is not None and arm != robot_name:
+        print(f"note: robot {robot_name!r} was identified from {arm!r} (tdcr-twin identify): using the {arm!r} "
+              f"arm's {what}", file=sys.stderr)
+    return None if arm is None else table[arm]
+
+
 def shipped_policy(robot_name: str, plant: str | None = None) -> Path:
     """The shipped actor of ``robot_name`` for ``plant`` (``drl_mtj_ROBOT_PLANT.npz``, trained
-    on that plant), else the arm's (``drl_mtj_ROBOT.npz``), else the default arm's."""
-    for name in ([f"drl_mtj_{robot_name}_{plant}.npz"] if plant else []) + [f"drl_mtj_{robot_name}.npz"]:
-        if (POLICIES / name).exists():
-            return POLICIES / name
+    on that plant), else the arm's (``drl_mtj_ROBOT.npz``), else, for a robot identified from
+    an arm (``identified_from``), that arm's as above, else the default arm's."""
+    name = robot_name
+    while name is not None:
+        for file in ([f"drl_mtj_{name}_{plant}.npz"] if plant else []) + [f"drl_mtj_{name}.npz"]:
+            if (POLICIES / file).exists():
+                return POLICIES / file
+        name = identified_from(name)
     return DEFAULT_POLICY
 
 
@@ -89,7 +135,8 @@ def compliance_params(**overrides) -> MTJParams:
 def _compliance_entry(robot_name: str, plant: str) -> dict | None:
     if plant not in ("pcc", "twin"):
         raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
-    entry = COMPLIANCE_BASELINES.get(robot_name, {}).get(plant)
+    tuned = {name: e[plant] for name, e in COMPLIANCE_BASELINES.items() if plant in e}
+    entry = _lookup(robot_name, tuned, f"compliance-law baseline on the {plant} plant")
     if entry is None:
         print(f"note: no compliance-law baseline for robot {robot_name!r} on the {plant} plant; using the default "
               f"arm's (tune yours with training/tune_compliance.py --robot FILE.toml --plant {plant} --install)",
@@ -119,8 +166,9 @@ def _fuzzy_tuner(f: dict) -> FuzzyGainTuner:
 
 
 def _tuned(robot_name: str) -> dict:
-    if robot_name in BASELINES:
-        return BASELINES[robot_name]
+    entry = _lookup(robot_name, BASELINES, "paper-law baselines")
+    if entry is not None:
+        return entry
     print(f"note: no tuned baseline for robot {robot_name!r}; using the default arm's "
           "(tune yours with training/tune_baselines.py --robot FILE.toml)", file=sys.stderr)
     return BASELINES["default"]

@@ -215,7 +215,7 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
     from pathlib import Path
 
 
-    from ..plots import subplots
+    from ..plots import gain_panels, subplots
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -244,17 +244,15 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
         ax[0, i].set_xlabel("t [s]")
         ax[0, i].grid(alpha=0.3)
     ax[0, 0].legend()
-    for j, g in enumerate(("K_P", "K_I", "K_D")):
-        for i, a in enumerate("xyz"):
-            ax[1, 0].plot(t, res.gains[:, 3 * j + i], lw=1, label=f"{g},{a}")
-    ax[1, 0].set_title("gains")
-    ax[1, 0].legend(fontsize=7, ncol=3)
+    spec = ax[1, 0].get_subplotspec()  # one small panel per gain group: K_D is 100 times smaller than K_I
+    ax[1, 0].remove()
+    gain_panels(fig, spec, t, res.gains)
     ax[1, 1].plot(t, res.tensions_n, lw=1)
     ax[1, 1].set_title("tendon tensions [N]")
     ax[1, 1].legend([f"T{i + 1}" for i in range(res.tensions_n.shape[1])], fontsize=7, ncol=3)
     ax[1, 2].plot(t, np.linalg.norm(res.reference_m - res.tip_m, axis=1) * 1e3, lw=1)
     ax[1, 2].set_title("tip error [mm]")
-    for a in ax[1]:
+    for a in ax[1, 1:]:
         a.set_xlabel("t [s]")
         a.grid(alpha=0.3)
     verdict = "" if m["tracked"] else f" - did not track: {', '.join(k.replace('_', ' ') for k in m['problems'])}"

@@ -124,32 +124,45 @@ def _interpolated(name, t_knots, p_knots) -> Trajectory:
 
 def from_csv(path: str | Path) -> Trajectory:
     """A path from a CSV of t, x, y, z ([s], [m]; a header row is optional), linearly
-    interpolated, velocities from central differences; time is counted from the first row."""
+    interpolated, velocities from central differences; time is counted from the first row.
+    Blank lines are skipped; every error names the line of the file (1-based) it is about,
+    and a non-finite value (nan, inf) its column too."""
     path = Path(path)
     try:
-        lines = [ln for ln in path.read_text(encoding="utf-8").splitlines() if ln.strip()]
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"cannot read trajectory file {path}: {exc.strerror}") from exc
-    rows = []
-    for k, line in enumerate(lines, start=1):
+    rows, line_nos = [], []  # the numbers, and the line of the file each row is on
+    first = True
+    for k, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
         cells = [c.strip() for c in line.split(",")]
         try:
             values = [float(c) for c in cells]
         except ValueError:
-            if k == 1:
-                continue  # a header row
+            if first:  # the first non-blank line may be a header row
+                first = False
+                continue
             raise ValueError(f"{path}:{k}: expected 4 numbers t,x,y,z, got {line!r}") from None
         if len(values) != 4:
             raise ValueError(f"{path}:{k}: expected 4 numbers t,x,y,z, got {len(values)}")
         rows.append(values)
-    data = np.array(rows, dtype=float)
+        line_nos.append(k)
+        first = False
+    data = np.array(rows, dtype=float).reshape(-1, 4)
     if len(data) < 2:
         raise ValueError(f"{path}: a trajectory needs at least 2 rows, got {len(data)}")
-    if not np.all(np.isfinite(data)):
-        raise ValueError(f"{path}: non-finite values")
-    if not np.all(np.diff(data[:, 0]) > 0):
-        bad = int(np.argmax(np.diff(data[:, 0]) <= 0)) + 2
-        raise ValueError(f"{path}: times must increase strictly (row {bad + (lines[0][0].isalpha())})")
+    bad = ~np.isfinite(data)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]  # the first bad row, then its first bad column
+        raise ValueError(f"{path}:{line_nos[i]}: non-finite value {data[i, j]} in column {'txyz'[j]} "
+                         "(t, x, y, z must be finite numbers)")
+    step = np.diff(data[:, 0])
+    if not np.all(step > 0):
+        i = int(np.argmax(step <= 0)) + 1
+        raise ValueError(f"{path}:{line_nos[i]}: times must increase strictly (t = {data[i, 0]:g} s after "
+                         f"{data[i - 1, 0]:g} s on line {line_nos[i - 1]})")
     return _interpolated(path.stem, data[:, 0], data[:, 1:])
 
 

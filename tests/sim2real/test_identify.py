@@ -3,6 +3,7 @@ parameters is fitted back to them, the held-out error falls, and the outputs loa
 
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -133,7 +134,11 @@ def test_identify_command_writes_files_the_twin_loads(tmp_path, capsys):
     assert "stiffness_scale" in (out / "emulator.toml").read_text() and (out / "identify.png").exists()
     # the fitted robot says it was identified from long, and the controllers take long's baselines
     assert fitted.name == "long_identified" and "Identified from robot 'long'" in fitted.notes
-    capsys.readouterr()
+    # progress after every 10 replays of the fit: the count, the best training RMSE so far, seconds
+    progress = re.findall(r"^identify: (\d+) replays, best training tip RMSE ([\d.]+) mm, \d+ s$",
+                          capsys.readouterr().err, flags=re.M)
+    assert progress and [int(n) for n, _ in progress] == [10 * (k + 1) for k in range(len(progress))]
+    assert [float(r) for _, r in progress] == sorted((float(r) for _, r in progress), reverse=True)
     for plant in ("pcc", "twin"):
         tuner, _ = make_controller("fixed", fitted.name, plant)
         own = tuner.gains(np.zeros(12), np.zeros(3)).as_vector()
@@ -148,6 +153,8 @@ def test_bad_inputs_are_refused(tmp_path):
     replay = LogReplay(preset("long"), DRIVE, path)
     with pytest.raises(ValueError, match="unknown parameter"):
         identify(replay, fit=("stiffnes",))
+    with pytest.raises(ValueError, match=r"progress_every must be an integer >= 0 \(0: no progress lines\), got -1"):
+        identify(replay, progress_every=-1)
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,tip_x_m\n0,0\n")
     with pytest.raises(ValueError, match="not a hardware log"):
