@@ -18,8 +18,10 @@ starts more than one period late is counted as an overrun and flagged in the log
 Whatever ends the run (the end of the path, a safety trip, Ctrl-C, SIGTERM, an exception):
 torque off on every servo, port closed, log flushed; then the plots and the RMSE table of
 the track phase (paper Figure 13) are written to ``--out``, with ``summary.json`` (status,
-problems, trips, the checks' numbers). ``--estop`` only turns the torque off on every servo
-and exits.
+problems, trips, the checks' numbers); ``results.md`` ends with the run's verdict (the exit
+status below) and every problem of summary.json. ``--estop`` only turns the torque off on
+every servo and exits. Numbers out of range (a --duration, --preroll-s or --time-scale that
+is not > 0, a --max-late-fraction outside 0-1) are refused before anything is opened.
 
 Exit status (``status`` in summary.json and the last line on stderr, "run STATUS; torque off ...", say it):
 
@@ -58,8 +60,8 @@ from .config import DEFAULT_RIG, RigConfig
 from .log import CycleLog, load_log, named, stacked, tracking_result
 from .safety import Trip
 
-__all__ = ["MAX_LATE_FRACTION", "MAX_TENSION_OUT_FRACTION", "CascadeRun", "main", "run_problems", "step_windings",
-           "tension_tolerance_n"]
+__all__ = ["MAX_LATE_FRACTION", "MAX_TENSION_OUT_FRACTION", "CascadeRun", "RunVerdict", "judge", "main",
+           "results_verdict", "run_problems", "step_windings", "tension_tolerance_n", "write_tracking_results"]
 
 GOLDEN_ANGLE_RAD = np.pi * (3 - np.sqrt(5))  # 137.5 degrees: successive step directions never repeat
 
@@ -188,6 +190,7 @@ class CascadeRun:
         self.time_scale = float(time_scale)
         self._tip_age = float("nan")
         self._tip_reason = ""
+        self.preroll: dict = {}  # {"preroll_s", "preroll_converged"} once the pre-roll has ended
 
     # --- time ----------------------------------------------------------------------------
     MAX_CLOCK_STEP_S = 1.0  # board time between two reads beyond this: a reset or a bad reply
@@ -397,6 +400,7 @@ class CascadeRun:
             else:
                 near_since = None
         preroll_s = t - t_pre0
+        self.preroll = {"preroll_s": preroll_s, "preroll_converged": converged}  # known to a run that trips later
         # 3. track
         self.phase = "track"
         t_track0 = t
@@ -445,6 +449,18 @@ def _steps(text: str) -> tuple[float, float, int]:
     return amp_mm * 1e-3, hold, int(count)
 
 
+def _positive(text: str) -> float:
+    """A finite number > 0 (--duration, --preroll-s, --time-scale), refused through argparse
+    (exit status 2, the flag named) before anything is opened."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (v > 0 and np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
 def _fraction(text: str) -> float:
     try:
         v = float(text)
@@ -470,10 +486,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", help="DRL actor file (default: the one shipped for the rig's robot)")
     p.add_argument("--rig", default=str(DEFAULT_RIG), help="rig file (default configs/rig.toml)")
     p.add_argument("--loadcell-calibration", help="per-cell calibration file (python -m hardware.calibrate loadcells)")
-    p.add_argument("--duration", type=float, help="track only the first SECONDS of the path")
-    p.add_argument("--preroll-s", type=float, default=8.0, help="longest hold at the path's start [s]")
-    p.add_argument("--time-scale", type=float, default=1.0,
-                   help="wall seconds per robot second (the emulator prints its own)")
+    p.add_argument("--duration", type=_positive, metavar="SECONDS",
+                   help="track only the first SECONDS of the path (> 0)")
+    p.add_argument("--preroll-s", type=_positive, default=8.0, help="longest hold at the path's start [s] (> 0)")
+    p.add_argument("--time-scale", type=_positive, default=1.0,
+                   help="wall seconds per robot second, > 0 (the emulator prints its own)")
     p.add_argument("--out", default="runs/hardware", help="output folder (log.csv, plots, results)")
     p.add_argument("--harmonic", type=_harmonic, metavar="AMP_MM,PERIOD_S,CYCLES",
                    help="instead of tracking: harmonic servo inputs for tdcr-twin validate-kinematics (e.g. 5,6,2)")
@@ -553,9 +570,8 @@ def load_rig(path) -> RigConfig:
 
 
 def check_arguments(args) -> None:
-    """The arguments a run needs beyond what the parser checks."""
-    if not (args.time_scale > 0 and np.isfinite(args.time_scale)):
-        raise BadInput(f"--time-scale must be > 0, got {args.time_scale}")
+    """The arguments a run needs beyond what the parser checks (the numbers' ranges: the
+    parser, ``_positive``, ``_fraction``, ``_harmonic``, ``_steps``)."""
     if not args.cameras or not args.camera_models:
         raise BadInput("--cameras A,B and --camera-models A.json,B.json are needed (two cameras)")
 
@@ -660,40 +676,92 @@ def shut_down(run: RunSetup, previous: dict) -> None:
 
 
 def report(run: RunSetup, args, status: str, code: int, info: dict) -> int:
-    """After the run: the commands that analyse an excitation log, the log's checks
-    (``run_problems``), the tracking results (plots, results.md), the verdict (exit status 4
-    when a run that reached its end has problems), summary.json and the status line on
-    stderr. Returns the exit status."""
+    """After the run: the commands that analyse an excitation log, the verdict on its log
+    (``judge``: the checks, the tracking results, exit status 4 when a run that reached its
+    end has problems), the tracking outputs (plots, results.md), summary.json and the status
+    line on stderr. Returns the exit status."""
     runner, out = run.runner, run.out
-    info = {"cycles": runner.cycle, "overruns": runner.overruns, **info}
+    info = {"cycles": runner.cycle, "overruns": runner.overruns, **runner.preroll, **info}
     trips = [{"t_s": t, "reason": r} for t, r in run.cascade.safety.trips]
     summary = {"status": status, "problems": [], "torque_off_confirmed": run.rig.torque_off_ok,
                "controller": args.controller, "law": run.law, "trajectory": run.traj.name, "robot": run.robot.name,
                "trips": trips, **info}
     print_analysis_commands(run, args)
-    problems: dict[str, str] = {}
     try:
         cycles = load_log(out / "log.csv")
     except ValueError as exc:
         cycles = None
         print(f"the log cannot be checked: {exc}", file=sys.stderr)
-    if cycles is not None and len(cycles["t_s"]):
-        problems, summary["checks"] = run_problems(
-            cycles, run.cfg, tracking=not excites(args), preroll_converged=info.get("preroll_converged"),
-            preroll_s=info.get("preroll_s"), preroll_tol_m=runner.preroll_tol_m,
-            max_late_fraction=args.max_late_fraction)
-    if not excites(args) and cycles is not None:
-        write_tracking_results(run, args, cycles, info, summary, problems)
-    summary["problems"] = list(problems)
-    if code == EXIT_DONE and problems:
-        status, code = "done with problems: " + "; ".join(problems.values()), EXIT_PROBLEMS
-        summary["status"] = status
-    elif runner.overruns and "late_cycles" not in problems:
+    verdict = judge(cycles, run.cfg, tracking=not excites(args), info=info, status=status, code=code,
+                    preroll_tol_m=runner.preroll_tol_m, max_late_fraction=args.max_late_fraction)
+    if verdict.checks is not None:
+        summary["checks"] = verdict.checks
+    if verdict.result is not None:
+        summary["metrics"] = verdict.result.metrics
+        write_tracking_results(verdict, out, title=f"{args.controller} on the rig ({run.traj.name})")
+    summary["problems"] = list(verdict.problems)
+    summary["status"] = status = verdict.status
+    if verdict.code != EXIT_PROBLEMS and runner.overruns and "late_cycles" not in verdict.problems:
         print(f"note: {runner.overruns} of {runner.cycle} cycles overran their period (see the log's flags)",
               file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     print(f"run {status}; torque off {'confirmed' if run.rig.torque_off_ok else 'NOT confirmed'}", file=sys.stderr)
-    return code
+    return verdict.code
+
+
+@dataclass
+class RunVerdict:
+    """A run's outcome once its log is checked (``judge``): the status and the exit status
+    (module docstring), the problems ({name: message}: summary.json's ``problems``, the list
+    of results.md), the checks' numbers (None without a logged cycle) and, for a tracking run,
+    the track phase's ``TrackingResult`` (None without a track cycle with a valid camera tip)."""
+
+    status: str
+    code: int
+    problems: dict
+    checks: dict | None = None
+    result: object = None
+
+
+def judge(cycles: dict | None, cfg: RigConfig, *, tracking: bool, info: dict, status: str, code: int,
+          preroll_tol_m: float = 0.003, max_late_fraction: float = MAX_LATE_FRACTION) -> RunVerdict:
+    """The verdict on a run that ended with ``status`` and exit status ``code``: the checks of
+    its log (``cycles``, ``load_log``; None: a log that cannot be read) by ``run_problems``,
+    the pre-roll's outcome from ``info`` ("preroll_s", "preroll_converged"); for a tracking
+    run the track phase's result (``tracking_result``), whose problems (``tdcr-twin track``'s
+    verdict: diverged, saturated, preroll_timed_out) are added where the log's checks have not
+    named them. A run that reached its end (``code`` 0) with problems is "done with problems:
+    ..." with exit status 4."""
+    problems, checks, res = {}, None, None
+    if cycles is not None and len(cycles["t_s"]):
+        problems, checks = run_problems(cycles, cfg, tracking=tracking, preroll_converged=info.get("preroll_converged"),
+                                        preroll_s=info.get("preroll_s"), preroll_tol_m=preroll_tol_m,
+                                        max_late_fraction=max_late_fraction)
+    if tracking and cycles is not None:
+        try:
+            res = tracking_result(cycles, floor_n=cfg.safety.min_pretension_n, limit_n=cfg.safety.soft_limit_n,
+                                  preroll_converged=bool(info.get("preroll_converged")))
+        except ValueError as exc:
+            print(f"no tracking results: {exc}", file=sys.stderr)
+        else:
+            for key, message in res.metrics.get("problems", {}).items():
+                problems.setdefault(key, message)
+    if code == EXIT_DONE and problems:
+        status, code = "done with problems: " + "; ".join(problems.values()), EXIT_PROBLEMS
+    return RunVerdict(status, code, problems, checks, res)
+
+
+def results_verdict(status: str, code: int) -> str:
+    """results.md's verdict sentence for a run that ended with ``status`` and exit status
+    ``code``: what ``python -m hardware.run``'s exit status says (module docstring); the
+    run's problems follow it as a list."""
+    tool = "`python -m hardware.run`"
+    if code == EXIT_DONE:
+        return f"tracked ({tool} exits with status {EXIT_DONE})"
+    if code == EXIT_PROBLEMS:
+        return (f"**done with problems** ({tool} exits with status {EXIT_PROBLEMS}: the run reached its end, "
+                "but its log is not to be trusted)")
+    return f"**{status}** ({tool} exits with status {code})"
 
 
 def print_analysis_commands(run: RunSetup, args) -> None:
@@ -708,23 +776,14 @@ def print_analysis_commands(run: RunSetup, args) -> None:
               f"--robot {run.robot.name} --out {out / 'identify'}", file=sys.stderr)
 
 
-def write_tracking_results(run: RunSetup, args, cycles: dict, info: dict, summary: dict,
-                           problems: dict[str, str]) -> None:
-    """The track phase's plots and RMSE table (paper Figure 13) in the output folder, printed;
-    its metrics into ``summary`` and ``tdcr-twin track``'s problems into ``problems``."""
-    cfg, out = run.cfg, run.out
-    try:
-        res = tracking_result(cycles, floor_n=cfg.safety.min_pretension_n, limit_n=cfg.safety.soft_limit_n,
-                              preroll_converged=bool(info.get("preroll_converged")))
-        from tdcr_twin.tasks.evaluation import write_outputs
+def write_tracking_results(verdict: RunVerdict, out: Path, *, title: str) -> None:
+    """The track phase's plots and RMSE table (paper Figure 13) in ``out``, results.md with
+    the run's verdict (``results_verdict``) and every one of its problems, printed."""
+    from tdcr_twin.tasks.evaluation import write_outputs
 
-        write_outputs(res, out, title=f"{args.controller} on the rig ({run.traj.name})")
-        summary["metrics"] = res.metrics
-        for key, message in res.metrics.get("problems", {}).items():  # tdcr-twin track's verdict
-            problems.setdefault(key, message)
-        print((out / "results.md").read_text())
-    except ValueError as exc:
-        print(f"no tracking results: {exc}", file=sys.stderr)
+    write_outputs(verdict.result, out, title=title, problems=verdict.problems,
+                  verdict=results_verdict(verdict.status, verdict.code))
+    print((out / "results.md").read_text())
 
 
 if __name__ == "__main__":

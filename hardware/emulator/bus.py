@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 import select
+import termios
 import threading
 import time
 import tty
@@ -177,6 +178,36 @@ class EmulatedBus:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+    def round_trip_s(self, packet: bytes, answer_bytes: int, *, tries: int = 10,
+                     timeout_s: float = 0.05) -> float | None:
+        """The median wall time [s] of ``tries`` transactions from the host's end of the
+        pseudo-terminal (the slave this bus holds open): ``packet`` (an instruction) written,
+        its ``answer_bytes``-byte status packet read back; the reader thread's parsing and
+        answering, the device's return delay and the wire time included. None if no try was
+        answered within ``timeout_s`` (a fault that withholds answers). For the emulator's
+        start-up measurement, before a host opens the port: what the tries leave unread is
+        flushed, so that the host's first PING finds the line empty."""
+        if self._slave is None:
+            raise RuntimeError("the bus is not running: call start() first")
+        if not (isinstance(tries, int) and tries >= 1 and answer_bytes >= 1):
+            raise ValueError(f"round_trip_s needs tries >= 1 and answer_bytes >= 1, got {tries!r}, {answer_bytes!r}")
+        times = []
+        try:
+            for _ in range(tries):
+                t0 = time.perf_counter()
+                os.write(self._slave, packet)
+                got = b""
+                while len(got) < answer_bytes:
+                    left = t0 + timeout_s - time.perf_counter()
+                    if left <= 0 or not select.select([self._slave], [], [], left)[0]:
+                        break
+                    got += os.read(self._slave, answer_bytes - len(got))
+                if len(got) == answer_bytes:
+                    times.append(time.perf_counter() - t0)
+        finally:
+            termios.tcflush(self._slave, termios.TCIFLUSH)
+        return float(np.median(times)) if times else None
 
     # ---------------------------------------------------------------- wire
     def _run(self) -> None:

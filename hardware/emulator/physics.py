@@ -242,10 +242,16 @@ class RobotBody:
         self._torque_on = False
 
     # --- the thread ----------------------------------------------------------------------
-    def settle_slack(self, seconds: float = 0.5) -> None:
-        """Let the arm come to rest before the devices go live."""
-        for _ in range(int(round(seconds / self.cfg.timestep_s))):
+    def settle_slack(self, seconds: float = 0.5) -> float:
+        """Let the arm come to rest before the devices go live; returns what its physics cost:
+        CPU seconds of this process per simulated second of its steps (``time.process_time``,
+        which a busy machine stretches far less than the wall time; ``Emulator.measure``).
+        Call it before the threads start, or their work counts too."""
+        n = int(round(seconds / self.cfg.timestep_s))
+        t0 = time.process_time()
+        for _ in range(n):
             self.step()
+        return (time.process_time() - t0) / (n * self.cfg.timestep_s) if n else float("nan")
 
     def run(self, duration_s: float | None = None) -> None:
         """Step in (scaled) real time until ``stop()`` or ``duration_s`` of simulated time."""
@@ -291,6 +297,13 @@ class RobotBody:
         return models
 
     @property
+    def frame_cost_s(self) -> float | None:
+        """CPU seconds one frame of the cameras takes (every view rendered and JPEG-encoded;
+        the renderer's worker threads count), timed over a burst when the camera thread
+        started (``start_cameras``); None without cameras or before they render."""
+        return self._frames.frame_s if self._frames is not None else None
+
+    @property
     def camera_error(self) -> BaseException | None:
         """What stopped the camera thread, if anything did."""
         return self._frames.error if self._frames is not None else None
@@ -308,7 +321,13 @@ class _RenderThread:
     so that the physics (and with it the load-cell samples) never waits for a frame: a CPU
     renderer takes about 12 ms a view. MuJoCo releases the GIL while it renders. The thread
     owns its GL context and a second, render-only twin; a snapshot that arrives while a
-    frame is being drawn replaces the waiting one (the newest state wins)."""
+    frame is being drawn replaces the waiting one (the newest state wins). Before it reports
+    ready it times ``BURST_FRAMES`` frames as they are served (rendered and published, which
+    JPEG-encodes them) in CPU seconds of the process (``time.process_time``: a CPU renderer
+    draws with worker threads of its own, and the rest of the emulator waits meanwhile):
+    ``frame_s``, the cameras' share of ``Emulator.measure``."""
+
+    BURST_FRAMES = 4
 
     def __init__(self, body: RobotBody, factory, server):
         self.body, self.factory, self.server = body, factory, server
@@ -320,6 +339,7 @@ class _RenderThread:
         self.error: BaseException | None = None
         self.ready = threading.Event()
         self.models: dict = {}  # {camera name: CameraModel}, set once the cameras exist
+        self.frame_s: float | None = None  # CPU seconds per frame, timed at the start
 
     def start(self, timeout_s: float = 60.0) -> None:
         """Start the thread and wait until its cameras exist: building them (a scene model, a
@@ -345,6 +365,11 @@ class _RenderThread:
             cams = self.factory(view)
             self.models = cams.models()  # the exact pinhole model of each rendered camera
             cams.render()  # the first frame compiles the renderer's shaders
+            t0 = time.process_time()
+            for _ in range(self.BURST_FRAMES):  # the arm at rest, served as the run's frames will be
+                for name, image in cams.render().items():
+                    self.server.publish(name, image)
+            self.frame_s = (time.process_time() - t0) / self.BURST_FRAMES
             self.ready.set()
             while True:
                 with self._cv:

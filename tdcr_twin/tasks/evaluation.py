@@ -208,9 +208,17 @@ def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, du
     return res
 
 
-def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
+def write_outputs(res: TrackingResult, out_dir, *, title: str, problems: dict[str, str] | None = None,
+                  verdict: str | None = None) -> dict:
     """Results table (Markdown and JSON), time series (CSV) and the plots of the paper's
-    Figures 9 and 13 (gains over time, tensions, position against reference per axis, error)."""
+    Figures 9 and 13 (gains over time, tensions, position against reference per axis, error).
+
+    results.md ends with ``Verdict: {verdict}``, then ``problems`` ({name: message}, default
+    the tracking verdict's, ``res.metrics["problems"]``) one per line. ``verdict`` is the
+    caller's sentence, naming its tool and what its exit status says (default, ``tdcr-twin
+    track``'s: "tracked", or with problems "**did not track** (`tdcr-twin track` exits with
+    status 4)"); ``python -m hardware.run`` passes its own, with every problem of its
+    summary.json."""
     import json
     from pathlib import Path
 
@@ -227,14 +235,15 @@ def write_outputs(res: TrackingResult, out_dir, *, title: str) -> dict:
     np.savetxt(out / "timeseries.csv", table, delimiter=",", header=",".join(header), comments="", fmt="%.6g")
     (out / "metrics.json").write_text(json.dumps(m, indent=2))
     r = m["rmse_m"]
+    problems = m["problems"] if problems is None else problems
+    if verdict is None:
+        verdict = "**did not track** (`tdcr-twin track` exits with status 4)" if problems else "tracked"
     (out / "results.md").write_text(
         f"# {title}\n\n| RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | max error [mm] | tensions [N] |\n"
         f"|---|---|---|---|---|---|\n| {r['x'] * 1e3:.2f} | {r['y'] * 1e3:.2f} | {r['z'] * 1e3:.2f} | "
         f"{r['norm'] * 1e3:.2f} | {m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |\n\n"
         f"Pre-roll {m['preroll_s']:.2f} s ({'converged' if m['preroll_converged'] else 'timed out'}).\n\n"
-        + ("Verdict: tracked.\n" if m["tracked"] else
-           "Verdict: **did not track** (`tdcr-twin track` exits with status 4):\n\n"
-           + "".join(f"- {msg}\n" for msg in m["problems"].values())))
+        + f"Verdict: {verdict}" + (":\n\n" + "".join(f"- {msg}\n" for msg in problems.values()) if problems else ".\n"))
     fig, ax = subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
     t = res.time_s
     for i, a in enumerate("xyz"):

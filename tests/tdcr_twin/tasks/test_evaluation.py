@@ -109,3 +109,31 @@ def test_a_failing_plant_ends_the_run_as_diverged(fail_at, samples, where):
     assert m["diverged"] and not m["tracked"] and "preroll_timed_out" not in m["problems"]
     assert m["problems"]["diverged"] == f"diverged: the _FailingPlant failed {where}: the simulation diverged at " \
                                         "t = 1.234 s"
+
+
+def _verdict(path) -> str:
+    """results.md from its "Verdict:" line to the end."""
+    text = path.read_text()
+    return text[text.index("Verdict:"):]
+
+
+def test_results_md_verdict_is_track_s_by_default_and_the_callers_when_given(tmp_path):
+    from tdcr_twin.tasks.evaluation import write_outputs
+
+    ok = _result()
+    ok.compute_metrics(1.0, 147.0)
+    assert _verdict(write_outputs(ok, tmp_path / "ok", title="t")["md"]) == "Verdict: tracked.\n"
+    bad = _result(converged=False, preroll_error_m=0.012)
+    m = bad.compute_metrics(1.0, 147.0)
+    assert _verdict(write_outputs(bad, tmp_path / "bad", title="t")["md"]) == (
+        "Verdict: **did not track** (`tdcr-twin track` exits with status 4):\n\n"
+        f"- {m['problems']['preroll_timed_out']}\n")
+    # a caller's own sentence and problems: every one listed, in order, the tracking verdict's
+    # replaced (the caller passes those it keeps)
+    mine = {"late_cycles": "40 of the 300 cycles started late", "preroll_timed_out": "the pre-roll timed out"}
+    md = write_outputs(bad, tmp_path / "run", title="t", problems=mine, verdict="**done with problems** (`x` 4)")["md"]
+    assert _verdict(md) == ("Verdict: **done with problems** (`x` 4):\n\n- 40 of the 300 cycles started late\n"
+                            "- the pre-roll timed out\n")
+    assert "tdcr-twin track" not in md.read_text()
+    assert _verdict(write_outputs(ok, tmp_path / "ok2", title="t", problems={}, verdict="tracked (`x` 0)")["md"]) \
+        == "Verdict: tracked (`x` 0).\n"
