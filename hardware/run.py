@@ -2,6 +2,10 @@
 
     python -m hardware.run --port /dev/ttyUSB0 --cameras /dev/video0,/dev/video2 \\
         --camera-models cam_xz.json,cam_yz.json --trajectory eq17 --controller drl [--policy FILE]
+    python -m hardware.run --emulator runs/emulator --trajectory eq17 --controller drl
+
+``--emulator DIR`` takes the port, the cameras, their models and the time scale from the
+DIR/emulator.json of a running ``python -m hardware.emulator`` (``connect``).
 
 One fixed-period cycle at the load-cell rate (``inner.period_s`` of the rig file, times
 ``--time-scale`` against an emulator that runs slower than real time):
@@ -46,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -475,7 +480,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m hardware.run", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=__doc__[__doc__.index("Exit status"):])
-    p.add_argument("--port", required=True, help="serial device of the main board (/dev/ttyUSB0, or the emulator's)")
+    p.add_argument("--port", help="serial device of the main board (/dev/ttyUSB0); or --emulator")
+    p.add_argument("--emulator", metavar="DIR",
+                   help="run against the emulator that writes DIR/emulator.json (python -m hardware.emulator "
+                        "--out DIR, default runs/emulator): its port, cameras, camera models and time scale")
     p.add_argument("--cameras", help="two camera sources A,B (index, /dev/videoN or URL): xz view first")
     p.add_argument("--camera-models", help="their calibration files A.json,B.json (python -m hardware.calibrate)")
     p.add_argument("--trajectory", default="eq17", help="eq17, eq15 or FILE.csv (t,x,y,z)")
@@ -489,8 +497,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, metavar="SECONDS",
                    help="track only the first SECONDS of the path (> 0)")
     p.add_argument("--preroll-s", type=_positive, default=8.0, help="longest hold at the path's start [s] (> 0)")
-    p.add_argument("--time-scale", type=_positive, default=1.0,
-                   help="wall seconds per robot second, > 0 (the emulator prints its own)")
+    p.add_argument("--time-scale", type=_positive,
+                   help="wall seconds per robot second, > 0 (default 1, or with --emulator the emulator's)")
     p.add_argument("--out", default="runs/hardware", help="output folder (log.csv, plots, results)")
     p.add_argument("--harmonic", type=_harmonic, metavar="AMP_MM,PERIOD_S,CYCLES",
                    help="instead of tracking: harmonic servo inputs for tdcr-twin validate-kinematics (e.g. 5,6,2)")
@@ -549,6 +557,7 @@ def main(argv=None) -> int:
     the torque off whatever ends it, then check the log and write the outputs."""
     args = build_parser().parse_args(argv)
     try:
+        connect(args)
         cfg = load_rig(args.rig)
         if args.estop:
             return estop(cfg, args.port)
@@ -567,6 +576,54 @@ def load_rig(path) -> RigConfig:
         return RigConfig.load(path)
     except ValueError as exc:
         raise BadInput(exc) from None
+
+
+def connect(args) -> None:
+    """Where the run's devices are: ``--port`` (and ``--cameras``, ``--camera-models``,
+    ``--time-scale``, default 1) as given, or ``--emulator DIR``: those four from the
+    DIR/emulator.json of a running ``python -m hardware.emulator``. Sets them on ``args``;
+    BadInput for neither or both, a missing or unreadable emulator.json, an emulator that is
+    no longer running, or a --time-scale other than the emulator's (the run's clock must be
+    the emulator's)."""
+    if args.emulator is None:
+        if args.port is None:
+            raise BadInput("--port DEVICE (the robot's main board) or --emulator DIR (a running emulator) is needed")
+        if args.time_scale is None:
+            args.time_scale = 1.0
+        return
+    given = [f for f, v in (("--port", args.port), ("--cameras", args.cameras),
+                            ("--camera-models", args.camera_models)) if v is not None]
+    if given:
+        raise BadInput(f"--emulator gives the port, the cameras and their models: leave out {', '.join(given)}")
+    path = Path(args.emulator) / "emulator.json"
+    start = f"start it in another terminal: python -m hardware.emulator --out {args.emulator}"
+    try:
+        info = json.loads(path.read_text())
+        port, scale = str(info["port"]), float(info["time_scale"])
+    except FileNotFoundError:
+        raise BadInput(f"no emulator is running in {args.emulator} ({path} does not exist): {start}") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise BadInput(f"{path} cannot be read ({exc}): {start}") from None
+    pid = info.get("pid")
+    if info.get("running") is False or not Path(port).exists() or (isinstance(pid, int) and not _alive(pid)):
+        raise BadInput(f"the emulator that wrote {path} is no longer running (its port {port} is gone): {start}")
+    if args.time_scale is not None and args.time_scale != scale:
+        raise BadInput(f"--time-scale {args.time_scale:g} differs from the emulator's {scale:g} ({path}): "
+                       "leave it out, or start the emulator with --time-scale")
+    args.port, args.time_scale = port, scale
+    if "cameras" in info:
+        args.cameras, args.camera_models = ",".join(info["cameras"]), ",".join(info["camera_models"])
+
+
+def _alive(pid: int) -> bool:
+    """True while process ``pid`` exists (signal 0 tests without sending)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, under another user
+        return True
+    return True
 
 
 def check_arguments(args) -> None:

@@ -18,8 +18,9 @@ PROGRESS_EVERY = 10  # identify: a progress line after every this many replays (
 
 
 def cmd_validate_kinematics(args) -> int:
-    """Section 5.3: harmonic inputs on the robot or the emulator (with --port), or an existing
-    log (--log); FK and J dL/dt against the camera; table and Figure 12-style plot."""
+    """Section 5.3: harmonic inputs on the robot (with --port) or the emulator (with
+    --emulator DIR), recorded by ``python -m hardware.run``, or an existing log (--log); FK and
+    J dL/dt against the camera; table and Figure 12-style plot."""
     import json
     import subprocess
     from pathlib import Path
@@ -29,17 +30,27 @@ def cmd_validate_kinematics(args) -> int:
     out = Path(args.out)
     log = Path(args.log) if args.log else out / "log.csv"
     run_code = 0
-    if args.port:
-        if not (args.cameras and args.camera_models):
-            raise ValueError("with --port, --cameras and --camera-models are needed too")
-        cmd = [sys.executable, "-m", "hardware.run", "--port", args.port, "--cameras", args.cameras,
-               "--camera-models", args.camera_models, "--time-scale", str(args.time_scale),
-               "--harmonic", args.harmonic, "--out", str(out), "--no-progress"]
+    if args.port and args.emulator:
+        raise ValueError("give --port (the robot) or --emulator DIR (a running emulator), not both")
+    if args.port or args.emulator:
+        if args.port:
+            if not (args.cameras and args.camera_models):
+                raise ValueError("with --port, --cameras and --camera-models are needed too")
+            where = ["--port", args.port, "--cameras", args.cameras, "--camera-models", args.camera_models,
+                     "--time-scale", str(args.time_scale or 1.0)]
+        else:  # hardware.run reads the rest from DIR/emulator.json and refuses what contradicts it
+            where = ["--emulator", args.emulator] + (["--time-scale", str(args.time_scale)] if args.time_scale else [])
+            where += [f for f, v in (("--cameras", args.cameras), ("--camera-models", args.camera_models)) if v
+                      for f in (f, v)]
+        cmd = [sys.executable, "-m", "hardware.run", *where, "--harmonic", args.harmonic, "--out", str(out),
+               "--no-progress"]
         if args.steps:
             cmd += ["--steps", args.steps]
         if args.rig:
             cmd += ["--rig", args.rig]
         run_code = subprocess.call(cmd)
+        if run_code == 2:  # hardware.run has said what is wrong with the arguments
+            return run_code
         if run_code not in (0, 4):  # 4: the recording is complete but has problems (hardware.run --help)
             print(f"the harmonic run ended with status {run_code} (see {out / 'summary.json'})", file=sys.stderr)
             return run_code
@@ -47,7 +58,7 @@ def cmd_validate_kinematics(args) -> int:
             status = json.loads((out / "summary.json").read_text())["status"]
             print(f"warning: the harmonic run ended {status}; validating it anyway (exit status 4)", file=sys.stderr)
     elif not args.log:
-        raise ValueError("give --log FILE, or --port with --cameras and --camera-models to record one")
+        raise ValueError("give --log FILE, or --emulator DIR, or --port with --cameras and --camera-models to record one")
     robot = load(args.robot)
     res = from_log(robot, log, phase=None if args.all_phases else "harmonic", window=args.window)
     m = res.metrics
@@ -108,13 +119,16 @@ def add_commands(sub) -> None:
     kv = sub.add_parser("validate-kinematics", help="FK and Jacobian against the camera (harmonic inputs)")
     kv.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
     kv.add_argument("--log", help="an existing hardware log (log.csv)")
-    kv.add_argument("--port", help="record first: the robot's (or the emulator's) serial device")
+    kv.add_argument("--port", help="record first: the robot's serial device")
+    kv.add_argument("--emulator", metavar="DIR",
+                    help="record first, on the running emulator of DIR (as hardware.run --emulator)")
     kv.add_argument("--cameras", help="with --port: two camera sources A,B")
     kv.add_argument("--camera-models", help="with --port: their calibration files A.json,B.json")
-    kv.add_argument("--rig", help="with --port: rig file (default configs/rig.toml)")
-    kv.add_argument("--time-scale", type=float, default=1.0, help="with --port: as for hardware.run")
-    kv.add_argument("--harmonic", default="5,6,2", help="with --port: AMP_MM,PERIOD_S,CYCLES of the inputs")
-    kv.add_argument("--steps", help="with --port: then AMP_MM,HOLD_S,COUNT steps of the bend in the same log, "
+    kv.add_argument("--rig", help="when recording: rig file (default configs/rig.toml)")
+    kv.add_argument("--time-scale", type=float,
+                    help="when recording: as for hardware.run (default 1; with --emulator the emulator's)")
+    kv.add_argument("--harmonic", default="5,6,2", help="when recording: AMP_MM,PERIOD_S,CYCLES of the inputs")
+    kv.add_argument("--steps", help="when recording: then AMP_MM,HOLD_S,COUNT steps of the bend in the same log, "
                     "for tdcr-twin identify (e.g. 4,0.8,20)")
     kv.add_argument("--window", type=int, default=9, help="Savitzky-Golay window [camera samples]")
     kv.add_argument("--all-phases", action="store_true", help="use every logged row, not only the harmonic phase")

@@ -305,7 +305,7 @@ class Emulator:
                                    explicit=not self.choose_time_scale)
         if scale != self.cfg.time_scale:  # before the physics thread reads it
             self.cfg = self.body.cfg = replace(self.cfg, time_scale=scale)
-        info = {"port": port, "time_scale": self.cfg.time_scale, "robot": self.body.robot.name,
+        info = {"port": port, "out": str(self.out), "time_scale": self.cfg.time_scale, "robot": self.body.robot.name,
                 "requested_time_scale": self.requested_time_scale, "needed_time_scale": need,
                 "measured": {**asdict(cost), "load_s": cost.load_s}}
         if self.server is not None:
@@ -316,11 +316,16 @@ class Emulator:
         cams = (f" --cameras {','.join(info['cameras'])} --camera-models {','.join(info['camera_models'])}"
                 if "cameras" in info else "")
         # the interpreter of this process: the project's environment (a bare ``python`` may not be)
-        info["run_command"] = (f"{sys.executable} -m hardware.run --port {port}{cams} "
-                               f"--time-scale {self.cfg.time_scale:g} --trajectory eq17 --controller drl "
-                               f"--out {self.out.parent / 'hardware'}")
+        # (hardware.run --emulator reads the port, cameras and time scale from emulator.json;
+        # the explicit form, for a run from another machine or folder, is in "run_command_explicit")
+        info["run_command"] = (f"{sys.executable} -m hardware.run --emulator {self.out} --trajectory eq17 "
+                               f"--controller drl --out {self.out.parent / 'hardware'}")
+        info["run_command_explicit"] = (f"{sys.executable} -m hardware.run --port {port}{cams} "
+                                        f"--time-scale {self.cfg.time_scale:g} --trajectory eq17 --controller drl "
+                                        f"--out {self.out.parent / 'hardware'}")
+        info["pid"], info["running"] = os.getpid(), True
         self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "emulator.json").write_text(json.dumps(info, indent=2))
+        self._write_info(info)
         self.info = info
         return info
 
@@ -332,7 +337,18 @@ class Emulator:
         """What stopped the physics or the cameras, if anything did."""
         return self.body.error or self.body.camera_error
 
+    def _write_info(self, info: dict) -> None:
+        (self.out / "emulator.json").write_text(json.dumps(info, indent=2))
+
     def stop(self) -> None:
+        if self.info.get("running"):  # hardware.run --emulator refuses it now
+            self.info = {**self.info, "running": False}
+            try:  # unless a later emulator has written its own there since
+                mine = json.loads((self.out / "emulator.json").read_text()).get("port") == self.info["port"]
+            except (OSError, ValueError):
+                mine = False
+            if mine:
+                self._write_info(self.info)
         self.body.stop()
         self.bus.stop()
         if self.server is not None:

@@ -14,11 +14,10 @@ TIME_SCALE = 2.0  # the emulator and the controller share two cores with the tes
 
 
 def start_run(emu, out: Path, *args) -> subprocess.Popen:
-    """``python -m hardware.run`` against ``emu`` in its own process, at its time scale."""
-    info = emu.info
-    cmd = [sys.executable, "-m", "hardware.run", "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-           "--camera-models", ",".join(info["camera_models"]), "--time-scale", str(info["time_scale"]),
-           "--out", str(out), "--no-progress", *args]
+    """``python -m hardware.run --emulator`` against ``emu`` in its own process: the port, the
+    cameras and the time scale from its emulator.json."""
+    cmd = [sys.executable, "-m", "hardware.run", "--emulator", emu.info["out"], "--out", str(out), "--no-progress",
+           *args]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

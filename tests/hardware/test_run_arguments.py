@@ -46,4 +46,8 @@ def test_numbers_in_range_are_parsed_as_given():
                                       "--preroll-s", "30", "--max-late-fraction", "0"])
     assert (args.duration, args.time_scale, args.preroll_s, args.max_late_fraction) == (2.5, 0.5, 30.0, 0.0)
     defaults = build_parser().parse_args(["--port", "/dev/null"])
-    assert defaults.duration is None and defaults.time_scale == 1.0 and defaults.preroll_s == 8.0
+    assert defaults.duration is None and defaults.preroll_s == 8.0
+    from hardware.run import connect
+
+    connect(defaults)  # without --emulator: the port as given, at time scale 1
+    assert (defaults.port, defaults.time_scale) == ("/dev/null", 1.0)

@@ -73,10 +73,9 @@ def test_harmonic_inputs_on_the_nominal_emulator_validate_to_the_cameras_accurac
                                   loadcell_noise_n=0.0, loadcell_drift_n_s=0.0)
         with Emulator(RigConfig.load(), cfg, out=tmp_path / "emulator") as emu:
             info = emu.start()
+            assert info["time_scale"] == scale
             cmd = [sys.executable, "-m", "sim2real.cli", "validate-kinematics", "--robot", "long",
-                   "--port", info["port"], "--cameras", ",".join(info["cameras"]),
-                   "--camera-models", ",".join(info["camera_models"]), "--time-scale", f"{scale:g}",
-                   "--harmonic", "4,8,1", "--out", str(out)]
+                   "--emulator", str(tmp_path / "emulator"), "--harmonic", "4,8,1", "--out", str(out)]
             shutil.rmtree(out, ignore_errors=True)
             proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=RUN_TIMEOUT_S * scale,
                                   env={**os.environ, "OMP_NUM_THREADS": "1"})

@@ -119,23 +119,27 @@ def run_main(tmp_path, monkeypatch, capsys):
         signal.signal(s, h)
 
 
-def printed_scale(out: str) -> float:
-    """The --time-scale of the printed hardware.run command."""
+def printed_scale(out: str, info: dict) -> float:
+    """The time scale the printed hardware.run command runs at: the printed command names the
+    emulator's folder (``--emulator DIR``, whose emulator.json hardware.run reads), the
+    explicit form in emulator.json carries the scale."""
     (line,) = [line for line in out.splitlines() if line.startswith("run:")]
     words = line.split()
+    assert words[words.index("--emulator") + 1] == info["out"] and "--time-scale" not in words
+    words = info["run_command_explicit"].split()
     return float(words[words.index("--time-scale") + 1])
 
 
 def test_the_printed_command_carries_the_time_scale_the_emulator_runs_at(run_main):
     # a measured load this machine cannot keep at the config's time scale 1: raised
     out, err, info = run_main(load_s=1.61)
-    assert printed_scale(out) == info["time_scale"] == 4.5 == info["needed_time_scale"]
-    assert info["requested_time_scale"] == 1.0 and "--time-scale 4.5 " in info["run_command"]
+    assert printed_scale(out, info) == info["time_scale"] == 4.5 == info["needed_time_scale"]
+    assert info["requested_time_scale"] == 1.0 and "--time-scale 4.5 " in info["run_command_explicit"]
     assert "time scale:     4.5 wall s per robot s (the config's 1 raised to what this machine keeps" in out
     assert "on 1.0 free cores: time scale 4.5 or more" in out and "warning" not in err
     # an explicit --time-scale below the need: kept, with a warning
     out, err, info = run_main("--time-scale", "1.5", load_s=1.61)
-    assert printed_scale(out) == info["time_scale"] == 1.5 and info["needed_time_scale"] == 4.5
+    assert printed_scale(out, info) == info["time_scale"] == 1.5 and info["needed_time_scale"] == 4.5
     assert "(as given; slower than real time)" in out
     assert "warning: --time-scale 1.5 is below the time scale this machine keeps (4.5, measured above)" in err
     # at or above the need: no warning
@@ -148,4 +152,4 @@ def test_the_real_measurement_decides_the_printed_scale(run_main):
     m = info["measured"]
     assert m["cameras_s"] == 0.0 and m["physics_s"] > 0  # no cameras here
     expected = suggest_time_scale(m["load_s"], m["free_cores"], 1.0)
-    assert printed_scale(out) == info["time_scale"] == expected
+    assert printed_scale(out, info) == info["time_scale"] == expected
