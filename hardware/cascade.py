@@ -71,14 +71,17 @@ class Cascade:
         T = np.maximum(np.asarray(tensions_n, float), 0.0)
         return self.straight_m - self.rig.servos.pulley_radius_m * winding + T / self.rig.inner.series_stiffness_n_m
 
-    def outer(self, t_s: float, tip_m, ticks, tensions_n, reference_m, reference_velocity_m_s) -> np.ndarray:
-        """One MTJ step: desired tensions (n,) [N], clamped by the safety layer."""
+    def outer(self, t_s: float, tip_m, ticks, tensions_n, reference_m, reference_velocity_m_s, *,
+              tip_age_s: float = 0.0) -> np.ndarray:
+        """One MTJ step: desired tensions (n,) [N], clamped by the safety layer. ``tip_age_s``:
+        the camera tip's age [s], for a law that predicts the tip (``MTJParams.predict_tip``)."""
         tip = np.asarray(tip_m, float)
         e = np.asarray(reference_m, float) - tip
         state = agent_state(tip, e, tensions_n)
         edot = np.asarray(reference_velocity_m_s, float) - self.mtj.velocity
         self.gains = self.tuner.gains(state, edot)
-        T = self.mtj.step(tip, self.tendon_lengths(ticks, tensions_n), reference_m, reference_velocity_m_s, self.gains)
+        T = self.mtj.step(tip, self.tendon_lengths(ticks, tensions_n), reference_m, reference_velocity_m_s, self.gains,
+                          tip_age_s if np.isfinite(tip_age_s) else 0.0)
         self.desired_n = self.safety.desired(T, t_s)
         return self.desired_n.copy()
 

@@ -39,7 +39,8 @@ Exit status (``status`` in summary.json and the last line on stderr, "run STATUS
          tensions_out_of_limits  (tracking) in more than 1 % of the track cycles a measured
                                  tension left [min_pretension_n, soft_limit_n] by more than
                                  the tension loop's resolution (0.46 N with configs/rig.toml)
-         diverged, saturated     (tracking) as ``tdcr-twin track`` judges them
+         diverged, inaccurate,   (tracking) as ``tdcr-twin track`` judges them
+         saturated
   3    tripped: a safety trip stopped the run (the reason follows)
   130  interrupted: SIGINT (Ctrl-C) or SIGTERM
   1    error: an exception, or --estop could not confirm the torque off of every servo
@@ -309,7 +310,7 @@ class CascadeRun:
             ref, vel = reference_at(t)
             self.cascade.safety.check_tip(self._tip_valid, "" if self._tip_valid else self._tip_reason, t)
             if self._tip_valid:
-                self.cascade.outer(t, self._tip, self._ticks, T, ref, vel)
+                self.cascade.outer(t, self._tip, self._ticks, T, ref, vel, tip_age_s=self._tip_age)
             return ref
         return outer
 
@@ -786,7 +787,7 @@ def judge(cycles: dict | None, cfg: RigConfig, *, tracking: bool, info: dict, st
     its log (``cycles``, ``load_log``; None: a log that cannot be read) by ``run_problems``,
     the pre-roll's outcome from ``info`` ("preroll_s", "preroll_converged"); for a tracking
     run the track phase's result (``tracking_result``), whose problems (``tdcr-twin track``'s
-    verdict: diverged, saturated, preroll_timed_out) are added where the log's checks have not
+    verdict: diverged, inaccurate, saturated, preroll_timed_out) are added where the log's checks have not
     named them. A run that reached its end (``code`` 0) with problems is "done with problems:
     ..." with exit status 4."""
     problems, checks, res = {}, None, None

@@ -18,7 +18,7 @@ from .robot import RobotDescriptionError
 
 EXIT_BAD_INPUT = 2  # every command: bad arguments or input files
 EXIT_NOT_SETTLED = 3  # twin-statics: the twin did not settle
-EXIT_DID_NOT_TRACK = 4  # track: pre-roll timed out, diverged or saturated (evaluation module docstring)
+EXIT_DID_NOT_TRACK = 4  # track: pre-roll timed out, diverged, inaccurate or saturated (evaluation module docstring)
 SIM2REAL_COMMANDS = ("validate-kinematics", "identify", "report")  # added by sim2real.cli
 
 
@@ -192,7 +192,8 @@ def _robot_and_tensions(parser, *, tensions_required: bool, tensions_help: str, 
 def build_parser(extensions=()) -> argparse.ArgumentParser:
     """The parser of the twin's commands; each of ``extensions`` (a callable taking the
     subparsers) adds commands of a layer above (``sim2real.cli.add_commands``)."""
-    from .tasks.evaluation import DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION, SATURATED_SHARE
+    from .tasks.evaluation import (DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION, INACCURATE_MIN_RMSE_M,
+                                   INACCURATE_PATH_FRACTION, SATURATED_SHARE)
     from .tasks.trajectories import BUILT_IN
 
     p = argparse.ArgumentParser(prog="tdcr-twin", description=__doc__.split("\n\n")[0])
@@ -237,6 +238,8 @@ def build_parser(extensions=()) -> argparse.ArgumentParser:
        preroll_timed_out  the tip was not within 1 mm of the path's first point after 20 s
        diverged           a non-finite tip or tension, a failed plant (simulation or statics),
                           or a tip error above max({DIVERGED_MIN_ERROR_M * 1e3:g} mm, {DIVERGED_PATH_FRACTION:g} x \
+the path's bounding-box diagonal)
+       inaccurate         an RMSE above max({INACCURATE_MIN_RMSE_M * 1e3:g} mm, {INACCURATE_PATH_FRACTION:g} x \
 the path's bounding-box diagonal)
        saturated          a tension at the working limit in more than {SATURATED_SHARE:.0%} of the control \
 periods""")

@@ -122,8 +122,9 @@ def baseline_params(**overrides) -> MTJParams:
 
 
 # The compliance baselines' reference governor and null-space leak (MTJParams.error_limit_m,
-# null_leak_s; the choices are explained in control/mtj.py's docstring).
-COMPLIANCE_LAW = {"error_limit_m": 0.03, "null_leak_s": 0.3}
+# null_leak_s) and its tip prediction over the camera frame's age (predict_tip: no change
+# with an ideal camera); the choices are explained in control/mtj.py's docstring.
+COMPLIANCE_LAW = {"error_limit_m": 0.03, "null_leak_s": 0.3, "predict_tip": True}
 
 
 def compliance_params(**overrides) -> MTJParams:

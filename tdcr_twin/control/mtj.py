@@ -77,6 +77,40 @@ whole workspace (the evidence is in ``docs/workspace_control.md``):
 
 ``law="paper"`` (the default) is eqs. 6-11 as written, for the paper's tables;
 ``error_limit_m`` is off there unless set.
+
+**Tip prediction** (``predict_tip``, either law): a camera's tip is ``tip_age_s`` old when it
+arrives (exposure to triangulation: 30-100 ms for USB cameras, one to two control periods),
+while the tendon lengths (servos) are current. A loop tuned on a tip of the same period has
+no phase left for that age (eq. 15 on ``default``: 6.4 mm without delay, 173 mm with 50 ms).
+With ``predict_tip`` the law acts on the tip predicted to now, a Smith predictor whose model
+is the constant-curvature kinematics of the measured lengths::
+
+    X_hat(t) = X_cam(t - a) + FK(L(t)) - FK(L(t - a))
+
+``a`` the frame's age (``step``'s ``tip_age_s``), FK(L(t - a)) interpolated in the lengths the
+controller was given over the last ``tip_history_s``. The model's error cancels in the
+difference but for the motion over ``a``, and the camera still corrects every offset, so
+the loop is the undelayed one as far as the kinematics holds (measured: 6.3, 5.9 and 5.4 mm
+with 50, 100 and 150 ms on ``default`` eq. 15; 0.35, 0.06, 0.44 mm on ``long`` eq. 17, nominal
+twins). It needs the true age: compensating 50 ms of a 100 ms delay gave 52 mm, 100 ms of
+50 ms 68 mm; a frame's timestamp gives it (``hardware.run`` measures each frame's age).
+
+``tip_offset_age_s`` makes the camera's part of the prediction, ``X_cam - FK(L(t - a))``, at
+least that old even when the frame is fresh: the loop then sees the tip's fast motion through
+the lengths (the servos, at the tendons the tensions act on) and the camera corrects the
+kinematics' offset from a moment ago. On twins whose joints are damped less than the nominal
+one, the tip's own fast motion (a mode of the chain of disks the lengths do not show) is
+what drives the loop into a limit cycle: with 0.1 s, eq. 15 on ``default`` along the twin
+with 0.52x damping went from 49.5 to 19.4 mm and with 0.30x from 113 mm (diverged) to 33 mm.
+
+**Tendon damping** (``tendon_damping_n_s_m`` c, ``tendon_damping_highpass_s`` tau): each tension
+gets ``c * v_hp``, v_hp the fast part of its tendon's length rate (the filtered rate minus its
+low-pass with time constant tau; tau 0: all of it), less the mean over the tendons. A tendon
+being paid out is pulled harder and one being taken in less, so the tensions do negative work
+on the arm's vibration: a damper at the actuators, where it cannot destabilize the loop as a
+damping term on the camera's tip can. The high-pass keeps it off the commanded motion (c on the
+whole rate held eq. 15 back to 18 mm with 300 N s/m). Measured on eq. 15, ``default``, 0.52x
+damping: 49.5 mm without, 14.5 mm with c = 100 N s/m and tau = 0.1 s (nominal 6.4 -> 4.0 mm).
 """
 
 from __future__ import annotations
@@ -162,7 +196,13 @@ class MTJParams:
     the reference velocity dropped, until the error is within it again (None: off);
     null_leak_s: the time constant [s] with which the compliance law's tendon-space integral
     loses its part that does not move the tip (module docstring; 0: off; the compliance law
-    only)."""
+    only); predict_tip: act on the tip predicted over the camera frame's age from the
+    lengths' motion (module docstring, "Tip prediction"); tip_history_s: how far back that
+    prediction reaches [s] (an older frame is predicted from the oldest lengths kept);
+    tip_offset_age_s: the youngest camera correction the prediction uses [s] (module docstring;
+    at most tip_history_s); tendon_damping_n_s_m, tendon_damping_highpass_s: the tendon damping's
+    coefficient [N s/m] and high-pass time constant [s] (module docstring; 0: off; the
+    compliance law only)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -180,8 +220,26 @@ class MTJParams:
     limit_n: float | None = None
     error_limit_m: float | None = None
     null_leak_s: float = 0.0
+    predict_tip: bool = False
+    tip_history_s: float = 0.5
+    tip_offset_age_s: float = 0.0
+    tendon_damping_n_s_m: float = 0.0
+    tendon_damping_highpass_s: float = 0.0
 
     def __post_init__(self):
+        if not isinstance(self.predict_tip, (bool, np.bool_)):
+            raise ValueError(f"predict_tip must be True or False, got {self.predict_tip!r}")
+        if not (_is_number(self.tip_history_s) and self.tip_history_s >= self.dt_s):
+            raise ValueError(f"tip_history_s must be a finite time >= dt_s ({self.dt_s} s), got "
+                             f"{self.tip_history_s!r}")
+        if not (_is_number(self.tendon_damping_highpass_s) and self.tendon_damping_highpass_s >= 0):
+            raise ValueError(f"tendon_damping_highpass_s must be a finite time >= 0 [s], got "
+                             f"{self.tendon_damping_highpass_s!r}")
+        if not (_is_number(self.tendon_damping_n_s_m) and self.tendon_damping_n_s_m >= 0):
+            raise ValueError(f"tendon_damping_n_s_m must be a finite number >= 0, got {self.tendon_damping_n_s_m!r}")
+        if not (_is_number(self.tip_offset_age_s) and 0 <= self.tip_offset_age_s <= self.tip_history_s):
+            raise ValueError(f"tip_offset_age_s must be a finite time in [0, tip_history_s = {self.tip_history_s}] s, "
+                             f"got {self.tip_offset_age_s!r}")
         if not (_is_number(self.null_leak_s) and self.null_leak_s >= 0):
             raise ValueError(f"null_leak_s must be a finite number >= 0, got {self.null_leak_s!r}")
         if self.error_limit_m is not None and not (_is_number(self.error_limit_m) and self.error_limit_m > 0):
@@ -193,6 +251,8 @@ class MTJParams:
         if self.null_leak_s > 0 and self.law != "compliance":
             raise ValueError("null_leak_s applies to the compliance law only (the paper law has no tendon-space "
                              "integral)")
+        if self.tendon_damping_n_s_m > 0 and self.law != "compliance":
+            raise ValueError("tendon_damping_n_s_m applies to the compliance law only")
         if not (self.saturation_leak_s >= 0 and np.isfinite(self.saturation_leak_s)):
             raise ValueError(f"saturation_leak_s must be a finite number >= 0, got {self.saturation_leak_s!r}")
         if not 0 < self.compliance_floor <= 1:
@@ -231,6 +291,11 @@ class MTJController:
         self.force_prev = np.zeros(3)
         self.velocity = np.zeros(3)
         self._tip_prev = None
+        self._fk_history: list = []  # predict_tip: FK of the lengths of the last steps, newest last
+        self._offsets: list = []  # predict_tip: (offset, its age [s]) of the last steps, newest last
+        self._lengths_prev = None
+        self.length_velocity = None  # filtered tendon-length rates [m/s] (tendon_damping_n_s_m)
+        self._length_velocity_slow = None  # their low-passed part (tendon_damping_highpass_s)
         self.saturated = False
         self.governing = False  # the reference governor is engaged (error_limit_m)
 
@@ -239,14 +304,49 @@ class MTJController:
         """Eq. 11: k_i = exp(-(|e_i| / e_max,i + |edot_i| / edot_max,i))."""
         return np.exp(-(np.abs(e) / e_max + np.abs(edot) / edot_max))
 
-    def step(self, tip_m, tendon_lengths_m, reference_m, reference_velocity_m_s, gains: Gains) -> np.ndarray:
+    def predicted_tip(self, tip_m, tendon_lengths_m, tip_age_s: float) -> np.ndarray:
+        """The tip now from a camera tip ``tip_age_s`` old (module docstring, "Tip prediction"),
+        the lengths' FK kept for the next call (also when the tip is missing, which is returned
+        as it is). The first call (no history) returns ``tip_m``."""
+        if not (_is_number(tip_age_s) and tip_age_s >= 0):
+            raise ValueError(f"tip_age_s must be a finite age >= 0 [s], got {tip_age_s!r}")
+        h = self._fk_history
+        h.append(self.kinematics.tip(tendon_lengths_m))
+        keep = int(np.ceil(self.params.tip_history_s / self.params.dt_s - 1e-9)) + 1
+        del h[:-keep]
+        tip = np.asarray(tip_m, dtype=float)
+        o = self._offsets
+        if tip.shape != (3,) or not np.all(np.isfinite(tip)):
+            o.append((None, 0.0))
+            del o[:-keep]
+            return tip  # step() refuses it; the histories keep this period
+        back = min(tip_age_s / self.params.dt_s, len(h) - 1)  # periods back, fractional
+        i = int(np.floor(back))
+        w = back - i
+        then = h[-1 - i] if w == 0 else (1 - w) * h[-1 - i] + w * h[-2 - i]
+        offset = tip - then
+        min_age = self.params.tip_offset_age_s
+        o.append((offset, tip_age_s))
+        del o[:-keep]
+        if min_age > 0:  # the camera's correction at least min_age old: the fast part is the kinematics'
+            n = len(o)
+            kept = [(k, off) for k, (off, a) in enumerate(o) if off is not None]
+            old_enough = [off for k, off in kept if o[k][1] + (n - 1 - k) * self.params.dt_s >= min_age - 1e-9]
+            offset = old_enough[-1] if old_enough else kept[0][1]
+        return h[-1] + offset
+
+    def step(self, tip_m, tendon_lengths_m, reference_m, reference_velocity_m_s, gains: Gains,
+             tip_age_s: float = 0.0) -> np.ndarray:
         """Tensions (n_tendons,) [N] for the next control period.
 
         tip_m (3,) measured tip [m]; tendon_lengths_m (n,) measured lengths [m];
-        reference_m, reference_velocity_m_s (3,) desired tip position and velocity.
+        reference_m, reference_velocity_m_s (3,) desired tip position and velocity;
+        tip_age_s: how old the tip is [s] (used with ``predict_tip``).
         """
         p = self.params
         tip = np.asarray(tip_m, dtype=float)
+        if p.predict_tip:
+            tip = self.predicted_tip(tip, tendon_lengths_m, tip_age_s)
         ref = np.asarray(reference_m, dtype=float)
         ref_vel = np.asarray(reference_velocity_m_s, dtype=float)
         if tip.shape != (3,) or ref.shape != (3,) or ref_vel.shape != (3,) or \
@@ -288,6 +388,27 @@ class MTJController:
                      "governing": self.governing}
         return T
 
+    def _tendon_damping(self, lengths_m) -> np.ndarray:
+        """c dL/dt per tendon [N]: a tendon paid out gets more tension, one taken in less, so
+        that the tensions do negative work on the arm's motion (a damper at the actuators)."""
+        L = np.asarray(lengths_m, dtype=float)
+        if self._lengths_prev is None:
+            self.length_velocity = np.zeros_like(L)
+        else:
+            self.length_velocity = self.length_velocity + self._filter_gain * (
+                (L - self._lengths_prev) * self._inv_dt - self.length_velocity)
+        self._lengths_prev = L
+        v = self.length_velocity
+        tau = self.params.tendon_damping_highpass_s
+        if tau > 0:  # damp the fast part only: the commanded motion is slow
+            if self._length_velocity_slow is None:
+                self._length_velocity_slow = np.zeros_like(L)
+            self._length_velocity_slow = self._length_velocity_slow + (1.0 - np.exp(-self.params.dt_s / tau)) * (
+                v - self._length_velocity_slow)
+            v = v - self._length_velocity_slow
+        d = self.params.tendon_damping_n_s_m * v
+        return d - d.mean()
+
     def _compliance_step(self, J, lengths_m, e, edot, gains: Gains) -> np.ndarray:
         """``law="compliance"`` (module docstring): T = T_P + T_I, then the slack handling."""
         p = self.params
@@ -306,6 +427,8 @@ class MTJController:
         F = gains.kp * e + gains.kd * edot + h  # eq. 7 without its integral, which is T_I
         self.force_prev = F
         raw_T = -J.T @ F / lam_max + self.tension_integral
+        if p.tendon_damping_n_s_m > 0:
+            raw_T = raw_T + self._tendon_damping(lengths_m)
         T = self.slack.apply(raw_T, J)
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())

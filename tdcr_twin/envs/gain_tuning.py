@@ -12,6 +12,7 @@ from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
 from ..robot import Robot, load
 from ..sim.twin import RandomizationRanges
+from ..tasks.camera import CameraModel
 from ..tasks.plants import PCCPlant, TwinPlant
 from ..tasks.trajectories import random_moves, with_ripple
 
@@ -351,6 +352,7 @@ class MTJGainTuningEnv(gym.Env):
         noise = float(rng.uniform(*self.noise_range_m)) if self.noise_range_m[1] > 0 else 0.0
         delay = int(rng.integers(self.delay_range_steps[0], self.delay_range_steps[1] + 1))
         cam_rng = np.random.default_rng(rng.integers(2**63))
+        camera = CameraModel(latency_s=delay * self.params.dt_s, noise_m=noise)  # delay: whole periods
         draw = {}
         plant = self.plant_name
         if plant == "mixed":  # a coin per episode: the randomized twin or the quasi-static PCC plant
@@ -361,9 +363,9 @@ class MTJGainTuningEnv(gym.Env):
                 draw["tendon_friction_n"] = draw["tendon_friction_n"].tolist()
             else:
                 self._twin.nominal()
-            self.plant = TwinPlant(self._twin, dt_s=self.params.dt_s, noise_m=noise, delay_steps=delay, rng=cam_rng)
+            self.plant = TwinPlant(self._twin, dt_s=self.params.dt_s, camera=camera, rng=cam_rng)
         else:
-            self.plant = PCCPlant(self.robot, dt_s=self.params.dt_s, noise_m=noise, delay_steps=delay, rng=cam_rng)
+            self.plant = PCCPlant(self.robot, dt_s=self.params.dt_s, camera=camera, rng=cam_rng)
         floor = self.params.floor_n
         T0 = rng.uniform(floor, max(floor, self.initial_tension_max_n), self.robot.n_tendons)
         m = self.plant.reset()
@@ -384,14 +386,16 @@ class MTJGainTuningEnv(gym.Env):
             self.t0 = float(np.round(rng.uniform(0.0, self.traj.duration_s - span) / dt) * dt)
             start = self.traj.position([self.t0])[0]
             for _ in range(int(round(self.preroll_s / dt))):
-                m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, start, np.zeros(3), base))
+                m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, start, np.zeros(3), base,
+                                                            m.tip_age_s))
                 if np.linalg.norm(self.plant.true_tip_m - start) < 1e-3:
                     break
             self.n_steps = int(round(span / dt))
         else:
             hold = m.tip_m.copy()
             for _ in range(int(round(0.5 / dt))):
-                m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, hold, np.zeros(3), base))
+                m = self.plant.apply(self.controller.step(m.tip_m, m.tendon_lengths_m, hold, np.zeros(3), base,
+                                                            m.tip_age_s))
             move = float(rng.uniform(*self.move_s))
             self.traj = random_moves(self.robot, rng, self.n_moves, move_s=move, start_m=self.plant.true_tip_m)
         ripple = (0.0, 0.0)
@@ -435,7 +439,7 @@ class MTJGainTuningEnv(gym.Env):
         ref, ref_vel = self.traj.sample([self._time(self.k)])
         ref, ref_vel = ref[0], ref_vel[0]
         m = self.m
-        T = self.controller.step(m.tip_m, m.tendon_lengths_m, ref, ref_vel, gains)
+        T = self.controller.step(m.tip_m, m.tendon_lengths_m, ref, ref_vel, gains, m.tip_age_s)
         finite = True
         try:
             m = self.plant.apply(T)

@@ -127,6 +127,7 @@ class Twin:
         self._index_elements()
         self._wrenches: dict = {}
         self.series_stiffness_n_m: float | None = None  # set by use_series_actuators
+        self.payload_kg = 0.0  # on the tip (set_payload)
         self._nominal = {
             "dof_damping": self._m.dof_damping.copy(),
             "jnt_stiffness": self._m.jnt_stiffness.copy(),
@@ -409,6 +410,20 @@ class Twin:
         disks = self.disk_body_ids[1:]
         m.body_mass[disks] = nom["body_mass"][disks] * draw["disk_mass_scale"]
         m.body_inertia[disks] = nom["body_inertia"][disks] * draw["disk_mass_scale"]
+        m.body_mass[self.disk_body_ids[-1]] += self.payload_kg  # the payload is not a randomized parameter
+        self._set_const()
+
+    def set_payload(self, mass_kg: float) -> None:
+        """Hang ``mass_kg`` [kg] on the tip (a point mass at the centre of the last disk: its
+        mass grows, its inertia does not), in place of any payload before; the state is kept,
+        so that a payload can arrive in the middle of a run. ``nominal()``, ``set_parameters``
+        and ``randomize`` keep it."""
+        v = float(mass_kg) if isinstance(mass_kg, (int, float, np.integer, np.floating)) and \
+            not isinstance(mass_kg, bool) else float("nan")
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"payload must be a finite mass >= 0 [kg], got {mass_kg!r}")
+        self._m.body_mass[self.disk_body_ids[-1]] += v - self.payload_kg
+        self.payload_kg = v
         self._set_const()
 
     def _set_const(self) -> None:
@@ -429,6 +444,7 @@ class Twin:
         m.tendon_frictionloss[:] = nom["tendon_frictionloss"]
         m.body_mass[:] = nom["body_mass"]
         m.body_inertia[:] = nom["body_inertia"]
+        m.body_mass[self.disk_body_ids[-1]] += self.payload_kg
         self._set_const()
 
     def parameters(self) -> dict:

@@ -27,7 +27,7 @@ from ..pcc.inverse import tensions_for_bending
 from ..pcc.statics import PCCStatics, StaticsConvergenceError
 from ..robot import Robot
 from .evaluation import TrackingResult, track
-from .plants import PCCPlant, TwinPlant
+from .plants import PCCPlant, PlantVariant, TwinPlant
 from .trajectories import Trajectory, UnreachablePathError, check_reachable, point_to_point, with_ripple
 
 __all__ = ["BenchmarkTarget", "CONTROLLER_SPECS", "ControllerSpec", "HELD_TOL_M", "TARGET_KINDS",
@@ -335,7 +335,9 @@ CONTROLLER_SPECS: dict[str, ControllerSpec] = {
 }
 
 
-def _plant(robot: Robot, plant_name: str, dt_s: float):
+def _plant(robot: Robot, plant_name: str, dt_s: float, variant: PlantVariant | None = None):
+    if variant is not None:
+        return variant.make(robot, plant_name, dt_s=dt_s)
     if plant_name == "pcc":
         return PCCPlant(robot, dt_s=dt_s)
     if plant_name == "twin":
@@ -343,8 +345,9 @@ def _plant(robot: Robot, plant_name: str, dt_s: float):
     raise ValueError(f"plant must be 'pcc' or 'twin', got {plant_name!r}")
 
 
-def _run(robot: Robot, spec: ControllerSpec, plant_name: str, preroll_timeout_s: float):
-    plant = _plant(robot, plant_name, spec.params.dt_s)
+def _run(robot: Robot, spec: ControllerSpec, plant_name: str, preroll_timeout_s: float,
+         variant: PlantVariant | None = None):
+    plant = _plant(robot, plant_name, spec.params.dt_s, variant)
     straight = plant.reset().tip_m
     return straight, plant, lambda trajectory: track(
         MTJController(robot, spec.params), spec.tuner_factory(robot, plant_name), plant, trajectory,
@@ -357,8 +360,10 @@ def _metrics_summary(m: dict) -> dict:
 
 
 def hold_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, start_m, target_m, move_s: float = 3.0,
-             hold_s: float = 4.0, *, preroll_timeout_s: float = 1.0, held_tol_m: float = HELD_TOL_M) -> dict:
-    """Move to ``target_m`` (3,) [m] and hold it, on a fresh ``plant_name`` plant ("pcc" or "twin").
+             hold_s: float = 4.0, *, preroll_timeout_s: float = 1.0, held_tol_m: float = HELD_TOL_M,
+             variant: PlantVariant | None = None) -> dict:
+    """Move to ``target_m`` (3,) [m] and hold it, on a fresh ``plant_name`` plant ("pcc" or "twin";
+    ``variant``: that plant as ``plants.PlantVariant`` makes it, default the nominal one).
 
     ``start_m`` None: from the straight arm, one minimum-jerk move of ``move_s`` then a hold
     of ``hold_s`` (``trajectories.point_to_point``). Otherwise from ``start_m`` (another
@@ -378,7 +383,7 @@ def hold_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, sta
 
     t0 = time.perf_counter()
     target = np.asarray(target_m, dtype=float)
-    straight, plant, run = _run(robot, controller_spec, plant_name, preroll_timeout_s)
+    straight, plant, run = _run(robot, controller_spec, plant_name, preroll_timeout_s, variant)
     points = [straight, target] if start_m is None else [straight, np.asarray(start_m, dtype=float), target]
     traj = point_to_point(np.array(points), move_s=move_s, dwell_s=hold_s, name="hold")
     res = run(traj)
@@ -406,14 +411,14 @@ def hold_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, sta
 
 
 def path_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, trajectory, *,
-             preroll_timeout_s: float = 20.0) -> dict:
-    """Track ``trajectory`` on a fresh plant (``evaluation.track``: pre-roll to the path's first
+             preroll_timeout_s: float = 20.0, variant: PlantVariant | None = None) -> dict:
+    """Track ``trajectory`` on a fresh plant (``variant`` as in ``hold_run``; ``evaluation.track``: pre-roll to the path's first
     point for at most ``preroll_timeout_s``, then the path). Returns (JSON-ready) rmse_m,
     max_error_m, tension_min_n / max_n, tracked, problems, preroll_s and wall_s."""
     import time
 
     t0 = time.perf_counter()
-    _, _, run = _run(robot, controller_spec, plant_name, preroll_timeout_s)
+    _, _, run = _run(robot, controller_spec, plant_name, preroll_timeout_s, variant)
     m = run(trajectory).metrics
     return {**_metrics_summary(m), "preroll_s": m["preroll_s"], "wall_s": time.perf_counter() - t0}
 

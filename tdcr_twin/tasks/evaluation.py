@@ -16,6 +16,10 @@ of these holds (thresholds: the constants below, keyword arguments of ``compute_
   the tip error exceeded ``max(DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION * path size)``
   at some counted sample, the path size being the diagonal of the bounding box of the
   counted reference (50 mm, or half the path's size: a tip that far off is not following);
+- ``inaccurate``: the RMSE (eq. 16) exceeded ``max(INACCURATE_MIN_RMSE_M,
+  INACCURATE_PATH_FRACTION * path size)`` (5 mm, or a tenth of the path's size: 42 mm on
+  eq. 17's 0.15 m-radius circle, 50 mm on eq. 15): a tip that stays near the path but that
+  far from it on average does not follow it either;
 - ``saturated``: in more than ``SATURATED_SHARE`` (10 %) of the counted control periods some
   tension was at the working limit (the controller asked for more than the arm can give).
   The floor does not count: the slack handling puts the lowest tendon of every segment at
@@ -36,12 +40,15 @@ from ..pcc.statics import StaticsConvergenceError
 from .plants import PCCPlant, TwinPlant
 from .trajectories import Trajectory
 
-__all__ = ["DIVERGED_MIN_ERROR_M", "DIVERGED_PATH_FRACTION", "HELD_OUT_SEED", "SATURATED_SHARE", "TrackingResult",
+__all__ = ["DIVERGED_MIN_ERROR_M", "DIVERGED_PATH_FRACTION", "HELD_OUT_SEED", "INACCURATE_MIN_RMSE_M",
+           "INACCURATE_PATH_FRACTION", "SATURATED_SHARE", "TrackingResult",
            "held_out_draws", "track"]
 
 HELD_OUT_SEED = 2024  # of the transfer table's held-out twins
 DIVERGED_MIN_ERROR_M = 0.05  # diverged: tip error above max(this, DIVERGED_PATH_FRACTION * path size) [m]
 DIVERGED_PATH_FRACTION = 0.5
+INACCURATE_MIN_RMSE_M = 0.005  # inaccurate: RMSE above max(this, INACCURATE_PATH_FRACTION * path size) [m]
+INACCURATE_PATH_FRACTION = 0.1
 SATURATED_SHARE = 0.1  # saturated: some tension at the working limit in more than this share of the periods
 
 
@@ -81,9 +88,12 @@ class TrackingResult:
 
     def compute_metrics(self, floor_n: float, limit_n: float, *, diverged_min_error_m: float = DIVERGED_MIN_ERROR_M,
                         diverged_path_fraction: float = DIVERGED_PATH_FRACTION,
+                        inaccurate_min_rmse_m: float = INACCURATE_MIN_RMSE_M,
+                        inaccurate_path_fraction: float = INACCURATE_PATH_FRACTION,
                         saturated_share: float = SATURATED_SHARE) -> dict:
         """RMSE (eq. 16), max error, tension range, and the verdict of the module docstring:
-        ``tracked`` and ``problems`` ({"preroll_timed_out" | "diverged" | "saturated": message})."""
+        ``tracked`` and ``problems`` ({"preroll_timed_out" | "diverged" | "inaccurate" |
+        "saturated": message})."""
         n = len(self.time_s)
         e = self.reference_m - self.tip_m
         norm = np.linalg.norm(e, axis=1)
@@ -112,12 +122,18 @@ class TrackingResult:
             problems["diverged"] = (f"diverged: the tip error reached {max_error * 1e3:.0f} mm, beyond "
                                     f"{bound * 1e3:.0f} mm (the larger of {diverged_min_error_m * 1e3:g} mm and "
                                     f"{diverged_path_fraction:g} x the path's size, {size * 1e3:.0f} mm)")
+        rmse_norm = float(np.sqrt(np.mean(norm**2))) if n else nan
+        rmse_bound = max(inaccurate_min_rmse_m, inaccurate_path_fraction * size)
+        if n and "diverged" not in problems and not rmse_norm <= rmse_bound:
+            problems["inaccurate"] = (f"inaccurate: the RMSE was {rmse_norm * 1e3:.1f} mm, beyond {rmse_bound * 1e3:.1f} mm "
+                                      f"(the larger of {inaccurate_min_rmse_m * 1e3:g} mm and {inaccurate_path_fraction:g} "
+                                      f"x the path's size, {size * 1e3:.0f} mm)")
         if limit_share > saturated_share:
             problems["saturated"] = (f"saturated: a tension was at the working limit ({limit_n:g} N) in "
                                      f"{limit_share:.0%} of the control periods (more than {saturated_share:.0%})")
         self.metrics = {
             "rmse_m": {"x": float(rmse[0]), "y": float(rmse[1]), "z": float(rmse[2]),
-                       "norm": float(np.sqrt(np.mean(norm**2))) if n else nan},  # eq. 16
+                       "norm": rmse_norm},  # eq. 16
             "max_error_m": max_error,
             "tension_min_n": t_min,
             "tension_max_n": t_max,
@@ -127,7 +143,9 @@ class TrackingResult:
             "preroll_error_m": self.preroll_error_m,
             "path_size_m": size,
             "divergence_bound_m": bound,
+            "rmse_bound_m": rmse_bound,
             "diverged": "diverged" in problems,
+            "inaccurate": "inaccurate" in problems,
             "limit_share": limit_share,
             "saturated": "saturated" in problems,
             "tracked": not problems,
@@ -163,7 +181,7 @@ def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, du
         state = agent_state(m.tip_m, e, m.tensions_n)
         edot = ref_vel - controller.velocity
         g = tuner.gains(state, edot)
-        T = controller.step(m.tip_m, m.tendon_lengths_m, ref, ref_vel, g)
+        T = controller.step(m.tip_m, m.tendon_lengths_m, ref, ref_vel, g, m.tip_age_s)
         m = plant.apply(T)
         return T, g
 

@@ -185,9 +185,10 @@ def test_track_exits_4_when_the_preroll_times_out_near_the_straight_arm(tmp_path
     out = run("track", "--trajectory", str(path), "--out", str(tmp_path / "run"), "--json", "--no-check")
     assert out.returncode == 4, out.stderr
     assert "tdcr-twin: warning: pre-roll timed out: after 20.0 s the tip was still 10.0 mm from" in out.stderr
-    assert out.stderr.count("warning") == 1
+    # the counted 2 s near the straight arm also miss by more than the 5 mm RMSE floor
+    assert out.stderr.count("warning") == 2 and "tdcr-twin: warning: inaccurate: the RMSE was" in out.stderr
     data = json.loads(out.stdout.strip().splitlines()[-1])
-    assert data["tracked"] is False and list(data["problems"]) == ["preroll_timed_out"]
+    assert data["tracked"] is False and list(data["problems"]) == ["preroll_timed_out", "inaccurate"]
     assert data["preroll_converged"] is False and data["preroll_error_m"] == pytest.approx(0.01, abs=1e-4)
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["problems"] == data["problems"]
     assert "Verdict: **did not track**" in (tmp_path / "run" / "results.md").read_text()

@@ -210,3 +210,100 @@ def test_bumpless_integral_equals_the_paper_form_for_fixed_gains_and_does_not_ju
     b.step(tip, L, tip, np.zeros(3), g2)
     np.testing.assert_allclose(a.last["force_n"], Fa - g.kp * (ref - tip), rtol=1e-12)
     np.testing.assert_allclose(b.last["force_n"], 2 * (Fb - g.kp * (ref - tip)), rtol=1e-12)
+
+
+def test_predicted_tip_is_the_camera_tip_plus_the_kinematic_motion_over_its_age():
+    """Smith prediction (module docstring, "Tip prediction"): X_cam + FK(L_now) - FK(L(t - a)),
+    with FK(L(t - a)) interpolated between the periods kept; age 0 returns the camera's tip; an
+    age beyond the history uses the oldest lengths kept; a missing tip is returned as it is and
+    its lengths still enter the history."""
+    robot = preset("default")
+    kin = Kinematics(robot)
+    ctl = MTJController(robot, MTJParams(dt_s=0.05, predict_tip=True, tip_history_s=0.1))
+    # three sets of lengths: the arm bending step by step in the first segment's plane
+    base = np.asarray(_rest_lengths(robot))
+    Ls = [base - np.array([1, -0.5, -0.5, 0, 0, 0]) * 1e-3 * k for k in range(4)]
+    fk = [kin.tip(L) for L in Ls]
+    cam = np.array([0.01, 0.02, 0.3])
+    assert np.allclose(ctl.predicted_tip(cam, Ls[0], 0.0), cam)
+    assert np.allclose(ctl.predicted_tip(cam, Ls[1], 0.05), cam + fk[1] - fk[0])
+    assert np.allclose(ctl.predicted_tip(cam, Ls[2], 0.075), cam + fk[2] - (0.5 * fk[1] + 0.5 * fk[0]))
+    nan = ctl.predicted_tip(np.full(3, np.nan), Ls[3], 0.05)
+    assert np.all(np.isnan(nan))  # returned as it is (step refuses it)
+    # 0.1 s / 0.05 s + 1 = 3 periods kept: Ls[2], Ls[3] (the missing tip's) and Ls[3] again;
+    # 1 s back is the oldest, Ls[2]
+    assert np.allclose(ctl.predicted_tip(cam, Ls[3], 1.0), cam + fk[3] - fk[2])
+    with pytest.raises(ValueError, match="tip_age_s"):
+        ctl.predicted_tip(cam, Ls[3], -0.01)
+    with pytest.raises(ValueError, match="tip_history_s"):
+        MTJParams(dt_s=0.05, tip_history_s=0.01)
+    with pytest.raises(ValueError, match="predict_tip"):
+        MTJParams(predict_tip="yes")
+
+
+def _rest_lengths(robot):
+    """Tendon lengths of the straight arm under a small pretension, from the PCC statics."""
+    return PCCStatics(robot).solve(np.full(6, 0.5)).tendon_lengths_m
+
+
+def test_tip_prediction_recovers_tracking_with_a_camera_delay():
+    """The installed default controller along eq. 15 on the PCC plant with a 100 ms camera:
+    without prediction the error grows several times over; with it (the frame's true age) it
+    stays within 1.5x the undelayed error."""
+    from tdcr_twin.control.baselines import make_controller
+    from tdcr_twin.tasks.camera import CameraModel
+    from tdcr_twin.tasks.evaluation import track
+    from tdcr_twin.tasks.trajectories import eq15
+
+    robot = preset("default")
+    traj = eq15()
+
+    def rmse(latency, predict):
+        tuner, params = make_controller("fixed", "default", "pcc", predict_tip=predict)
+        plant = PCCPlant(robot, camera=CameraModel(latency_s=latency, fps=20.0))
+        res = track(MTJController(robot, params), tuner, plant, traj, duration_s=20.0)
+        return res.metrics["rmse_m"]["norm"]
+
+    ideal = rmse(0.0, True)
+    assert rmse(0.1, True) < 1.5 * ideal
+    assert rmse(0.1, False) > 3 * ideal
+
+
+def test_tip_offset_age_keeps_the_camera_correction_that_old():
+    """With tip_offset_age_s = 0.1 s (two periods) and fresh frames, the predicted tip is the
+    kinematics now plus the camera-minus-kinematics offset of two periods ago."""
+    robot = preset("default")
+    kin = Kinematics(robot)
+    ctl = MTJController(robot, MTJParams(dt_s=0.05, predict_tip=True, tip_offset_age_s=0.1))
+    base = np.asarray(_rest_lengths(robot))
+    Ls = [base - np.array([1, -0.5, -0.5, 0, 0, 0]) * 1e-3 * k for k in range(4)]
+    cams = [np.array([0.01, 0.0, 0.3]) + 1e-3 * k for k in range(4)]
+    out = [ctl.predicted_tip(c, L, 0.0) for c, L in zip(cams, Ls)]
+    assert np.allclose(out[0], cams[0])
+    assert np.allclose(out[1], kin.tip(Ls[1]) + cams[0] - kin.tip(Ls[0]))  # none old enough yet: the oldest
+    assert np.allclose(out[3], kin.tip(Ls[3]) + cams[1] - kin.tip(Ls[1]))
+    assert np.allclose(out[2], kin.tip(Ls[2]) + cams[0] - kin.tip(Ls[0]))
+
+
+def test_tendon_damping_opposes_the_fast_part_of_each_tendon_s_length_rate():
+    """c v_hp less its mean: a tendon paid out quickly gets more tension than the others; a
+    constant rate fades with the high-pass; zero c (the default) changes nothing."""
+    robot = preset("default")
+    p = MTJParams(dt_s=0.05, law="compliance", use_h=False, velocity_filter_s=0.0, tendon_damping_n_s_m=100.0,
+                  tendon_damping_highpass_s=0.1)
+    ctl = MTJController(robot, p)
+    L0 = np.asarray(_rest_lengths(robot))
+    rate = np.array([1e-2, 0, 0, 0, 0, 0])  # tendon 1 paid out at 10 mm/s
+    assert np.allclose(ctl._tendon_damping(L0), 0)
+    d1 = ctl._tendon_damping(L0 + rate * 0.05)
+    a = 1 - np.exp(-0.5)  # the high-pass's low-pass step at dt / tau = 0.5
+    v_hp = rate * (1 - a)
+    assert np.allclose(d1, 100.0 * (v_hp - v_hp.mean()))
+    assert d1[0] > 0 and np.all(d1[1:] < 0)
+    for k in range(2, 40):
+        d = ctl._tendon_damping(L0 + rate * 0.05 * k)
+    assert np.abs(d).max() < 1e-3 * np.abs(d1).max()  # a steady rate is the commanded motion: no damping
+    with pytest.raises(ValueError, match="compliance law only"):
+        MTJParams(tendon_damping_n_s_m=10.0)
+    with pytest.raises(ValueError, match="tendon_damping_highpass_s"):
+        MTJParams(law="compliance", tendon_damping_highpass_s=-1.0)

@@ -7,6 +7,8 @@ from tdcr_twin.control import FixedGains, Gains, MTJController, MTJParams
 from tdcr_twin.tasks.evaluation import (
     DIVERGED_MIN_ERROR_M,
     DIVERGED_PATH_FRACTION,
+    INACCURATE_MIN_RMSE_M,
+    INACCURATE_PATH_FRACTION,
     SATURATED_SHARE,
     TrackingResult,
     track,
@@ -42,13 +44,13 @@ def test_controller_and_plant_periods_must_match():
               point_to_point(np.array([[0, 0, 0.4], [0, 0, 0.4]])))
 
 
-def _result(n=100, *, error_m=0.0, at_limit=0, converged=True, **kw):
+def _result(n=100, *, error_m=0.0, at_limit=0, converged=True, from_sample=50, **kw):
     """A straight 0.2 m reference (bounding-box diagonal 0.2 m), the tip ``error_m`` off in z
-    from sample 50 on, and ``at_limit`` periods with one tension at the 147 N limit."""
+    from ``from_sample`` on, and ``at_limit`` periods with one tension at the 147 N limit."""
     t = np.arange(1, n + 1) * 0.05
     ref = np.column_stack([np.linspace(0, 0.2, n), np.zeros(n), np.full(n, 0.35)])
     tip = ref.copy()
-    tip[50:, 2] += error_m
+    tip[from_sample:, 2] += error_m
     T = np.full((n, 6), 5.0)
     T[:at_limit, 0] = 147.0
     return TrackingResult(t, ref, tip, T, np.zeros((n, 9)), 0.5, converged, **kw)
@@ -56,11 +58,12 @@ def _result(n=100, *, error_m=0.0, at_limit=0, converged=True, **kw):
 
 def test_verdict_thresholds_are_the_documented_ones():
     bound = max(DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION * 0.2)
-    ok = _result(error_m=0.99 * bound, at_limit=int(SATURATED_SHARE * 100)).compute_metrics(1.0, 147.0)
+    # the error in the last sample only: an RMSE of a tenth of it, below the inaccurate bound
+    ok = _result(error_m=0.99 * bound, at_limit=int(SATURATED_SHARE * 100), from_sample=99).compute_metrics(1.0, 147.0)
     assert ok["tracked"] and ok["problems"] == {}
     assert ok["path_size_m"] == pytest.approx(0.2) and ok["divergence_bound_m"] == pytest.approx(bound)
     assert ok["limit_share"] == pytest.approx(SATURATED_SHARE)  # at the threshold: not yet saturated
-    bad = _result(error_m=1.01 * bound, at_limit=int(SATURATED_SHARE * 100) + 1).compute_metrics(1.0, 147.0)
+    bad = _result(error_m=1.01 * bound, at_limit=int(SATURATED_SHARE * 100) + 1, from_sample=99).compute_metrics(1.0, 147.0)
     assert not bad["tracked"] and set(bad["problems"]) == {"diverged", "saturated"}
     assert "beyond 100 mm" in bad["problems"]["diverged"] and "in 11% of the control periods" in \
         bad["problems"]["saturated"]
@@ -69,9 +72,32 @@ def test_verdict_thresholds_are_the_documented_ones():
         hold = _result(error_m=off)
         hold.reference_m[:] = hold.reference_m[0]
         hold.tip_m[:] = hold.reference_m
-        hold.tip_m[50:, 2] += off
+        hold.tip_m[99:, 2] += off
         m = hold.compute_metrics(1.0, 147.0)
         assert m["divergence_bound_m"] == DIVERGED_MIN_ERROR_M and m["diverged"] is diverged
+
+
+def test_an_rmse_beyond_a_tenth_of_the_path_s_size_is_inaccurate():
+    """65 mm on a 0.2 m path is not tracking although the tip never left the divergence bound:
+    the RMSE bound is max(5 mm, 0.1 x the path's size); a hold (size 0) has the 5 mm floor."""
+    bound = max(INACCURATE_MIN_RMSE_M, INACCURATE_PATH_FRACTION * 0.2)
+    assert bound == pytest.approx(0.02)
+    # half the samples off by e: RMSE = e / sqrt(2), every error below the 100 mm divergence bound
+    for rmse, inaccurate in ((0.98 * bound, False), (1.02 * bound, True), (0.065, True)):
+        m = _result(error_m=rmse * np.sqrt(2)).compute_metrics(1.0, 147.0)
+        assert m["rmse_m"]["norm"] == pytest.approx(rmse) and m["rmse_bound_m"] == pytest.approx(bound)
+        assert not m["diverged"] and m["inaccurate"] is inaccurate and m["tracked"] is not inaccurate
+    assert "inaccurate: the RMSE was 65.0 mm, beyond 20.0 mm" in m["problems"]["inaccurate"]
+    for rmse, inaccurate in ((0.9 * INACCURATE_MIN_RMSE_M, False), (1.1 * INACCURATE_MIN_RMSE_M, True)):
+        hold = _result()
+        hold.reference_m[:] = hold.reference_m[0]
+        hold.tip_m[:] = hold.reference_m
+        hold.tip_m[:, 2] += rmse
+        m = hold.compute_metrics(1.0, 147.0)
+        assert m["rmse_bound_m"] == INACCURATE_MIN_RMSE_M and m["inaccurate"] is inaccurate
+    # a diverged run is called diverged only
+    m = _result(error_m=0.2).compute_metrics(1.0, 147.0)
+    assert m["diverged"] and not m["inaccurate"]
 
 
 def test_non_finite_values_and_a_timed_out_preroll_are_reported():

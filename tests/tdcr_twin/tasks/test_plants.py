@@ -7,6 +7,7 @@ import pytest
 from tdcr_twin.pcc.statics import PCCStatics
 from tdcr_twin.robot import preset
 from tdcr_twin.sim.twin import Twin
+from tdcr_twin.tasks.camera import CameraModel
 from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
 
 
@@ -18,14 +19,18 @@ def test_pcc_plant_is_the_statics_model_with_a_camera():
     m = plant.apply(T)
     np.testing.assert_allclose(m.tip_m, PCCStatics(robot).solve(T).tip_m, atol=1e-9)
     assert m.time_s == pytest.approx(0.05)
-    delayed = PCCPlant(robot, delay_steps=2)
+    delayed = PCCPlant(robot, camera=CameraModel(latency_s=0.1))
     first = delayed.reset().tip_m
-    tips = [delayed.apply(T * k / 3).tip_m for k in (1, 2, 3)]
-    np.testing.assert_allclose(tips[0], first)  # two periods late
-    noisy = [PCCPlant(robot, noise_m=1e-3, rng=np.random.default_rng(5)).reset().tip_m for _ in range(2)]
+    seen = [delayed.apply(T * k / 3) for k in (1, 2, 3)]
+    np.testing.assert_allclose(seen[0].tip_m, first)  # two periods late
+    np.testing.assert_allclose(seen[1].tip_m, first)
+    np.testing.assert_allclose(seen[2].tip_m, PCCStatics(robot).solve(T / 3).tip_m, atol=1e-9)
+    assert [m.tip_age_s for m in seen] == pytest.approx([0.05, 0.1, 0.1])  # the rest tip ages until a frame is due
+    noisy = [PCCPlant(robot, camera=CameraModel(noise_m=1e-3), rng=np.random.default_rng(5)).reset().tip_m
+             for _ in range(2)]
     np.testing.assert_array_equal(noisy[0], noisy[1])  # same seed, same noise
     with pytest.raises(ValueError, match="needs rng"):
-        PCCPlant(robot, noise_m=1e-3)
+        PCCPlant(robot, camera=CameraModel(noise_m=1e-3))
     with pytest.raises(ValueError, match=r"in \[0, 147.0\] N"):
         plant.apply(np.full(6, 200.0))
 
@@ -33,7 +38,7 @@ def test_pcc_plant_is_the_statics_model_with_a_camera():
 def test_twin_plant_holds_each_command_for_its_period_and_sees_the_twins_tip():
     robot = preset("default")
     twin = Twin(robot)
-    plant = TwinPlant(robot, dt_s=4 * twin.timestep_s, delay_steps=1)
+    plant = TwinPlant(robot, dt_s=4 * twin.timestep_s, camera=CameraModel(latency_s=4 * twin.timestep_s))
     assert plant.steps == 4
     first = plant.reset().tip_m
     commands = [np.array([4.0, 0, 1, 0, 2, 0]) * k for k in (1, 2, 3)]
@@ -55,3 +60,40 @@ def test_twin_plant_holds_each_command_for_its_period_and_sees_the_twins_tip():
     assert np.linalg.norm(truth[2][0] - truth[0][0]) > 1e-4  # the commands moved it
     with pytest.raises(ValueError, match="positive multiple of the twin's timestep"):
         TwinPlant(robot, dt_s=1.5 * twin.timestep_s)
+
+
+def test_a_tip_payload_bends_the_arm_as_its_weight_would():
+    # the PCC plant: the payload's weight as a tip force, the same as the statics with it;
+    # the twin: the last disk heavier, the arm's tip lower by about as much at rest
+    robot = preset("default")
+    T = np.array([6.0, 0, 2, 0, 4, 0])
+    loaded = PCCPlant(robot, tip_payload_kg=0.02)
+    loaded.reset()
+    tip = loaded.apply(T).tip_m
+    expected = PCCStatics(robot).solve(T, tip_force_n=0.02 * np.asarray(robot.gravity_m_s2)).tip_m
+    np.testing.assert_allclose(tip, expected, atol=1e-9)
+    bare = PCCPlant(robot)
+    bare.reset()
+    sag_pcc = bare.apply(T).tip_m - tip
+    assert np.linalg.norm(sag_pcc) > 1e-4
+    twin_tips = []
+    for mass in (0.0, 0.02):
+        plant = TwinPlant(robot, tip_payload_kg=mass)
+        plant.reset()
+        for _ in range(60):  # 3 s: at rest under the same tensions
+            m = plant.apply(T)
+        twin_tips.append(m.tip_m)
+    sag_twin = twin_tips[0] - twin_tips[1]
+    # the two models agree on the sag within a third (the twin against PCC: docs/validation)
+    assert np.linalg.norm(sag_twin - sag_pcc) < 0.35 * np.linalg.norm(sag_pcc), (sag_twin, sag_pcc)
+    # a payload can be added mid-run and taken off again; the twin keeps it through a reset
+    plant = TwinPlant(robot)
+    plant.set_payload(0.05)
+    assert plant.twin.payload_kg == 0.05
+    plant.twin.set_parameters(damping_scale=2.0)
+    mass = plant.twin._m.body_mass[plant.twin.disk_body_ids[-1]]
+    plant.set_payload(0.0)
+    assert plant.twin._m.body_mass[plant.twin.disk_body_ids[-1]] == pytest.approx(mass - 0.05)
+    for bad in (-0.1, float("nan"), "1"):
+        with pytest.raises(ValueError, match="mass >= 0"):
+            PCCPlant(robot, tip_payload_kg=bad)
