@@ -32,7 +32,7 @@ from bench.common import RESULTS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = (ROOT / "README.md", ROOT / "docs" / "results.md", ROOT / "docs" / "cli.md",
-         ROOT / "docs" / "training.md", ROOT / "docs" / "hardware.md")
+         ROOT / "docs" / "training.md", ROOT / "docs" / "hardware.md", ROOT / "docs" / "robustness.md")
 BLOCK = re.compile(r"(?P<open><!-- (?P<kind>bench|help):(?P<name>[^>]+?) -->\n)(?P<body>.*?)"
                    r"(?P<close><!-- /(?P=kind):(?P=name) -->)", re.S)
 HELP_COLUMNS = 100

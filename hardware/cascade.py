@@ -22,7 +22,16 @@ from tdcr_twin.control.tuners import agent_state
 from .config import RigConfig
 from .safety import SafetyMonitor
 
-__all__ = ["Cascade", "straight_tendon_lengths"]
+__all__ = ["Cascade", "straight_tendon_lengths", "tension_pi"]
+
+
+def tension_pi(rig: RigConfig, n_tendons: int) -> TensionPI:
+    """The inner per-tendon tension PI of ``rig`` (its [inner] bandwidth, rate limit and
+    period; its servos' angle limits), as the cascade and its plant model run it."""
+    lo, hi = rig.servos.winding_range_rad()
+    return TensionPI(n_tendons, TensionPIParams.from_stiffness(
+        rig.inner.series_stiffness_n_m, rig.servos.pulley_radius_m, bandwidth_hz=rig.inner.bandwidth_hz,
+        rate_limit_rad_s=rig.inner.rate_limit_rad_s, angle_min_rad=lo, angle_max_rad=hi, dt_s=rig.inner.period_s))
 
 
 def straight_tendon_lengths(robot) -> np.ndarray:
@@ -48,11 +57,7 @@ class Cascade:
         if self.n != len(rig.servos.ids):
             raise ValueError(f"robot {robot.name!r} has {self.n} tendons, the rig {len(rig.servos.ids)} servos")
         self.mtj = MTJController(robot, params)
-        lo, hi = rig.servos.winding_range_rad()
-        self.pi = TensionPI(self.n, TensionPIParams.from_stiffness(
-            rig.inner.series_stiffness_n_m, rig.servos.pulley_radius_m, bandwidth_hz=rig.inner.bandwidth_hz,
-            rate_limit_rad_s=rig.inner.rate_limit_rad_s, angle_min_rad=lo, angle_max_rad=hi,
-            dt_s=rig.inner.period_s))
+        self.pi = tension_pi(rig, self.n)
         self.safety = safety if safety is not None else SafetyMonitor(rig.safety, self.n)
         self.straight_m = straight_tendon_lengths(robot)
         self.desired_n = np.full(self.n, rig.safety.min_pretension_n)

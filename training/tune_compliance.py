@@ -45,7 +45,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from training.threads import one_thread_by_default
@@ -58,12 +58,13 @@ from scipy.optimize import minimize  # noqa: E402
 
 from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
 from tdcr_twin.control import FixedGains, Gains, MTJController  # noqa: E402
-from tdcr_twin.control.baselines import COMPLIANCE_FILE, compliance_params  # noqa: E402
+from tdcr_twin.control.baselines import COMPLIANCE_FILE, compliance_gains, compliance_params  # noqa: E402
 from tdcr_twin.tasks.evaluation import track  # noqa: E402
-from tdcr_twin.tasks.plants import PCCPlant, TwinPlant  # noqa: E402
+from tdcr_twin.tasks.camera import CameraModel  # noqa: E402
+from tdcr_twin.tasks.plants import PCCPlant, PlantVariant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.tasks.trajectories import eq15, eq17  # noqa: E402
-from tdcr_twin.sim.twin import Twin  # noqa: E402
+from tdcr_twin.sim.twin import RandomizationRanges, Twin  # noqa: E402
 from training.tune_baselines import fuzzy_from, to_gains, to_theta  # noqa: E402
 
 FAILURE_COST_M = 0.2  # a run that did not track [m]: well above any tracking run's RMSE
@@ -72,14 +73,45 @@ MARGIN_PATHS = 2
 GRID = {"kp": (0.25, 0.5, 1.0), "ki": (5.0, 10.0, 20.0), "kd": (0.0, 0.05, 0.15)}  # [-], [1/s], [s]
 
 
+def robust_family(robot, n_twins: int, seed: int) -> list[PlantVariant]:
+    """The robust family (``--family robust``) of the twin plant, drawn with ``seed``: the
+    nominal twin with the ideal camera (first: the gain margin is taken on it), with a USB
+    camera (30 fps, 60 +- 30 ms, 0.5 mm noise, 5 % dropped frames) and with a 150 ms one;
+    ``n_twins`` twins of the training ranges (``Twin.randomize``) each with a camera 0-120 ms
+    late; and the ranges' corners that are hardest to hold: damping 0.5x with 2 N of friction
+    per tendon and a 100 ms camera, damping 2x with 2 N."""
+    rng = np.random.default_rng([seed, 0xFA])
+    usb = CameraModel(latency_s=0.06, jitter_s=0.03, fps=30.0, noise_m=0.0005, drop_rate=0.05)
+    family = [PlantVariant("nominal"), PlantVariant("USB camera", camera=usb, seed=seed),
+              PlantVariant("150 ms", camera=CameraModel(latency_s=0.15))]
+    ranges = RandomizationRanges()
+    for k in range(n_twins):
+        drawn = Twin(robot).randomize(np.random.default_rng([seed, k]), ranges)
+        latency = float(rng.uniform(0.0, 0.12))
+        family.append(PlantVariant(f"twin {k}", camera=CameraModel(latency_s=latency, jitter_s=0.01, fps=30.0,
+                                                                    noise_m=0.0005), twin_parameters=drawn,
+                                   seed=seed + k))
+    n = robot.n_tendons
+    family += [PlantVariant("damping 0.5x, 2 N, 100 ms", camera=CameraModel(latency_s=0.1),
+                            twin_parameters={"damping_scale": 0.5, "tendon_friction_n": np.full(n, 2.0)}),
+               PlantVariant("damping 2x, 2 N", twin_parameters={"damping_scale": 2.0, "tendon_friction_n": np.full(n, 2.0)})]
+    return family
+
+
 class PlantSet:
     """The plants a candidate is scored on: fresh plant objects per run (a twin keeps its
-    randomized parameters across resets)."""
+    randomized parameters across resets). ``family`` "nominal": the nominal twin and
+    ``n_twins`` randomized ones, ideal camera; "robust": ``robust_family``."""
 
-    def __init__(self, robot, plant: str, n_twins: int, seed: int):
-        self.robot, self.plant = robot, plant
-        self.twins = []
-        if plant == "twin":
+    def __init__(self, robot, plant: str, n_twins: int, seed: int, family: str = "nominal"):
+        self.robot, self.plant, self.family = robot, plant, family
+        self.twins, self.variants = [], []
+        if family not in ("nominal", "robust"):
+            raise ValueError(f"family must be 'nominal' or 'robust', got {family!r}")
+        if plant == "twin" and family == "robust":
+            self.variants = robust_family(robot, n_twins, seed)
+            self.twins = [Twin(robot) for _ in self.variants]
+        elif plant == "twin":
             self.twins = [Twin(robot)]
             for k in range(n_twins):
                 tw = Twin(robot)
@@ -91,6 +123,8 @@ class PlantSet:
     def plants(self, dt_s: float) -> list:
         if self.plant == "pcc":
             return [PCCPlant(self.robot, dt_s=dt_s)]
+        if self.variants:
+            return [v.make(self.robot, "twin", dt_s=dt_s, twin=tw) for v, tw in zip(self.variants, self.twins)]
         return [TwinPlant(tw, dt_s=dt_s) for tw in self.twins]
 
 
@@ -105,9 +139,15 @@ def run_cost(robot, params, tuner, plant, traj) -> float:
     return float(min(rmse, FAILURE_COST_M))
 
 
+WORST_WEIGHT = 0.5  # the robust family's cost: (1 - this) x the mean run cost + this x the worst
+
+
 def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
-    """Mean run cost over ``paths`` x plants; ``make_tuner(scale)`` builds a fresh tuner."""
+    """Mean run cost over ``paths`` x plants (the robust family: with the worst run's,
+    ``WORST_WEIGHT``); ``make_tuner(scale)`` builds a fresh tuner."""
     costs = [run_cost(robot, params, make_tuner(1.0), p, traj) for traj in paths for p in plants.plants(params.dt_s)]
+    if plants.family == "robust":
+        return float((1 - WORST_WEIGHT) * np.mean(costs) + WORST_WEIGHT * np.max(costs))
     return float(np.mean(costs))
 
 
@@ -161,11 +201,13 @@ def entry_of(summary: dict) -> dict:
     def r4(v):  # four significant digits; what the log-coordinates give for a zero K_D is zero
         return 0.0 if abs(v) < 1e-9 else float(f"{v:.4g}")
 
-    return {"fixed": [r4(v) for v in fixed["gains"]],
+    params = {"tendon_damping_n_s_m": r4(fixed["tendon_damping_n_s_m"])} if fixed.get("tendon_damping_n_s_m") else {}
+    return {"fixed": [r4(v) for v in fixed["gains"]], **({"params": params} if params else {}),
             "fuzzy": {"ranges": {k: [[r4(v) for v in side] for side in r] for k, r in fuzzy["ranges"].items()},
                       "e_scale_m": r4(fuzzy["e_scale_m"]), "edot_scale_m_s": r4(fuzzy["edot_scale_m_s"])},
             "provenance": {"command": summary["command"], "training_paths": summary["training_paths"],
                            "validation_paths": summary["validation_paths"], "twins": summary["twins"],
+                           "family": summary.get("family", "nominal"),
                            "validation_fixed_m": fixed["validation_m"], "validation_fuzzy_m": fuzzy["validation_m"],
                            "report_only": summary.get("report_only", {})}}
 
@@ -201,6 +243,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--paths", type=int, default=6, help="training paths")
     ap.add_argument("--val-paths", type=int, default=6, help="validation paths")
     ap.add_argument("--twins", type=int, default=1, help="randomized twins besides the nominal one (twin plant)")
+    ap.add_argument("--family", choices=("nominal", "robust"), default="nominal",
+                    help="the twin plant's family: the nominal twin and --twins randomized ones with an ideal camera, "
+                         "or robust_family (cameras 0-150 ms late, the training ranges' corners; mean and worst in "
+                         "the cost; the tendon damping searched too)")
+    ap.add_argument("--damping-start", type=float, default=100.0, metavar="N_S_M",
+                    help="with --family robust: the tendon damping the search starts from [N s/m]")
+    ap.add_argument("--start-installed", action="store_true",
+                    help="skip the grid and start Nelder-Mead at the installed baseline's gains")
     ap.add_argument("--start", metavar="KPxy,KPz,KIxy,KIz,KDxy,KDz",
                     help="skip the grid and start Nelder-Mead here")
     ap.add_argument("--fixed-evals", type=int, default=45, help="Nelder-Mead evaluations after the grid")
@@ -239,15 +289,28 @@ def install_from(summary: dict, entry: dict) -> int:
     return 0
 
 
-def tune_fixed(search: Search, task: Task, start, evals: int) -> tuple[Gains, float]:
+DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
+
+
+def with_damping(params, theta):
+    """``params`` with the tendon damping of a 7-coordinate ``theta`` (the last: log of
+    tendon_damping_n_s_m + ``DAMPING_OFFSET_N_S_M``); a 6-coordinate one leaves them."""
+    if len(theta) == 6:
+        return params
+    return replace(params, tendon_damping_n_s_m=float(max(np.exp(theta[6]) - DAMPING_OFFSET_N_S_M, 0.0)))
+
+
+def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: float | None = None):
     """Stage 1: the grid (unless ``start``), Nelder-Mead from its best, then the validation
-    paths pick among the start, the search's best and its runner-up. Returns the gains and
-    their validation cost [m]."""
-    robot, params = task.robot, task.params
+    paths pick among the start, the search's best and its runner-up. With ``damping_start``
+    [N s/m] the tendon damping is a seventh coordinate. Returns the gains, the MTJ parameters
+    (with the tendon damping found) and their validation cost [m]."""
+    robot = task.robot
 
     def f_fixed(theta):
-        g = to_gains(theta)
-        return search.record("fixed", {"gains": g.as_vector().tolist()},
+        g, params = to_gains(theta[:6]), with_damping(task.params, theta)
+        return search.record("fixed", {"gains": g.as_vector().tolist(),
+                                       "tendon_damping_n_s_m": params.tendon_damping_n_s_m},
                              candidate_cost(robot, params, lambda k: FixedGains(g.scaled(k)), task.plants, task.train))
 
     if start is None:
@@ -258,19 +321,28 @@ def tune_fixed(search: Search, task: Task, start, evals: int) -> tuple[Gains, fl
         best = np.array(search.best("fixed")["gains"])
         start = best[[0, 2, 3, 5, 6, 8]]
     theta0 = to_theta(start)
-    simplex = np.vstack([theta0] + [theta0 + np.log(2.0) * np.eye(6)[i] for i in range(6)])
+    if damping_start is not None:
+        theta0 = np.append(theta0, np.log(damping_start + DAMPING_OFFSET_N_S_M))
+    n = len(theta0)
+    simplex = np.vstack([theta0] + [theta0 + np.log(2.0) * np.eye(n)[i] for i in range(n)])
     minimize(f_fixed, theta0, method="Nelder-Mead",
              options={"maxfev": evals, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6})
     ranked = sorted((r for r in search.log if r["stage"] == "fixed"), key=lambda r: r["cost_m"])
-    candidates = [ranked[0]["gains"], ranked[1]["gains"] if len(ranked) > 1 else ranked[0]["gains"],
-                  to_gains(theta0).as_vector().tolist()]
-    val_costs = [set_cost(robot, params, lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), task.val_plants,
-                          task.val) for g in candidates]
-    fixed = Gains.from_vector(candidates[int(np.argmin(val_costs))])
-    search.save(fixed={"gains": fixed.as_vector().tolist(), "validation_m": min(val_costs),
-                       "validation_candidates": [{"gains": g, "validation_m": c} for g, c in zip(candidates, val_costs)]})
-    print(f"fixed: {np.round(fixed.as_vector(), 4).tolist()}  validation {min(val_costs) * 1e3:.2f} mm", file=sys.stderr)
-    return fixed, min(val_costs)
+    start_params = with_damping(task.params, theta0)
+    candidates = [(r["gains"], r.get("tendon_damping_n_s_m", 0.0)) for r in ranked[:2]] + \
+                 [(to_gains(theta0[:6]).as_vector().tolist(), start_params.tendon_damping_n_s_m)]
+    val_costs = [set_cost(robot, replace(task.params, tendon_damping_n_s_m=c),
+                          lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), task.val_plants, task.val)
+                 for g, c in candidates]
+    best = int(np.argmin(val_costs))
+    fixed, damping = Gains.from_vector(candidates[best][0]), candidates[best][1]
+    search.save(fixed={"gains": fixed.as_vector().tolist(), "tendon_damping_n_s_m": damping,
+                       "validation_m": min(val_costs),
+                       "validation_candidates": [{"gains": g, "tendon_damping_n_s_m": c, "validation_m": v}
+                                                 for (g, c), v in zip(candidates, val_costs)]})
+    print(f"fixed: {np.round(fixed.as_vector(), 4).tolist()}, tendon damping {damping:.1f} N s/m  validation "
+          f"{min(val_costs) * 1e3:.2f} mm", file=sys.stderr)
+    return fixed, replace(task.params, tendon_damping_n_s_m=damping), min(val_costs)
 
 
 def tune_fuzzy(search: Search, task: Task, fixed: Gains, evals: int) -> tuple[np.ndarray, float]:
@@ -313,16 +385,23 @@ def main(argv=None) -> int:
     command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
     task = Task(robot, params,
-                PlantSet(robot, args.plant, args.twins, args.seed),
+                PlantSet(robot, args.plant, args.twins, args.seed, args.family),
                 training_paths(robot, np.random.default_rng(args.seed), args.paths),
-                PlantSet(robot, args.plant, args.twins, args.seed + 1),
+                PlantSet(robot, args.plant, args.twins, args.seed + 1, args.family),
                 training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths))
     search = Search(out / f"compliance_{robot.name}_{args.plant}.json", {
         "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
         "training_paths": [p.name for p in task.train], "validation_paths": [p.name for p in task.val],
-        "twins": 1 + args.twins if args.plant == "twin" else 0, "seed": args.seed})
+        "twins": len(task.plants.twins) if args.plant == "twin" else 0, "seed": args.seed, "family": args.family,
+        "plants": [v.name for v in task.plants.variants]})
 
-    fixed, fixed_val = tune_fixed(search, task, args.start, args.fixed_evals)
+    start = args.start
+    if start is None and args.start_installed:
+        start = compliance_gains(robot.name, args.plant).as_vector()[[0, 2, 3, 5, 6, 8]]
+    robust = args.family == "robust" and args.plant == "twin"
+    fixed, params, fixed_val = tune_fixed(search, task, start, args.fixed_evals,
+                                          damping_start=args.damping_start if robust else None)
+    task = replace(task, params=params)
     fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
     report = {} if args.no_report else report_runs(task, fixed, fuzzy_theta)
     fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, fixed.as_vector()))

@@ -4,7 +4,11 @@ frame every control period); a USB camera (30 fps, 60 ms late with 30 ms of jitt
 of noise, 5 % of the frames dropped); a 20 g tip payload; twins inside the training ranges
 (configs/randomization.toml: damping 0.5-2x, friction 0-2 N per tendon, stiffness and disk
 mass 0.9-1.1x) and outside them (friction 2-3 N per tendon, damping 0.3-0.5x or 2-3x, either
-side equally likely); the same inside twins with the 100 ms camera. ``--workspace`` adds the
+side equally likely); the same inside twins with the 100 ms camera; on `long` (the rig's
+robot), the rig's cascade (hardware.cascade_plant: the tension PI at 10 ms, the servos' speed
+and resolution, the series springs, the 40 N soft limit) with the emulator's cameras (20 fps,
+50 ms late) on the emulator's robot as shipped (configs/emulator.toml) and with 1.5 N friction and
+0.6x damping (configs/emulator_friction.toml). ``--workspace`` adds the
 workspace benchmark's holds and paths (tdcr_twin.tasks.benchmark) on the nominal twin, with
 the 100 ms camera and on the inside twins (hold i and path i on twin i).
 
@@ -41,6 +45,7 @@ from tdcr_twin.tasks.plants import PlantVariant
 from tdcr_twin.tasks.trajectories import eq15, eq17
 
 ROBUSTNESS_SEED = 0x5EED25  # this bench's twins and cameras: nobody tunes on them
+RIG_ARM = "long"  # configs/rig.toml's robot: the cascade rows run on it
 PATHS = {"default": eq15, "long": eq17}
 CONTROLLERS = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl")
 USB_CAMERA = CameraModel(latency_s=0.06, jitter_s=0.03, fps=30.0, noise_m=0.0005, drop_rate=0.05)
@@ -70,8 +75,21 @@ def outside_draws(n_tendons: int, n: int, seed: int = ROBUSTNESS_SEED) -> list[d
     return out
 
 
-def conditions(n_tendons: int, twins: int) -> dict[str, list[PlantVariant]]:
-    """The table's rows: condition name -> the plant variants it runs (one run each)."""
+CASCADE_CAMERA = CameraModel(latency_s=0.05, jitter_s=0.01, fps=20.0, noise_m=0.0003)  # the emulator's cameras
+
+
+def _emulated(name: str) -> dict:
+    """The twin parameters of an emulator config (configs/NAME)."""
+    from hardware.emulator.physics import EmulatorConfig
+
+    c = EmulatorConfig.load(Path(__file__).resolve().parents[2] / "configs" / name)
+    return {"damping_scale": c.damping_scale, "stiffness_scale": c.stiffness_scale, "tendon_friction_n": c.tendon_friction_n}
+
+
+def conditions(n_tendons: int, twins: int, cascade: bool = False) -> dict[str, list[PlantVariant]]:
+    """The table's rows: condition name -> the plant variants it runs (one run each); with
+    ``cascade``, the rig's inner loop and servos (``hardware.cascade_plant``) on the emulator's
+    robot as shipped (configs/emulator.toml) and on configs/emulator_friction.toml's."""
     delayed = {f"delay {ms} ms": [PlantVariant(f"delay {ms} ms", camera=CameraModel(latency_s=ms / 1e3))]
                for ms in DELAYS_MS}
     inside, outside = inside_draws(n_tendons, twins), outside_draws(n_tendons, twins)
@@ -84,12 +102,16 @@ def conditions(n_tendons: int, twins: int) -> dict[str, list[PlantVariant]]:
         "outside": [PlantVariant(f"outside {i}", twin_parameters=d) for i, d in enumerate(outside)],
         "inside + 100 ms": [PlantVariant(f"inside {i} + 100 ms", camera=CameraModel(latency_s=0.1), twin_parameters=d)
                             for i, d in enumerate(inside)],
+        **({"cascade": [PlantVariant("cascade", camera=CASCADE_CAMERA, twin_parameters=_emulated("emulator.toml"))],
+            "cascade 1.5 N 0.6x": [PlantVariant("cascade", camera=CASCADE_CAMERA,
+                                                twin_parameters=_emulated("emulator_friction.toml"))]}
+           if cascade else {}),
     }
 
 
-def _controller(name: str, arm: str):
+def _controller(name: str, arm: str, **overrides):
     base, _, law = name.partition("-")
-    return make_controller(base, arm, "twin", law=law or None)
+    return make_controller(base, arm, "twin", law=law or None, **overrides)
 
 
 def path_job(job) -> dict:
@@ -100,8 +122,21 @@ def path_job(job) -> dict:
     robot = preset(arm)
     t0 = time.perf_counter()
     try:
-        tuner, params = _controller(name, arm)
-        res = track(MTJController(robot, params), tuner, variant.make(robot, "twin", dt_s=params.dt_s), PATHS[arm]())
+        if variant.name == "cascade":  # the rig's cascade: its soft limit bounds the tensions
+            from hardware.cascade_plant import CascadePlant
+            from hardware.config import RigConfig
+            from tdcr_twin.sim.model import ModelOptions
+            from tdcr_twin.sim.twin import Twin
+
+            rig = RigConfig.load()
+            tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n)
+            twin = Twin(robot, ModelOptions(timestep_s=0.005))
+            twin.set_parameters(**variant.twin_parameters)
+            plant = CascadePlant(twin, rig, camera=variant.camera, rng=np.random.default_rng(variant.seed))
+        else:
+            tuner, params = _controller(name, arm)
+            plant = variant.make(robot, "twin", dt_s=params.dt_s)
+        res = track(MTJController(robot, params), tuner, plant, PATHS[arm]())
         m = res.metrics
         out = {"rmse_m": m["rmse_m"]["norm"], "tracked": m["tracked"], "problems": sorted(m["problems"]),
                "tension_max_n": m["tension_max_n"]}
@@ -210,7 +245,7 @@ def main(argv=None) -> int:
     results: dict = {}
     with Bench("robustness", args) as bench:
         for arm in arms:
-            conds = conditions(preset(arm).n_tendons, args.twins)
+            conds = conditions(preset(arm).n_tendons, args.twins, cascade=arm == RIG_ARM)
             jobs = [(arm, name, v) for name in names for vs in conds.values() for v in vs]
             runs = iter(run_all(path_job, jobs, args.workers, f"{arm} {PATHS[arm]().name}"))
             results[arm] = {name: {c: {"runs": [next(runs) for _ in vs]} for c, vs in conds.items()} for name in names}

@@ -124,7 +124,8 @@ def baseline_params(**overrides) -> MTJParams:
 # The compliance baselines' reference governor and null-space leak (MTJParams.error_limit_m,
 # null_leak_s) and its tip prediction over the camera frame's age (predict_tip: no change
 # with an ideal camera); the choices are explained in control/mtj.py's docstring.
-COMPLIANCE_LAW = {"error_limit_m": 0.03, "null_leak_s": 0.3, "predict_tip": True}
+COMPLIANCE_LAW = {"error_limit_m": 0.03, "null_leak_s": 0.3, "predict_tip": True, "tip_offset_age_s": 0.1,
+                  "tendon_damping_highpass_s": 0.1}
 
 
 def compliance_params(**overrides) -> MTJParams:
@@ -144,6 +145,13 @@ def _compliance_entry(robot_name: str, plant: str) -> dict | None:
               file=sys.stderr)
         entry = COMPLIANCE_BASELINES.get("default", {}).get(plant)
     return entry
+
+
+def compliance_tuned_params(robot_name: str, plant: str) -> dict:
+    """The MTJ parameters tuned with the compliance law's gains for ``robot_name`` on ``plant``
+    (the entry's "params": the tendon damping of a robust search), {} where none were."""
+    entry = _compliance_entry(robot_name, plant)
+    return dict(entry.get("params", {})) if entry is not None else {}
 
 
 def compliance_gains(robot_name: str, plant: str) -> Gains:
@@ -241,4 +249,4 @@ def make_controller(controller: str, robot_name: str, plant: str, *, law: str | 
         raise ValueError(f"explicit gains apply to the fixed controller only, not to {controller!r}")
     else:
         tuner = compliance_fuzzy(robot_name, plant)
-    return tuner, compliance_params(**param_overrides)
+    return tuner, compliance_params(**{**compliance_tuned_params(robot_name, plant), **param_overrides})

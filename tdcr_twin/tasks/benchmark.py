@@ -290,11 +290,16 @@ def benchmark_paths(robot: Robot, rng: np.random.Generator, *, slots=BENCHMARK_P
 @dataclass(frozen=True)
 class ControllerSpec:
     """A controller of the benchmark: ``name``, ``tuner_factory(robot, plant_name)`` -> a fresh
-    gain tuner (``control.tuners.GainTuner``), and the MTJ parameters it runs with."""
+    gain tuner (``control.tuners.GainTuner``), and the MTJ parameters it runs with
+    (``params_factory(robot, plant_name)`` where they were tuned per arm and plant)."""
 
     name: str
     tuner_factory: Callable
     params: object
+    params_factory: Callable | None = None
+
+    def params_for(self, robot: Robot, plant_name: str):
+        return self.params if self.params_factory is None else self.params_factory(robot, plant_name)
 
 
 def _paper(name: str) -> ControllerSpec:
@@ -304,7 +309,8 @@ def _paper(name: str) -> ControllerSpec:
 def _compliance(name: str) -> ControllerSpec:
     return ControllerSpec(f"{name}-compliance",
                           lambda robot, plant_name: make_controller(name, robot.name, plant_name, law="compliance")[0],
-                          compliance_params())
+                          compliance_params(),
+                          lambda robot, plant_name: make_controller(name, robot.name, plant_name, law="compliance")[1])
 
 
 def _drl_compliance() -> ControllerSpec:
@@ -347,10 +353,11 @@ def _plant(robot: Robot, plant_name: str, dt_s: float, variant: PlantVariant | N
 
 def _run(robot: Robot, spec: ControllerSpec, plant_name: str, preroll_timeout_s: float,
          variant: PlantVariant | None = None):
-    plant = _plant(robot, plant_name, spec.params.dt_s, variant)
+    params = spec.params_for(robot, plant_name)
+    plant = _plant(robot, plant_name, params.dt_s, variant)
     straight = plant.reset().tip_m
     return straight, plant, lambda trajectory: track(
-        MTJController(robot, spec.params), spec.tuner_factory(robot, plant_name), plant, trajectory,
+        MTJController(robot, params), spec.tuner_factory(robot, plant_name), plant, trajectory,
         preroll_timeout_s=preroll_timeout_s)
 
 
@@ -393,7 +400,7 @@ def hold_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, sta
     part = TrackingResult(res.time_s[leg], res.reference_m[leg], res.tip_m[leg], res.tensions_n[leg], res.gains[leg],
                           res.preroll_s, res.preroll_converged, preroll_error_m=res.preroll_error_m,
                           failure=res.failure, failed_in_preroll=res.failed_in_preroll)
-    m = part.compute_metrics(controller_spec.params.floor_n, robot.tendons.working_limit_n)
+    m = part.compute_metrics(controller_spec.params_for(robot, plant_name).floor_n, robot.tendons.working_limit_n)
     err = np.linalg.norm(part.reference_m - part.tip_m, axis=1)
     complete = res.failure is None and int(leg.sum()) == n_expected and n_expected > 0
     final = float(err[-1]) if complete else float("inf")

@@ -72,3 +72,47 @@ def test_bad_arguments_and_an_unfinished_search_are_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         tc.main(["--install-from", str(partial)])
     assert exc.value.code == 2 and "not finished" in capsys.readouterr().err
+
+
+def test_the_robust_family_spans_cameras_and_the_training_ranges_corners_with_its_own_draws(monkeypatch):
+    robot = preset("default")
+    fam = tc.robust_family(robot, 2, seed=0)
+    names = [v.name for v in fam]
+    assert names[0] == "nominal" and fam[0].camera is None and not fam[0].twin_parameters  # the margin's plant
+    latencies = [v.camera.latency_s for v in fam if v.camera is not None]
+    assert max(latencies) >= 0.15 and any(0 < lat < 0.15 for lat in latencies)
+    damping = [v.twin_parameters.get("damping_scale", 1.0) for v in fam]
+    assert min(damping) == 0.5 and max(damping) == 2.0  # the corners of configs/randomization.toml
+    twins = [v for v in fam if v.name.startswith("twin ")]
+    assert len(twins) == 2 and twins[0].twin_parameters != twins[1].twin_parameters
+    other = tc.robust_family(robot, 2, seed=1)  # the validation family: other draws
+    assert other[3].twin_parameters["damping_scale"] != twins[0].twin_parameters["damping_scale"]
+    costs = [0.001, 0.003, 0.002]
+
+    class Fixed(tc.PlantSet):  # the robust cost: (1 - w) mean + w worst
+        def __init__(self):
+            self.family = "robust"
+
+        def plants(self, dt_s):
+            return costs
+
+    from tdcr_twin.control.baselines import compliance_params
+
+    monkeypatch.setattr(tc, "run_cost", lambda robot, params, tuner, plant, traj: plant)
+    got = tc.set_cost(robot, compliance_params(), lambda k: None, Fixed(), [None])
+    assert got == pytest.approx((1 - tc.WORST_WEIGHT) * np.mean(costs) + tc.WORST_WEIGHT * max(costs))
+
+
+def test_the_tendon_damping_coordinate_round_trips_and_reaches_zero():
+    from tdcr_twin.control.baselines import compliance_params
+
+    p = compliance_params()
+    assert tc.with_damping(p, np.zeros(6)) is p  # six coordinates: the gains only
+    theta = np.append(np.zeros(6), np.log(250.0 + tc.DAMPING_OFFSET_N_S_M))
+    assert tc.with_damping(p, theta).tendon_damping_n_s_m == pytest.approx(250.0)
+    assert tc.with_damping(p, np.append(np.zeros(6), -50.0)).tendon_damping_n_s_m == 0.0
+    entry = tc.entry_of({"command": "c", "training_paths": [], "validation_paths": [], "twins": 8, "family": "robust",
+                         "fixed": {"gains": [1] * 9, "tendon_damping_n_s_m": 123.456, "validation_m": 0.01},
+                         "fuzzy": {"ranges": {"kp": [[1] * 3, [2] * 3]}, "e_scale_m": 0.01, "edot_scale_m_s": 0.05,
+                                   "validation_m": 0.01}})
+    assert entry["params"] == {"tendon_damping_n_s_m": 123.5} and entry["provenance"]["family"] == "robust"

@@ -97,3 +97,27 @@ def test_a_tip_payload_bends_the_arm_as_its_weight_would():
     for bad in (-0.1, float("nan"), "1"):
         with pytest.raises(ValueError, match="mass >= 0"):
             PCCPlant(robot, tip_payload_kg=bad)
+
+
+def test_a_plant_variant_makes_its_camera_payload_and_twin_parameters_and_refuses_them_on_pcc():
+    from tdcr_twin.tasks.camera import CameraModel
+    from tdcr_twin.tasks.plants import PlantVariant, PCCPlant, TwinPlant
+
+    robot = preset("default")
+    v = PlantVariant("x", camera=CameraModel(latency_s=0.1), tip_payload_kg=0.01,
+                     twin_parameters={"damping_scale": 0.5, "tendon_friction_n": 1.5})
+    plant = v.make(robot, "twin")
+    assert isinstance(plant, TwinPlant) and plant.tip_payload_kg == 0.01
+    params = plant.twin.parameters()
+    assert np.allclose(params["tendon_frictionloss"], 1.5)
+    m = plant.reset()
+    for _ in range(3):
+        m = plant.apply(np.full(6, 2.0))
+    assert m.tip_age_s == pytest.approx(0.1)  # the camera's latency: two periods
+    again = PlantVariant("y").make(robot, "twin", twin=plant.twin)  # a reused twin is set back to nominal
+    assert np.allclose(again.twin.parameters()["tendon_frictionloss"], Twin(robot).parameters()["tendon_frictionloss"])
+    with pytest.raises(ValueError, match="the PCC plant has none of them"):
+        v.make(robot, "pcc")
+    assert isinstance(PlantVariant("p", tip_payload_kg=0.01).make(robot, "pcc"), PCCPlant)
+    with pytest.raises(ValueError, match="plant must be"):
+        PlantVariant().make(robot, "rig")
