@@ -66,7 +66,7 @@ from .config import DEFAULT_RIG, RigConfig
 from .log import CycleLog, load_log, named, stacked, tracking_result
 from .safety import Trip
 
-__all__ = ["MAX_LATE_FRACTION", "MAX_TENSION_OUT_FRACTION", "CascadeRun", "RunVerdict", "judge", "main",
+__all__ = ["FLOOR_MARGIN_N", "MAX_LATE_FRACTION", "MAX_TENSION_OUT_FRACTION", "CascadeRun", "RunVerdict", "judge", "main",
            "results_verdict", "run_problems", "step_windings", "tension_tolerance_n", "write_tracking_results"]
 
 GOLDEN_ANGLE_RAD = np.pi * (3 - np.sqrt(5))  # 137.5 degrees: successive step directions never repeat
@@ -80,6 +80,13 @@ MEASURED_PHASES = ("track", "harmonic", "steps")  # the phases whose log is the 
 # eq. 17 runs: 1-9 of 7000 cycles), one that cannot, far more (27 % of a run at time scale 1
 # on a loaded 2-core machine).
 MAX_LATE_FRACTION = 0.05
+# The MTJ's pretension floor sits this far above the rig's min_pretension_n [N]: the inner loop
+# (3 Hz) lags a desired tension that moves quickly (the tendon damping moves it every period),
+# and a tendon held at the floor itself dipped below min_pretension_n by more than the
+# tolerance in 6-15 % of the cycles on the emulator (configs/emulator.toml, eq. 17; 0 % on the
+# cascade plant with a 1 N margin, 5 % without).
+FLOOR_MARGIN_N = 1.0
+
 # tensions_out_of_limits: desired tensions are clamped to [min_pretension_n, soft_limit_n]
 # and the tension PI, a first-order loop on the series spring without overshoot at its
 # design period, holds a measured tension within ``tension_tolerance_n`` of the desired one.
@@ -652,7 +659,8 @@ def build_run(args, cfg: RigConfig) -> RunSetup:
     traj = load_trajectory(args.trajectory)
     try:  # a real arm runs the gains tuned on the twin, the plant it was identified as
         tuner, params = make_controller(args.controller, robot.name, "twin", law=args.law, policy=args.policy,
-                                        dt_s=cfg.outer_period_s, limit_n=cfg.safety.soft_limit_n)
+                                        dt_s=cfg.outer_period_s, limit_n=cfg.safety.soft_limit_n,
+                                        floor_n=cfg.safety.min_pretension_n + FLOOR_MARGIN_N)
     except (ValueError, OSError) as exc:
         raise BadInput(exc) from None
     cascade = Cascade(robot, cfg, tuner, params)

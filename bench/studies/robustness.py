@@ -187,6 +187,37 @@ def summary(runs: list) -> dict:
             "tracked": int(sum(x["tracked"] for x in runs)), "n": len(runs)}
 
 
+SUMMARY_COLUMNS = (("nominal", "nominal"), ("delay 50 ms", "50 ms"), ("delay 100 ms", "100 ms"),
+                   ("USB camera", "USB camera"), ("inside", "inside: mean / worst"), ("outside", "outside: mean / worst"),
+                   ("inside + 100 ms", "inside + 100 ms: mean"), ("cascade", "cascade (emulator)"),
+                   ("cascade 1.5 N 0.6x", "cascade 1.5 N, 0.6x"))
+
+
+def summary_markdown(results: dict) -> str:
+    """The README's table: per arm and controller, the RMSE [mm] of each condition (mean /
+    worst over the twins inside and outside the ranges; how many runs did not track)."""
+    head = [c for c, _ in SUMMARY_COLUMNS if any(c in rows for arm in results.values() for n, rows in arm.items()
+                                                   if n != "workspace")]
+    label = dict(SUMMARY_COLUMNS)
+    lines = ["| path, arm | controller | " + " | ".join(label[c] for c in head) + " |",
+             "|---|---|" + "---|" * len(head)]
+    for arm, by_name in results.items():
+        for name, rows in by_name.items():
+            if name == "workspace":
+                continue
+            cells = []
+            for c in head:
+                s = rows.get(c)
+                if s is None:
+                    cells.append("")
+                    continue
+                mark = "" if s["tracked"] == s["n"] else f" ({s['n'] - s['tracked']}/{s['n']} not tracked)"
+                both = c in ("inside", "outside")
+                cells.append((f"{s['mean_mm']:.1f} / {s['worst_mm']:.1f}" if both else f"{s['mean_mm']:.1f}") + mark)
+            lines.append(f"| {PATHS[arm]().name}, `{arm}` | {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def plot(results: dict, conds: dict, path: Path) -> None:
     import matplotlib
 
@@ -266,6 +297,7 @@ def main(argv=None) -> int:
                         for c, s in rows.items():
                             print(f"{'ws':<5} {arm:<8} {name:<12} {c:<16} holds {s['held']:>2}/{s['holds']:<3} "
                                   f"paths median {s['path_median_mm']:.2f} mm, tracked {s['paths_tracked']}/{s['paths']}")
+        bench.keep(summary_markdown(results), "summary")
         plot({a: {n: results[a][n] for n in names} for a in arms},
              conditions(preset(arms[0]).n_tendons, args.twins), out / "robustness.png")
         (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
