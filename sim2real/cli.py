@@ -9,6 +9,8 @@ import argparse
 import sys
 
 from hardware.config import DEFAULT_RIG
+
+DEFAULT_RIG_NAME = "configs/rig.toml"  # identify's --rig default: DEFAULT_RIG, named as the help shows it
 from tdcr_twin import cli as twin_cli
 from tdcr_twin.robot import load
 
@@ -86,7 +88,8 @@ def cmd_identify(args) -> int:
     bad = [f for f in fit if f not in ID_PARAMETERS]
     if bad:
         raise ValueError(f"--fit: unknown parameter(s) {bad}; choose from {', '.join(ID_PARAMETERS)}")
-    replay = LogReplay(robot, ServoDrive.from_rig_toml(args.rig), args.log)
+    rig = DEFAULT_RIG if args.rig == DEFAULT_RIG_NAME else args.rig  # the help names it relative to the checkout
+    replay = LogReplay(robot, ServoDrive.from_rig_toml(rig), args.log)
     t0 = time.time()
     print(f"{len(replay.t_cam)} camera samples over {replay.t_cam[-1] - replay.t_cam[0]:.1f} s; fitting "
           f"{', '.join(fit)} on the first {args.train_fraction:.0%}", file=sys.stderr)
@@ -142,8 +145,9 @@ def add_commands(sub) -> None:
                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     idf.add_argument("--log", required=True, help="hardware log (log.csv of python -m hardware.run)")
     idf.add_argument("--robot", default="long", help="preset name or robot TOML (the rig's robot)")
-    idf.add_argument("--rig", default=str(DEFAULT_RIG),
-                     help="rig file the log was recorded with (pulley, zero ticks, series stiffness)")
+    idf.add_argument("--rig", default=DEFAULT_RIG_NAME,
+                     help="rig file the log was recorded with (pulley, zero ticks, series stiffness; the default is "
+                          "the checkout's)")
     idf.add_argument("--fit", default="stiffness_scale,damping_scale,tendon_friction_n,camera_delay_s",
                      help="comma-separated parameters to fit (others nominal), from: "
                           f"{', '.join(ID_PARAMETERS)}; damping and camera_delay_s separate only on a "
