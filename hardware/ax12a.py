@@ -37,6 +37,7 @@ TICKS_PER_RAD = 1.0 / RAD_PER_TICK
 # the no-load maximum of 114 rpm at 12 V (datasheet)
 RPM_PER_SPEED_UNIT = 0.111
 NO_LOAD_SPEED_RAD_S = 114 * 2 * math.pi / 60
+STALL_TORQUE_NM = 1.5  # AX-12A datasheet, at 12 V
 
 
 def moving_speed_rad_s(register):

@@ -22,7 +22,7 @@ from tdcr_twin.control.tuners import agent_state
 from .config import RigConfig
 from .safety import SafetyMonitor
 
-__all__ = ["Cascade", "straight_tendon_lengths", "tension_pi"]
+__all__ = ["Cascade", "servo_tendon_lengths", "straight_tendon_lengths", "tension_pi"]
 
 
 def tension_pi(rig: RigConfig, n_tendons: int) -> TensionPI:
@@ -32,6 +32,14 @@ def tension_pi(rig: RigConfig, n_tendons: int) -> TensionPI:
     return TensionPI(n_tendons, TensionPIParams.from_stiffness(
         rig.inner.series_stiffness_n_m, rig.servos.pulley_radius_m, bandwidth_hz=rig.inner.bandwidth_hz,
         rate_limit_rad_s=rig.inner.rate_limit_rad_s, angle_min_rad=lo, angle_max_rad=hi, dt_s=rig.inner.period_s))
+
+
+def servo_tendon_lengths(rig: RigConfig, straight_m, ticks, tensions_n) -> np.ndarray:
+    """Tendon lengths (n,) [m] from servo positions [ticks] and tensions [N] (module docstring):
+    ``straight_m`` (``straight_tendon_lengths``) less the winding, plus the spring's stretch."""
+    T = np.maximum(np.asarray(tensions_n, float), 0.0)
+    return (np.asarray(straight_m, float) - rig.servos.pulley_radius_m * rig.servos.winding_rad(ticks)
+            + T / rig.inner.series_stiffness_n_m)
 
 
 def straight_tendon_lengths(robot) -> np.ndarray:
@@ -72,9 +80,7 @@ class Cascade:
 
     def tendon_lengths(self, ticks, tensions_n) -> np.ndarray:
         """Servo-derived tendon lengths (n,) [m] (module docstring)."""
-        winding = self.rig.servos.winding_rad(ticks)
-        T = np.maximum(np.asarray(tensions_n, float), 0.0)
-        return self.straight_m - self.rig.servos.pulley_radius_m * winding + T / self.rig.inner.series_stiffness_n_m
+        return servo_tendon_lengths(self.rig, self.straight_m, ticks, tensions_n)
 
     def outer(self, t_s: float, tip_m, ticks, tensions_n, reference_m, reference_velocity_m_s, *,
               tip_age_s: float = 0.0) -> np.ndarray:

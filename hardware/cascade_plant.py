@@ -17,7 +17,7 @@ configs/rig.toml), ``outer_every`` times:
    so the tension follows from the servo's angle and the arm's motion.
 
 The measurement is what the cascade sees: the camera's tip (``camera``, as the other plants),
-the servo-derived tendon lengths (``Cascade.tendon_lengths``: straight length minus pulley
+the servo-derived tendon lengths (``cascade.servo_tendon_lengths``, as the cascade computes them: straight length minus pulley
 radius times the winding of the ticks, plus the spring's stretch) and the load cells'
 tensions (with ``loadcell_noise_n`` of noise). The emulator's body
 (``hardware.emulator.physics.RobotBody``) is the same model behind a serial bus;
@@ -31,13 +31,12 @@ import numpy as np
 from tdcr_twin.tasks.camera import Camera, CameraModel
 from tdcr_twin.tasks.plants import Measurement
 
-from .ax12a import TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
-from .cascade import straight_tendon_lengths, tension_pi
+from .ax12a import STALL_TORQUE_NM, TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
+from .cascade import servo_tendon_lengths, straight_tendon_lengths, tension_pi
 from .config import RigConfig
 
-__all__ = ["CascadePlant", "STALL_TORQUE_NM"]
+__all__ = ["CascadePlant"]
 
-STALL_TORQUE_NM = 1.5  # AX-12A datasheet, at 12 V
 TIMESTEP_S = 0.005  # the physics timestep of a twin built here: the emulator's (configs/emulator.toml)
 
 
@@ -83,6 +82,7 @@ class CascadePlant:
         self.stall_n = STALL_TORQUE_NM * self.rig.servos.torque_limit / 1023.0 / self.r
         self.backlash_rad, self.loadcell_noise_n = float(backlash_rad), float(loadcell_noise_n)
         self.pi = tension_pi(self.rig, self.n)
+        self.measured_straight_m = straight_tendon_lengths(self.robot)  # what the cascade takes as straight
         self.camera = Camera(camera, rng)
         self.rng = np.random.default_rng() if rng is None else rng
         self.twin.set_payload(tip_payload_kg)
@@ -129,8 +129,7 @@ class CascadePlant:
                 stalled = self.tension >= self.stall_n
                 move = np.where(stalled & (np.sign(move) == s.direction), 0.0, move)
                 self.shaft = self.shaft + move
-                half = self.backlash_rad / 2
-                self.pulley = np.clip(self.pulley, self.shaft - half, self.shaft + half)
+                self.pulley = np.clip(self.pulley, self.shaft - self.backlash_rad / 2, self.shaft + self.backlash_rad / 2)
                 self._wind()
                 self.twin.step(1)
                 self.tension = self.twin.tendon_tensions()
@@ -141,17 +140,13 @@ class CascadePlant:
             return self.tension.copy()
         return self.tension + self.loadcell_noise_n * self.rng.standard_normal(self.n)
 
-    def tendon_lengths(self, ticks, tensions_n) -> np.ndarray:
-        """Servo-derived tendon lengths [m], as ``Cascade.tendon_lengths`` computes them."""
-        T = np.maximum(np.asarray(tensions_n, float), 0.0)
-        return straight_tendon_lengths(self.robot) - self.r * self.winding_rad(ticks) + T / self.k
-
     def _measure(self) -> Measurement:
         t = self.twin
         self.camera.record(t.time_s, t.tip_position())
         tip, age = self.camera.see(t.time_s)
         cells = self.load_cells()
-        return Measurement(t.time_s, tip, self.tendon_lengths(self.ticks, cells), cells, age)
+        return Measurement(t.time_s, tip, servo_tendon_lengths(self.rig, self.measured_straight_m, self.ticks, cells),
+                           cells, age)
 
     @property
     def true_tip_m(self) -> np.ndarray:

@@ -86,7 +86,7 @@ def robust_family(robot, n_twins: int, seed: int) -> list[PlantVariant]:
               PlantVariant("150 ms", camera=CameraModel(latency_s=0.15))]
     ranges = RandomizationRanges()
     for k in range(n_twins):
-        drawn = Twin(robot).randomize(np.random.default_rng([seed, k]), ranges)
+        drawn = ranges.draw(np.random.default_rng([seed, k]), robot.n_tendons)  # what Twin.randomize draws
         latency = float(rng.uniform(0.0, 0.12))
         family.append(PlantVariant(f"twin {k}", camera=CameraModel(latency_s=latency, jitter_s=0.01, fps=30.0,
                                                                     noise_m=0.0005), twin_parameters=drawn,

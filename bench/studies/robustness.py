@@ -59,9 +59,7 @@ def inside_draws(n_tendons: int, n: int, seed: int = ROBUSTNESS_SEED) -> list[di
     """``n`` twins inside the training ranges (``Twin.set_parameters`` keywords)."""
     rng = np.random.default_rng([seed, 1])
     r = RandomizationRanges.from_toml(Path(__file__).resolve().parents[2] / "configs" / "randomization.toml")
-    return [{"damping_scale": rng.uniform(*r.damping_scale), "stiffness_scale": rng.uniform(*r.stiffness_scale),
-             "disk_mass_scale": rng.uniform(*r.disk_mass_scale),
-             "tendon_friction_n": rng.uniform(*r.tendon_friction_n, n_tendons)} for _ in range(n)]
+    return [r.draw(rng, n_tendons) for _ in range(n)]
 
 
 def outside_draws(n_tendons: int, n: int, seed: int = ROBUSTNESS_SEED) -> list[dict]:

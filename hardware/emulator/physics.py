@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..ax12a import STALL_TORQUE_NM as AX12A_STALL_TORQUE_NM
 from ..ax12a import TICKS_MAX, TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
 from ..config import RigConfig, read_toml
 
 __all__ = ["EmulatorConfig", "Faults", "RobotBody"]
 
 DEFAULT_EMULATOR = Path(__file__).resolve().parents[2] / "configs" / "emulator.toml"
-AX12A_STALL_TORQUE_NM = 1.5     # AX-12A datasheet, at 12 V
 
 
 @dataclass(frozen=True)

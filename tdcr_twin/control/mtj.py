@@ -115,6 +115,7 @@ damping: 49.5 mm without, 14.5 mm with c = 100 N s/m and tau = 0.1 s (nominal 6.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -291,8 +292,9 @@ class MTJController:
         self.force_prev = np.zeros(3)
         self.velocity = np.zeros(3)
         self._tip_prev = None
-        self._fk_history: list = []  # predict_tip: FK of the lengths of the last steps, newest last
-        self._offsets: list = []  # predict_tip: (offset, its age [s]) of the last steps, newest last
+        keep = int(np.ceil(self.params.tip_history_s / self.params.dt_s - 1e-9)) + 1  # periods kept
+        self._fk_history = deque(maxlen=keep)  # predict_tip: FK of the lengths of the last steps, newest last
+        self._offsets = deque(maxlen=keep)  # predict_tip: (offset or None, its age [s]), newest last
         self._lengths_prev = None
         self.length_velocity = None  # filtered tendon-length rates [m/s] (tendon_damping_n_s_m)
         self._length_velocity_slow = None  # their low-passed part (tendon_damping_highpass_s)
@@ -310,29 +312,23 @@ class MTJController:
         as it is). The first call (no history) returns ``tip_m``."""
         if not (_is_number(tip_age_s) and tip_age_s >= 0):
             raise ValueError(f"tip_age_s must be a finite age >= 0 [s], got {tip_age_s!r}")
-        h = self._fk_history
+        h, o, dt = self._fk_history, self._offsets, self.params.dt_s
         h.append(self.kinematics.tip(tendon_lengths_m))
-        keep = int(np.ceil(self.params.tip_history_s / self.params.dt_s - 1e-9)) + 1
-        del h[:-keep]
         tip = np.asarray(tip_m, dtype=float)
-        o = self._offsets
         if tip.shape != (3,) or not np.all(np.isfinite(tip)):
             o.append((None, 0.0))
-            del o[:-keep]
             return tip  # step() refuses it; the histories keep this period
-        back = min(tip_age_s / self.params.dt_s, len(h) - 1)  # periods back, fractional
+        back = min(tip_age_s / dt, len(h) - 1)  # periods back, fractional
         i = int(np.floor(back))
         w = back - i
         then = h[-1 - i] if w == 0 else (1 - w) * h[-1 - i] + w * h[-2 - i]
         offset = tip - then
-        min_age = self.params.tip_offset_age_s
         o.append((offset, tip_age_s))
-        del o[:-keep]
+        min_age = self.params.tip_offset_age_s
         if min_age > 0:  # the camera's correction at least min_age old: the fast part is the kinematics'
-            n = len(o)
-            kept = [(k, off) for k, (off, a) in enumerate(o) if off is not None]
-            old_enough = [off for k, off in kept if o[k][1] + (n - 1 - k) * self.params.dt_s >= min_age - 1e-9]
-            offset = old_enough[-1] if old_enough else kept[0][1]
+            # the newest offset that old by now (k periods after its step), else the oldest kept
+            offset = next((off for k, (off, a) in enumerate(reversed(o)) if off is not None and a + k * dt >= min_age - 1e-9),
+                          next(off for off, _ in o if off is not None))
         return h[-1] + offset
 
     def step(self, tip_m, tendon_lengths_m, reference_m, reference_velocity_m_s, gains: Gains,

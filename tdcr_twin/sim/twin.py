@@ -71,6 +71,18 @@ class RandomizationRanges:
                 raise ValueError(f"{k} must be a [low, high] pair, got {v!r}")
         return cls(**{k: (float(v[0]), float(v[1])) for k, v in d.items()})
 
+    def draw(self, rng: np.random.Generator, n_tendons: int) -> dict:
+        """``Twin.set_parameters`` keywords drawn uniformly from these ranges with ``rng``
+        (damping, stiffness, disk mass, then one friction per tendon: same state, same draw)."""
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("randomize needs a numpy.random.Generator (np.random.default_rng(seed))")
+        return {
+            "damping_scale": float(rng.uniform(*self.damping_scale)),
+            "stiffness_scale": float(rng.uniform(*self.stiffness_scale)),
+            "disk_mass_scale": float(rng.uniform(*self.disk_mass_scale)),
+            "tendon_friction_n": rng.uniform(*self.tendon_friction_n, size=n_tendons),
+        }
+
     @classmethod
     def from_toml(cls, path: str | Path) -> "RandomizationRanges":
         """Ranges from the [randomization] table of a TOML file (configs/randomization.toml)."""
@@ -384,14 +396,7 @@ class Twin:
 
         Same generator state, same draw. Call ``nominal()`` to restore the model's values.
         """
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError("randomize needs a numpy.random.Generator (np.random.default_rng(seed))")
-        draw = {
-            "damping_scale": float(rng.uniform(*ranges.damping_scale)),
-            "stiffness_scale": float(rng.uniform(*ranges.stiffness_scale)),
-            "disk_mass_scale": float(rng.uniform(*ranges.disk_mass_scale)),
-            "tendon_friction_n": rng.uniform(*ranges.tendon_friction_n, size=self.n_tendons),
-        }
+        draw = ranges.draw(rng, self.n_tendons)
         self.set_parameters(**draw)
         return draw
 

@@ -356,7 +356,7 @@ def _run(robot: Robot, spec: ControllerSpec, plant_name: str, preroll_timeout_s:
     params = spec.params_for(robot, plant_name)
     plant = _plant(robot, plant_name, params.dt_s, variant)
     straight = plant.reset().tip_m
-    return straight, plant, lambda trajectory: track(
+    return straight, plant, params, lambda trajectory: track(
         MTJController(robot, params), spec.tuner_factory(robot, plant_name), plant, trajectory,
         preroll_timeout_s=preroll_timeout_s)
 
@@ -390,7 +390,7 @@ def hold_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, sta
 
     t0 = time.perf_counter()
     target = np.asarray(target_m, dtype=float)
-    straight, plant, run = _run(robot, controller_spec, plant_name, preroll_timeout_s, variant)
+    straight, plant, params, run = _run(robot, controller_spec, plant_name, preroll_timeout_s, variant)
     points = [straight, target] if start_m is None else [straight, np.asarray(start_m, dtype=float), target]
     traj = point_to_point(np.array(points), move_s=move_s, dwell_s=hold_s, name="hold")
     res = run(traj)
@@ -400,7 +400,7 @@ def hold_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, sta
     part = TrackingResult(res.time_s[leg], res.reference_m[leg], res.tip_m[leg], res.tensions_n[leg], res.gains[leg],
                           res.preroll_s, res.preroll_converged, preroll_error_m=res.preroll_error_m,
                           failure=res.failure, failed_in_preroll=res.failed_in_preroll)
-    m = part.compute_metrics(controller_spec.params_for(robot, plant_name).floor_n, robot.tendons.working_limit_n)
+    m = part.compute_metrics(params.floor_n, robot.tendons.working_limit_n)
     err = np.linalg.norm(part.reference_m - part.tip_m, axis=1)
     complete = res.failure is None and int(leg.sum()) == n_expected and n_expected > 0
     final = float(err[-1]) if complete else float("inf")
@@ -425,7 +425,7 @@ def path_run(robot: Robot, controller_spec: ControllerSpec, plant_name: str, tra
     import time
 
     t0 = time.perf_counter()
-    _, _, run = _run(robot, controller_spec, plant_name, preroll_timeout_s, variant)
+    _, _, _, run = _run(robot, controller_spec, plant_name, preroll_timeout_s, variant)
     m = run(trajectory).metrics
     return {**_metrics_summary(m), "preroll_s": m["preroll_s"], "wall_s": time.perf_counter() - t0}
 
