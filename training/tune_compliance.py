@@ -129,6 +129,10 @@ class PlantSet:
 
 
 def run_cost(robot, params, tuner, plant, traj) -> float:
+    """A run's cost [m]: its RMSE, plus the tip's distance from the path's first point when its
+    pre-roll timed out (a loop in a limit cycle about the hold: on twins with tendon friction and
+    little damping, gains that track the path hunt around the start by several mm and the path's
+    RMSE alone still rewarded them); ``FAILURE_COST_M`` for a diverged or saturated run."""
     try:
         m = track(MTJController(robot, params), tuner, plant, traj).metrics
     except (RuntimeError, ValueError, FloatingPointError):  # a plant failure the run did not catch
@@ -136,6 +140,8 @@ def run_cost(robot, params, tuner, plant, traj) -> float:
     rmse = m["rmse_m"]["norm"]
     if {"diverged", "saturated"} & set(m["problems"]) or not np.isfinite(rmse):
         return FAILURE_COST_M
+    if not m["preroll_converged"] and m["preroll_error_m"] is not None:
+        rmse += m["preroll_error_m"]  # a hold that never settled: a limit cycle the path's RMSE may hide
     return float(min(rmse, FAILURE_COST_M))
 
 
@@ -201,7 +207,7 @@ def entry_of(summary: dict) -> dict:
     def r4(v):  # four significant digits; what the log-coordinates give for a zero K_D is zero
         return 0.0 if abs(v) < 1e-9 else float(f"{v:.4g}")
 
-    params = {"tendon_damping_n_s_m": r4(fixed["tendon_damping_n_s_m"])} if fixed.get("tendon_damping_n_s_m") else {}
+    params = {k: r4(fixed[k]) for k in TUNED_PARAMS if fixed.get(k)}  # the law's parameters searched
     return {"fixed": [r4(v) for v in fixed["gains"]], **({"params": params} if params else {}),
             "fuzzy": {"ranges": {k: [[r4(v) for v in side] for side in r] for k, r in fuzzy["ranges"].items()},
                       "e_scale_m": r4(fuzzy["e_scale_m"]), "edot_scale_m_s": r4(fuzzy["edot_scale_m_s"])},
@@ -249,6 +255,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                          "the cost; the tendon damping searched too)")
     ap.add_argument("--damping-start", type=float, default=100.0, metavar="N_S_M",
                     help="with --family robust: the tendon damping the search starts from [N s/m]")
+    ap.add_argument("--filter-start", type=float, metavar="S",
+                    help="with --family robust: also search the velocity filter's time constant (velocity_filter_s, "
+                         "the tip's and the tendons' rates), from S [s]")
     ap.add_argument("--start-installed", action="store_true",
                     help="skip the grid and start Nelder-Mead at the installed baseline's gains")
     ap.add_argument("--start", metavar="KPxy,KPz,KIxy,KIz,KDxy,KDz",
@@ -289,29 +298,36 @@ def install_from(summary: dict, entry: dict) -> int:
     return 0
 
 
+TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s")  # what law_params sets, into an entry's params
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
-def with_damping(params, theta):
-    """``params`` with the tendon damping of a 7-coordinate ``theta`` (the last: log of
-    tendon_damping_n_s_m + ``DAMPING_OFFSET_N_S_M``); a 6-coordinate one leaves them."""
-    if len(theta) == 6:
-        return params
-    return replace(params, tendon_damping_n_s_m=float(max(np.exp(theta[6]) - DAMPING_OFFSET_N_S_M, 0.0)))
+def law_params(params, theta) -> dict:
+    """The law's parameters a ``theta`` beyond the six log-gains sets: the 7th coordinate is
+    log(tendon_damping_n_s_m + ``DAMPING_OFFSET_N_S_M``), the 8th log(velocity_filter_s);
+    {} for a 6-coordinate one."""
+    out = {}
+    if len(theta) > 6:
+        out["tendon_damping_n_s_m"] = float(max(np.exp(theta[6]) - DAMPING_OFFSET_N_S_M, 0.0))
+    if len(theta) > 7:
+        out["velocity_filter_s"] = float(np.exp(theta[7]))
+    return out
 
 
-def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: float | None = None):
+def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: float | None = None,
+               filter_start: float | None = None):
     """Stage 1: the grid (unless ``start``), Nelder-Mead from its best, then the validation
     paths pick among the start, the search's best and its runner-up. With ``damping_start``
-    [N s/m] the tendon damping is a seventh coordinate. Returns the gains, the MTJ parameters
-    (with the tendon damping found) and their validation cost [m]."""
+    [N s/m] the tendon damping is a seventh coordinate, with ``filter_start`` [s] (and
+    ``damping_start``) the velocity filter's time constant an eighth. Returns the gains, the
+    MTJ parameters (with what was found) and their validation cost [m]."""
     robot = task.robot
 
     def f_fixed(theta):
-        g, params = to_gains(theta[:6]), with_damping(task.params, theta)
-        return search.record("fixed", {"gains": g.as_vector().tolist(),
-                                       "tendon_damping_n_s_m": params.tendon_damping_n_s_m},
-                             candidate_cost(robot, params, lambda k: FixedGains(g.scaled(k)), task.plants, task.train))
+        g, tuned = to_gains(theta[:6]), law_params(task.params, theta)
+        return search.record("fixed", {"gains": g.as_vector().tolist(), **tuned},
+                             candidate_cost(robot, replace(task.params, **tuned), lambda k: FixedGains(g.scaled(k)),
+                                            task.plants, task.train))
 
     if start is None:
         for kp in GRID["kp"]:
@@ -323,26 +339,27 @@ def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: flo
     theta0 = to_theta(start)
     if damping_start is not None:
         theta0 = np.append(theta0, np.log(damping_start + DAMPING_OFFSET_N_S_M))
+        if filter_start is not None:
+            theta0 = np.append(theta0, np.log(filter_start))
     n = len(theta0)
     simplex = np.vstack([theta0] + [theta0 + np.log(2.0) * np.eye(n)[i] for i in range(n)])
     minimize(f_fixed, theta0, method="Nelder-Mead",
              options={"maxfev": evals, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6})
     ranked = sorted((r for r in search.log if r["stage"] == "fixed"), key=lambda r: r["cost_m"])
-    start_params = with_damping(task.params, theta0)
-    candidates = [(r["gains"], r.get("tendon_damping_n_s_m", 0.0)) for r in ranked[:2]] + \
-                 [(to_gains(theta0[:6]).as_vector().tolist(), start_params.tendon_damping_n_s_m)]
-    val_costs = [set_cost(robot, replace(task.params, tendon_damping_n_s_m=c),
+    keys = list(law_params(task.params, theta0))
+    candidates = [(r["gains"], {k: r[k] for k in keys}) for r in ranked[:2]] + \
+                 [(to_gains(theta0[:6]).as_vector().tolist(), law_params(task.params, theta0))]
+    val_costs = [set_cost(robot, replace(task.params, **tuned),
                           lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), task.val_plants, task.val)
-                 for g, c in candidates]
+                 for g, tuned in candidates]
     best = int(np.argmin(val_costs))
-    fixed, damping = Gains.from_vector(candidates[best][0]), candidates[best][1]
-    search.save(fixed={"gains": fixed.as_vector().tolist(), "tendon_damping_n_s_m": damping,
-                       "validation_m": min(val_costs),
-                       "validation_candidates": [{"gains": g, "tendon_damping_n_s_m": c, "validation_m": v}
-                                                 for (g, c), v in zip(candidates, val_costs)]})
-    print(f"fixed: {np.round(fixed.as_vector(), 4).tolist()}, tendon damping {damping:.1f} N s/m  validation "
+    fixed, tuned = Gains.from_vector(candidates[best][0]), candidates[best][1]
+    search.save(fixed={"gains": fixed.as_vector().tolist(), **tuned, "validation_m": min(val_costs),
+                       "validation_candidates": [{"gains": g, **t, "validation_m": v}
+                                                 for (g, t), v in zip(candidates, val_costs)]})
+    print(f"fixed: {np.round(fixed.as_vector(), 4).tolist()}, {tuned}  validation "
           f"{min(val_costs) * 1e3:.2f} mm", file=sys.stderr)
-    return fixed, replace(task.params, tendon_damping_n_s_m=damping), min(val_costs)
+    return fixed, replace(task.params, **tuned), min(val_costs)
 
 
 def tune_fuzzy(search: Search, task: Task, fixed: Gains, evals: int) -> tuple[np.ndarray, float]:
@@ -400,7 +417,8 @@ def main(argv=None) -> int:
         start = compliance_gains(robot.name, args.plant).as_vector()[[0, 2, 3, 5, 6, 8]]
     robust = args.family == "robust" and args.plant == "twin"
     fixed, params, fixed_val = tune_fixed(search, task, start, args.fixed_evals,
-                                          damping_start=args.damping_start if robust else None)
+                                          damping_start=args.damping_start if robust else None,
+                                          filter_start=args.filter_start if robust else None)
     task = replace(task, params=params)
     fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
     report = {} if args.no_report else report_runs(task, fixed, fuzzy_theta)

@@ -113,10 +113,11 @@ def _controller(name: str, arm: str, **overrides):
 
 
 def path_job(job) -> dict:
-    """One run of ``PATHS[arm]`` (worker process): JSON-ready rmse_m, tracked, problems, wall_s."""
+    """One run of ``PATHS[arm]`` (worker process): JSON-ready rmse_m, tracked, problems, wall_s.
+    ``job``: (arm, controller, variant) or (arm, controller, variant, MTJParams overrides)."""
     from tdcr_twin.tasks.evaluation import track
 
-    arm, name, variant = job
+    arm, name, variant, overrides = job if len(job) == 4 else (*job, {})
     robot = preset(arm)
     t0 = time.perf_counter()
     try:
@@ -127,12 +128,12 @@ def path_job(job) -> dict:
             from tdcr_twin.sim.twin import Twin
 
             rig = RigConfig.load()
-            tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n)
+            tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n, **overrides)
             twin = Twin(robot, ModelOptions(timestep_s=0.005))
             twin.set_parameters(**variant.twin_parameters)
             plant = CascadePlant(twin, rig, camera=variant.camera, rng=np.random.default_rng(variant.seed))
         else:
-            tuner, params = _controller(name, arm)
+            tuner, params = _controller(name, arm, **overrides)
             plant = variant.make(robot, "twin", dt_s=params.dt_s)
         res = track(MTJController(robot, params), tuner, plant, PATHS[arm]())
         m = res.metrics
@@ -191,6 +192,15 @@ SUMMARY_COLUMNS = (("nominal", "nominal"), ("delay 50 ms", "50 ms"), ("delay 100
                    ("cascade 1.5 N 0.6x", "cascade 1.5 N, 0.6x"))
 
 
+def cell(s: dict | None, worst: bool) -> str:
+    """A table cell of a condition's ``summary``: the mean RMSE [mm] (and the worst), and how
+    many runs did not track; empty for None."""
+    if s is None:
+        return ""
+    mark = "" if s["tracked"] == s["n"] else f" ({s['n'] - s['tracked']}/{s['n']} not tracked)"
+    return (f"{s['mean_mm']:.1f} / {s['worst_mm']:.1f}" if worst else f"{s['mean_mm']:.1f}") + mark
+
+
 def summary_markdown(results: dict) -> str:
     """The README's table: per arm and controller, the RMSE [mm] of each condition (mean /
     worst over the twins inside and outside the ranges; how many runs did not track)."""
@@ -203,15 +213,7 @@ def summary_markdown(results: dict) -> str:
         for name, rows in by_name.items():
             if name == "workspace":
                 continue
-            cells = []
-            for c in head:
-                s = rows.get(c)
-                if s is None:
-                    cells.append("")
-                    continue
-                mark = "" if s["tracked"] == s["n"] else f" ({s['n'] - s['tracked']}/{s['n']} not tracked)"
-                both = c in ("inside", "outside")
-                cells.append((f"{s['mean_mm']:.1f} / {s['worst_mm']:.1f}" if both else f"{s['mean_mm']:.1f}") + mark)
+            cells = [cell(rows.get(c), worst=c in ("inside", "outside")) for c in head]
             lines.append(f"| {PATHS[arm]().name}, `{arm}` | {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

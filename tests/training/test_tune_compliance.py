@@ -3,6 +3,8 @@ what it writes after every evaluation, and how its result reaches control.baseli
 
 import json
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -103,16 +105,37 @@ def test_the_robust_family_spans_cameras_and_the_training_ranges_corners_with_it
     assert got == pytest.approx((1 - tc.WORST_WEIGHT) * np.mean(costs) + tc.WORST_WEIGHT * max(costs))
 
 
-def test_the_tendon_damping_coordinate_round_trips_and_reaches_zero():
+def test_the_law_coordinates_round_trip_and_the_damping_reaches_zero():
     from tdcr_twin.control.baselines import compliance_params
 
     p = compliance_params()
-    assert tc.with_damping(p, np.zeros(6)) is p  # six coordinates: the gains only
+    assert tc.law_params(p, np.zeros(6)) == {}  # six coordinates: the gains only
     theta = np.append(np.zeros(6), np.log(250.0 + tc.DAMPING_OFFSET_N_S_M))
-    assert tc.with_damping(p, theta).tendon_damping_n_s_m == pytest.approx(250.0)
-    assert tc.with_damping(p, np.append(np.zeros(6), -50.0)).tendon_damping_n_s_m == 0.0
+    assert tc.law_params(p, theta) == {"tendon_damping_n_s_m": pytest.approx(250.0)}
+    assert tc.law_params(p, np.append(np.zeros(6), -50.0))["tendon_damping_n_s_m"] == 0.0
+    both = tc.law_params(p, np.append(theta, np.log(0.07)))
+    assert both == {"tendon_damping_n_s_m": pytest.approx(250.0), "velocity_filter_s": pytest.approx(0.07)}
+    replace(p, **both)  # valid MTJParams
     entry = tc.entry_of({"command": "c", "training_paths": [], "validation_paths": [], "twins": 8, "family": "robust",
-                         "fixed": {"gains": [1] * 9, "tendon_damping_n_s_m": 123.456, "validation_m": 0.01},
+                         "fixed": {"gains": [1] * 9, "tendon_damping_n_s_m": 123.456, "velocity_filter_s": 0.0712345,
+                                   "validation_m": 0.01},
                          "fuzzy": {"ranges": {"kp": [[1] * 3, [2] * 3]}, "e_scale_m": 0.01, "edot_scale_m_s": 0.05,
                                    "validation_m": 0.01}})
-    assert entry["params"] == {"tendon_damping_n_s_m": 123.5} and entry["provenance"]["family"] == "robust"
+    assert entry["params"] == {"tendon_damping_n_s_m": 123.5, "velocity_filter_s": 0.07123}
+    assert entry["provenance"]["family"] == "robust"
+
+
+def test_a_hold_that_never_settled_costs_its_distance_on_top_of_the_rmse(monkeypatch):
+    class Result:
+        def __init__(self, converged, error, problems=()):
+            self.metrics = {"rmse_m": {"norm": 0.002}, "problems": dict.fromkeys(problems, ""),
+                            "preroll_converged": converged, "preroll_error_m": error}
+
+    from tdcr_twin.control.baselines import compliance_params
+
+    robot, params = preset("default"), compliance_params()
+    for result, cost in ((Result(True, 0.0005), 0.002), (Result(False, 0.004, ["preroll_timed_out"]), 0.006),
+                         (Result(False, 0.5, ["preroll_timed_out"]), tc.FAILURE_COST_M),
+                         (Result(True, 0.0, ["diverged"]), tc.FAILURE_COST_M)):
+        monkeypatch.setattr(tc, "track", lambda *a, r=result, **k: r)
+        assert tc.run_cost(robot, params, None, None, None) == pytest.approx(cost)
