@@ -31,6 +31,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -156,7 +157,16 @@ def workspace_job(job) -> dict:
     if kind == "hold":
         start, target = payload
         return hold_run(robot, spec, "twin", start, target, variant=variant)
-    return path_run(robot, spec, "twin", payload, variant=variant)
+    index, quick = payload  # a path's reference is a closure: the worker draws the paths itself
+    return path_run(robot, spec, "twin", _workspace_paths(arm, quick)[index], variant=variant)
+
+
+@lru_cache(maxsize=None)
+def _workspace_paths(arm: str, quick: bool) -> list:
+    """The workspace benchmark's paths of ``arm`` (seed 0, as its holds' targets)."""
+    from tdcr_twin.tasks.benchmark import benchmark_paths
+
+    return benchmark_paths(preset(arm), np.random.default_rng(0), **({"slots": QUICK_SLOTS} if quick else {}))
 
 
 def run_all(fn, jobs: list, workers: int, label: str) -> list:
@@ -309,11 +319,11 @@ def main(argv=None) -> int:
 def workspace(arm: str, names: list, conds: dict, args) -> dict:
     """Holds (from the straight arm and from the previous target) and paths of the workspace
     benchmark on the nominal twin, with the 100 ms camera and on the inside twins."""
-    from tdcr_twin.tasks.benchmark import benchmark_paths, benchmark_targets
+    from tdcr_twin.tasks.benchmark import benchmark_targets
 
     robot = preset(arm)
     targets = [t.tip_m for t in benchmark_targets(robot, np.random.default_rng(0), 24 if not args.quick else 2)]
-    paths = benchmark_paths(robot, np.random.default_rng(0), **({"slots": QUICK_SLOTS} if args.quick else {}))
+    paths = _workspace_paths(arm, bool(args.quick))
     variants = {"nominal": lambda i: PlantVariant(), "delay 100 ms": lambda i: conds["delay 100 ms"][0],
                 "inside": lambda i: conds["inside"][i % len(conds["inside"])]}
     out = {}
@@ -322,7 +332,7 @@ def workspace(arm: str, names: list, conds: dict, args) -> dict:
         for c, variant in variants.items():
             holds = [(arm, name, variant(i), "hold", (None, t)) for i, t in enumerate(targets)] + \
                     [(arm, name, variant(i), "hold", (targets[i - 1], t)) for i, t in enumerate(targets)]
-            ps = [(arm, name, variant(i), "path", p) for i, p in enumerate(paths)]
+            ps = [(arm, name, variant(i), "path", (i, bool(args.quick))) for i in range(len(paths))]
             r = run_all(workspace_job, holds + ps, args.workers, f"{arm} workspace {name} {c}")
             h, p = r[:len(holds)], r[len(holds):]
             out[name][c] = {"held": int(sum(x["held"] for x in h)), "holds": len(h),

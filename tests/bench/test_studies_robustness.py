@@ -32,3 +32,15 @@ def test_the_bench_s_twins_are_its_own_and_on_their_sides_of_the_training_ranges
                d["tendon_friction_n"].min() >= 2.0 and d["tendon_friction_n"].max() <= 3.0 for d in outside)
     assert sum(d["damping_scale"] < 1 for d in outside) not in (0, 20)  # both sides drawn
     assert inside_draws(6, 3)[0]["damping_scale"] == inside[0]["damping_scale"]  # seeded
+
+
+def test_the_workspace_rows_run_on_worker_processes(capsys, tmp_path):
+    """``--workspace`` on 2 processes (a path's reference is a closure, which does not pickle:
+    the workers draw the paths themselves): a row per condition, every hold and path counted."""
+    lines = run_bench(main, ["--quick", "--workspace", "--workers", 2, "--out", tmp_path], capsys)
+    ws = [ln.split() for ln in lines if ln.startswith("ws ")]
+    assert [" ".join(r[3:-8]) for r in ws] == ["nominal", "delay 100 ms", "inside"]
+    for r in ws:
+        held, holds = map(int, r[-7].split("/"))
+        tracked, paths = map(int, r[-1].split("/"))
+        assert holds == 4 and 0 <= held <= holds and paths >= 1 and 0 <= tracked <= paths
