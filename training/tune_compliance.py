@@ -302,7 +302,7 @@ TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s")  # what law_params 
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
-def law_params(params, theta) -> dict:
+def law_params(theta) -> dict:
     """The law's parameters a ``theta`` beyond the six log-gains sets: the 7th coordinate is
     log(tendon_damping_n_s_m + ``DAMPING_OFFSET_N_S_M``), the 8th log(velocity_filter_s);
     {} for a 6-coordinate one."""
@@ -324,7 +324,7 @@ def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: flo
     robot = task.robot
 
     def f_fixed(theta):
-        g, tuned = to_gains(theta[:6]), law_params(task.params, theta)
+        g, tuned = to_gains(theta[:6]), law_params(theta)
         return search.record("fixed", {"gains": g.as_vector().tolist(), **tuned},
                              candidate_cost(robot, replace(task.params, **tuned), lambda k: FixedGains(g.scaled(k)),
                                             task.plants, task.train))
@@ -346,9 +346,9 @@ def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: flo
     minimize(f_fixed, theta0, method="Nelder-Mead",
              options={"maxfev": evals, "initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6})
     ranked = sorted((r for r in search.log if r["stage"] == "fixed"), key=lambda r: r["cost_m"])
-    keys = list(law_params(task.params, theta0))
+    keys = list(law_params(theta0))
     candidates = [(r["gains"], {k: r[k] for k in keys}) for r in ranked[:2]] + \
-                 [(to_gains(theta0[:6]).as_vector().tolist(), law_params(task.params, theta0))]
+                 [(to_gains(theta0[:6]).as_vector().tolist(), law_params(theta0))]
     val_costs = [set_cost(robot, replace(task.params, **tuned),
                           lambda k, g=Gains.from_vector(g): FixedGains(g.scaled(k)), task.val_plants, task.val)
                  for g, tuned in candidates]

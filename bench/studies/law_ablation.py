@@ -33,7 +33,7 @@ from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
 
 def spec(name: str, **params) -> ControllerSpec:
     return ControllerSpec(name, lambda robot, plant: make_controller("fixed", robot.name, plant)[0],
-                          compliance_params(**params))
+                          lambda robot, plant: compliance_params(**params))
 
 
 VARIANTS = {"law": {}, "no governor": {"error_limit_m": None}, "no leak": {"null_leak_s": 0.0}}
@@ -51,11 +51,12 @@ def holds(robot, plant: str, variant: str, n_targets: int) -> str:
 def path_runs(robot, plant: str, variant: str, seeds, slots=BENCHMARK_PATH_SLOTS) -> list:
     """The paths of the benchmark's recipe (``slots``) drawn with each of ``seeds``."""
     s = spec(variant, **VARIANTS[variant])
+    params = s.params_for(robot, plant)
     rows = []
     for seed in seeds:
         for traj in benchmark_paths(robot, np.random.default_rng(seed), slots=slots):
-            p = PCCPlant(robot, dt_s=s.params.dt_s) if plant == "pcc" else TwinPlant(robot, dt_s=s.params.dt_s)
-            res = track(MTJController(robot, s.params), s.tuner_factory(robot, plant), p, traj)
+            p = PCCPlant(robot, dt_s=params.dt_s) if plant == "pcc" else TwinPlant(robot, dt_s=params.dt_s)
+            res = track(MTJController(robot, params), s.tuner_factory(robot, plant), p, traj)
             m = res.metrics
             rows.append({"name": f"s{seed} {traj.name}", "traj": traj, "rmse_m": m["rmse_m"]["norm"],
                          "tracked": m["tracked"], "peak_n": float(m["tension_max_n"]),

@@ -74,6 +74,7 @@ def outside_draws(n_tendons: int, n: int, seed: int = ROBUSTNESS_SEED) -> list[d
     return out
 
 
+CASCADE = "cascade"  # the name of a plant variant that path_job runs through the rig's cascade
 CASCADE_CAMERA = CameraModel(latency_s=0.05, jitter_s=0.01, fps=20.0, noise_m=0.0003)  # the emulator's cameras
 
 
@@ -101,8 +102,8 @@ def conditions(n_tendons: int, twins: int, cascade: bool = False) -> dict[str, l
         "outside": [PlantVariant(f"outside {i}", twin_parameters=d) for i, d in enumerate(outside)],
         "inside + 100 ms": [PlantVariant(f"inside {i} + 100 ms", camera=CameraModel(latency_s=0.1), twin_parameters=d)
                             for i, d in enumerate(inside)],
-        **({"cascade": [PlantVariant("cascade", camera=CASCADE_CAMERA, twin_parameters=_emulated("emulator.toml"))],
-            "cascade 1.5 N 0.6x": [PlantVariant("cascade", camera=CASCADE_CAMERA,
+        **({"cascade": [PlantVariant(CASCADE, camera=CASCADE_CAMERA, twin_parameters=_emulated("emulator.toml"))],
+            "cascade 1.5 N 0.6x": [PlantVariant(CASCADE, camera=CASCADE_CAMERA,
                                                 twin_parameters=_emulated("emulator_friction.toml"))]}
            if cascade else {}),
     }
@@ -122,15 +123,15 @@ def path_job(job) -> dict:
     robot = preset(arm)
     t0 = time.perf_counter()
     try:
-        if variant.name == "cascade":  # the rig's cascade: its soft limit bounds the tensions
-            from hardware.cascade_plant import CascadePlant
+        if variant.name == CASCADE:  # the rig's cascade: its soft limit bounds the tensions
+            from hardware.cascade_plant import TIMESTEP_S, CascadePlant
             from hardware.config import RigConfig
             from tdcr_twin.sim.model import ModelOptions
             from tdcr_twin.sim.twin import Twin
 
             rig = RigConfig.load()
             tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n, **overrides)
-            twin = Twin(robot, ModelOptions(timestep_s=0.005))
+            twin = Twin(robot, ModelOptions(timestep_s=TIMESTEP_S))
             twin.set_parameters(**variant.twin_parameters)
             plant = CascadePlant(twin, rig, camera=variant.camera, rng=np.random.default_rng(variant.seed))
         else:

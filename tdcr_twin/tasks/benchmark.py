@@ -290,26 +290,25 @@ def benchmark_paths(robot: Robot, rng: np.random.Generator, *, slots=BENCHMARK_P
 @dataclass(frozen=True)
 class ControllerSpec:
     """A controller of the benchmark: ``name``, ``tuner_factory(robot, plant_name)`` -> a fresh
-    gain tuner (``control.tuners.GainTuner``), and the MTJ parameters it runs with
-    (``params_factory(robot, plant_name)`` where they were tuned per arm and plant)."""
+    gain tuner (``control.tuners.GainTuner``), and ``params_factory(robot, plant_name)`` -> the
+    MTJ parameters it runs with (some are tuned per arm and plant)."""
 
     name: str
     tuner_factory: Callable
-    params: object
-    params_factory: Callable | None = None
+    params_factory: Callable
 
     def params_for(self, robot: Robot, plant_name: str):
-        return self.params if self.params_factory is None else self.params_factory(robot, plant_name)
+        return self.params_factory(robot, plant_name)
 
 
 def _paper(name: str) -> ControllerSpec:
-    return ControllerSpec(name, lambda robot, plant_name: make_tuner(name, robot.name), baseline_params())
+    return ControllerSpec(name, lambda robot, plant_name: make_tuner(name, robot.name),
+                          lambda robot, plant_name: baseline_params())
 
 
 def _compliance(name: str) -> ControllerSpec:
     return ControllerSpec(f"{name}-compliance",
                           lambda robot, plant_name: make_controller(name, robot.name, plant_name, law="compliance")[0],
-                          compliance_params(),
                           lambda robot, plant_name: make_controller(name, robot.name, plant_name, law="compliance")[1])
 
 
@@ -323,7 +322,7 @@ def _drl_compliance() -> ControllerSpec:
                              "(training/ship_policy.py --name drl_mtj_ROBOT_PLANT)")
         return tuner
 
-    return ControllerSpec("drl-compliance", factory, compliance_params())
+    return ControllerSpec("drl-compliance", factory, lambda robot, plant_name: compliance_params())
 
 
 # The built-in controllers: the paper's law with its fixed, fuzzy and DRL tuners (the paper

@@ -109,11 +109,11 @@ def test_the_law_coordinates_round_trip_and_the_damping_reaches_zero():
     from tdcr_twin.control.baselines import compliance_params
 
     p = compliance_params()
-    assert tc.law_params(p, np.zeros(6)) == {}  # six coordinates: the gains only
+    assert tc.law_params(np.zeros(6)) == {}  # six coordinates: the gains only
     theta = np.append(np.zeros(6), np.log(250.0 + tc.DAMPING_OFFSET_N_S_M))
-    assert tc.law_params(p, theta) == {"tendon_damping_n_s_m": pytest.approx(250.0)}
-    assert tc.law_params(p, np.append(np.zeros(6), -50.0))["tendon_damping_n_s_m"] == 0.0
-    both = tc.law_params(p, np.append(theta, np.log(0.07)))
+    assert tc.law_params(theta) == {"tendon_damping_n_s_m": pytest.approx(250.0)}
+    assert tc.law_params(np.append(np.zeros(6), -50.0))["tendon_damping_n_s_m"] == 0.0
+    both = tc.law_params(np.append(theta, np.log(0.07)))
     assert both == {"tendon_damping_n_s_m": pytest.approx(250.0), "velocity_filter_s": pytest.approx(0.07)}
     replace(p, **both)  # valid MTJParams
     entry = tc.entry_of({"command": "c", "training_paths": [], "validation_paths": [], "twins": 8, "family": "robust",
