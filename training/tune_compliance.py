@@ -21,6 +21,9 @@ same mean over the first ``MARGIN_PATHS`` paths, on the first plant only (the PC
 the nominal twin), with every gain ``GAIN_MARGIN`` times larger (a gain margin: a
 quasi-static plant alone rewards gains at its stability edge).
 
+0. With ``--leads`` (robust family): the validation family picks the tip lead
+   (``MTJParams.tip_lead_s``) among those given at the start gains; the search runs with it
+   and the entry's params carry it.
 1. Fixed gains: a grid of one K_P, K_I and K_D for all axes (``GRID``, 27 candidates), then
    Nelder-Mead on the logarithms of six gains (x and y share theirs, the arm being symmetric
    about its axis to within its tendon pattern; K_D + ``tune_baselines.KD_OFFSET_S`` so that zero is
@@ -258,6 +261,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--filter-start", type=float, metavar="S",
                     help="with --family robust: also search the velocity filter's time constant (velocity_filter_s, "
                          "the tip's and the tendons' rates), from S [s]")
+    ap.add_argument("--leads", metavar="S,S,...",
+                    help="robust family: tip leads [s] (MTJParams.tip_lead_s, at most the period) the validation "
+                         "family chooses among at the start gains before the search (needs --start or "
+                         "--start-installed); the search runs with the chosen one")
     ap.add_argument("--start-installed", action="store_true",
                     help="skip the grid and start Nelder-Mead at the installed baseline's gains")
     ap.add_argument("--start", metavar="KPxy,KPz,KIxy,KIz,KDxy,KDz",
@@ -286,6 +293,18 @@ def parse_args(argv=None) -> argparse.Namespace:
         if start.shape != (6,) or not np.all(np.isfinite(start)) or np.any(start < 0) or np.any(start[:4] <= 0):
             ap.error(f"--start needs six gains, K_P and K_I > 0, K_D >= 0; got {args.start!r}")
         args.start = start
+    if args.leads is not None:
+        try:
+            leads = [float(v) for v in args.leads.split(",")]
+        except ValueError:
+            leads = []
+        if not leads or not all(np.isfinite(v) and 0 <= v <= 0.05 for v in leads):
+            ap.error(f"--leads needs leads in [0, 0.05] s (at most the 50 ms period), comma-separated; got {args.leads!r}")
+        if args.family != "robust" or args.plant != "twin":
+            ap.error("--leads applies to --family robust on the twin plant")
+        if args.start is None and not args.start_installed:
+            ap.error("--leads needs --start or --start-installed (the lead is chosen at the start gains)")
+        args.leads = leads
     for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
@@ -298,7 +317,7 @@ def install_from(summary: dict, entry: dict) -> int:
     return 0
 
 
-TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s")  # what law_params sets, into an entry's params
+TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s", "tip_lead_s")  # law_params' and choose_lead's, into an entry's params
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
@@ -312,6 +331,22 @@ def law_params(theta) -> dict:
     if len(theta) > 7:
         out["velocity_filter_s"] = float(np.exp(theta[7]))
     return out
+
+
+def choose_lead(search: Search, task: Task, start, leads) -> float:
+    """Stage 0 (``--leads``): the validation family picks the tip lead (``MTJParams.tip_lead_s``)
+    among ``leads`` [s] at the start gains and the start's tendon damping (task.params); the
+    search then runs with it. Returns the chosen lead."""
+    g = to_gains(to_theta(start))
+    costs = []
+    for lead in leads:
+        cost = set_cost(task.robot, replace(task.params, tip_lead_s=lead), lambda k: FixedGains(g.scaled(k)),
+                        task.val_plants, task.val)
+        costs.append(cost)
+        print(f"lead {lead:.4f} s: validation {cost * 1e3:.2f} mm", file=sys.stderr, flush=True)
+    best = float(leads[int(np.argmin(costs))])
+    search.save(lead={"choices_s": list(leads), "validation_m": costs, "chosen_s": best})
+    return best
 
 
 def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: float | None = None,
@@ -416,10 +451,18 @@ def main(argv=None) -> int:
     if start is None and args.start_installed:
         start = compliance_gains(robot.name, args.plant).as_vector()[[0, 2, 3, 5, 6, 8]]
     robust = args.family == "robust" and args.plant == "twin"
+    lead = 0.0
+    if args.leads and robust:
+        if args.damping_start is not None:
+            task = replace(task, params=replace(task.params, tendon_damping_n_s_m=args.damping_start))
+        lead = choose_lead(search, task, start, args.leads)
+        task = replace(task, params=replace(task.params, tip_lead_s=lead))
     fixed, params, fixed_val = tune_fixed(search, task, start, args.fixed_evals,
                                           damping_start=args.damping_start if robust else None,
                                           filter_start=args.filter_start if robust else None)
     task = replace(task, params=params)
+    if lead:
+        search.save(fixed={**search.header["fixed"], "tip_lead_s": lead})
     fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
     report = {} if args.no_report else report_runs(task, fixed, fuzzy_theta)
     fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, fixed.as_vector()))

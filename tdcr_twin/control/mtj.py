@@ -103,6 +103,19 @@ one, the tip's own fast motion (a mode of the chain of disks the lengths do not 
 what drives the loop into a limit cycle: with 0.1 s, eq. 15 on ``default`` along the twin
 with 0.52x damping went from 49.5 to 19.4 mm and with 0.30x from 113 mm (diverged) to 33 mm.
 
+**Lead** (``tip_lead_s`` tau, ``tip_lead_limit_m``; with ``predict_tip``): the predicted tip is
+extrapolated along the lengths' last motion, ``X_hat + (FK(L_now) - FK(L_prev)) tau / dt``, cut
+to ``tip_lead_limit_m`` (2 mm). A tension held over the period acts on the arm half a period
+after the lengths it was computed from, on average; a spring applied that late does positive
+work on a vibration (a negative damper of about K tau), and tendon friction then sustains a
+limit cycle about a hold whose size grows with the friction (on one twin of the training
+ranges, eq. 17's first point on ``long``: 1.5, 3.7, 5.3 and 7.0 mm at 0.25, 0.5, 0.75 and 1x
+its friction; with the friction removed in the middle of the cycle it settles). tau = dt / 2
+takes about a third off that cycle (the mean distance over 8 such holds 6.0 -> 4.4 mm) and
+does not stop it; the limit keeps a jump of the lengths (a slipping tendon) from kicking the
+loop (without it the lead took twins with 0.3-0.5x damping and 2-3 N from 10 to 50-60 mm).
+Chosen per arm on the validation family (``training/tune_compliance.py --leads``).
+
 **Tendon damping** (``tendon_damping_n_s_m`` c, ``tendon_damping_highpass_s`` tau): each tension
 gets ``c * v_hp``, v_hp the fast part of its tendon's length rate (the filtered rate minus its
 low-pass with time constant tau; tau 0: all of it), less the mean over the tendons. A tendon
@@ -203,7 +216,9 @@ class MTJParams:
     tip_offset_age_s: the youngest camera correction the prediction uses [s] (module docstring;
     at most tip_history_s); tendon_damping_n_s_m, tendon_damping_highpass_s: the tendon damping's
     coefficient [N s/m] and high-pass time constant [s] (module docstring; 0: off; the
-    compliance law only)."""
+    compliance law only); tip_lead_s, tip_lead_limit_m: how far ahead the predicted tip is
+    extrapolated along the lengths' last motion [s] (at most dt_s; 0: off; needs predict_tip)
+    and the longest such extrapolation [m] (module docstring, "Lead")."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -226,6 +241,8 @@ class MTJParams:
     tip_offset_age_s: float = 0.0
     tendon_damping_n_s_m: float = 0.0
     tendon_damping_highpass_s: float = 0.0
+    tip_lead_s: float = 0.0
+    tip_lead_limit_m: float = 0.002
 
     def __post_init__(self):
         if not isinstance(self.predict_tip, (bool, np.bool_)):
@@ -233,6 +250,12 @@ class MTJParams:
         if not (_is_number(self.tip_history_s) and self.tip_history_s >= self.dt_s):
             raise ValueError(f"tip_history_s must be a finite time >= dt_s ({self.dt_s} s), got "
                              f"{self.tip_history_s!r}")
+        if not (_is_number(self.tip_lead_s) and 0 <= self.tip_lead_s <= self.dt_s):
+            raise ValueError(f"tip_lead_s must be a finite time in [0, dt_s = {self.dt_s}] s, got {self.tip_lead_s!r}")
+        if not (_is_number(self.tip_lead_limit_m) and self.tip_lead_limit_m > 0):
+            raise ValueError(f"tip_lead_limit_m must be a finite distance > 0 [m], got {self.tip_lead_limit_m!r}")
+        if self.tip_lead_s > 0 and not self.predict_tip:
+            raise ValueError("tip_lead_s needs predict_tip (the lead extrapolates the prediction's kinematics)")
         if not (_is_number(self.tendon_damping_highpass_s) and self.tendon_damping_highpass_s >= 0):
             raise ValueError(f"tendon_damping_highpass_s must be a finite time >= 0 [s], got "
                              f"{self.tendon_damping_highpass_s!r}")
@@ -329,6 +352,13 @@ class MTJController:
             # the newest offset that old by now (k periods after its step), else the oldest kept
             offset = next((off for k, (off, a) in enumerate(reversed(o)) if off is not None and a + k * dt >= min_age - 1e-9),
                           next(off for off, _ in o if off is not None))
+        lead = self.params.tip_lead_s
+        if lead > 0 and len(h) >= 2:  # the tip half a period on: the hold's lag (module docstring, "Lead")
+            ahead = (h[-1] - h[-2]) * (lead / dt)
+            size = float(np.sqrt(ahead @ ahead))
+            if size > self.params.tip_lead_limit_m:
+                ahead = ahead * (self.params.tip_lead_limit_m / size)
+            return h[-1] + offset + ahead
         return h[-1] + offset
 
     def step(self, tip_m, tendon_lengths_m, reference_m, reference_velocity_m_s, gains: Gains,

@@ -139,3 +139,34 @@ def test_a_hold_that_never_settled_costs_its_distance_on_top_of_the_rmse(monkeyp
                          (Result(True, 0.0, ["diverged"]), tc.FAILURE_COST_M)):
         monkeypatch.setattr(tc, "track", lambda *a, r=result, **k: r)
         assert tc.run_cost(robot, params, None, None, None) == pytest.approx(cost)
+
+
+def test_the_lead_stage_picks_the_validation_s_best_and_its_entry_carries_it(tmp_path, monkeypatch, capsys):
+    for argv, message in ((["--plant", "twin", "--family", "robust", "--start-installed", "--leads", "0,0.2"],
+                           "--leads needs leads in [0, 0.05]"),
+                          (["--plant", "twin", "--family", "robust", "--leads", "0,0.025"], "needs --start"),
+                          (["--plant", "pcc", "--start-installed", "--leads", "0.025"], "--family robust")):
+        with pytest.raises(SystemExit) as exc:
+            tc.main(argv)
+        assert exc.value.code == 2 and message in capsys.readouterr().err
+    seen = []
+
+    def fake_cost(robot, params, make_tuner, plants, paths):  # validation cost per lead: lowest at 0.025
+        seen.append((params.tip_lead_s, plants, paths))
+        return abs(params.tip_lead_s - 0.025) + 0.01
+
+    monkeypatch.setattr(tc, "set_cost", fake_cost)
+    from tdcr_twin.control.baselines import compliance_params
+
+    task = tc.Task(preset("default"), compliance_params(), "train plants", ["train"], "val plants", ["val"])
+    search = tc.Search(tmp_path / "s.json", {})
+    assert tc.choose_lead(search, task, np.array([1.0, 1.0, 10.0, 10.0, 0.1, 0.1]), [0.0, 0.025, 0.05]) == 0.025
+    assert all(plants == "val plants" and paths == ["val"] for _, plants, paths in seen)  # validation only
+    assert json.loads((tmp_path / "s.json").read_text())["lead"]["chosen_s"] == 0.025
+    entry = tc.entry_of({"command": "c", "training_paths": [], "validation_paths": [], "twins": 8, "family": "robust",
+                         "fixed": {"gains": [1] * 9, "tendon_damping_n_s_m": 100.0, "tip_lead_s": 0.025,
+                                   "validation_m": 0.01},
+                         "fuzzy": {"ranges": {"kp": [[1] * 3, [2] * 3]}, "e_scale_m": 0.01, "edot_scale_m_s": 0.05,
+                                   "validation_m": 0.01}})
+    assert entry["params"] == {"tendon_damping_n_s_m": 100.0, "tip_lead_s": 0.025}
+    replace(compliance_params(), **entry["params"])  # valid MTJParams

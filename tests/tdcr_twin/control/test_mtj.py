@@ -285,6 +285,68 @@ def test_tip_offset_age_keeps_the_camera_correction_that_old():
     assert np.allclose(out[2], kin.tip(Ls[2]) + cams[0] - kin.tip(Ls[0]))
 
 
+def test_tip_lead_extrapolates_the_prediction_along_the_last_motion_up_to_its_limit():
+    """tip_lead_s tau: the predicted tip plus (FK(L_now) - FK(L_prev)) tau / dt; a longer
+    extrapolation is cut to tip_lead_limit_m along the same direction; the first call (no
+    motion yet) and tau 0 add nothing; bad values are refused."""
+    robot = preset("default")
+    kin = Kinematics(robot)
+    base = np.asarray(_rest_lengths(robot))
+    step = np.array([1, -0.5, -0.5, 0, 0, 0]) * 1e-4  # a small bend per period
+    cam = np.array([0.01, 0.02, 0.3])
+
+    def two_calls(step_m, **kw):
+        ctl = MTJController(robot, MTJParams(dt_s=0.05, predict_tip=True, **kw))
+        first = ctl.predicted_tip(cam, base, 0.0)
+        return first, ctl.predicted_tip(cam, base - step_m, 0.0)
+
+    moved = kin.tip(base - step) - kin.tip(base)
+    first, second = two_calls(step, tip_lead_s=0.025)
+    assert np.allclose(first, cam)
+    assert np.allclose(second, cam + 0.5 * moved)  # half a period ahead
+    assert np.allclose(two_calls(step)[1], cam)  # no lead
+    big = step * 100  # 100 x the motion: the extrapolation is cut to the limit
+    _, cut = two_calls(big, tip_lead_s=0.025, tip_lead_limit_m=1e-4)
+    ahead = kin.tip(base - big) - kin.tip(base)
+    assert np.linalg.norm(cut - cam) == pytest.approx(1e-4)
+    assert np.allclose((cut - cam) / 1e-4, ahead / np.linalg.norm(ahead))
+    for kw, message in (({"tip_lead_s": 0.06}, "tip_lead_s"), ({"tip_lead_s": -0.01}, "tip_lead_s"),
+                        ({"tip_lead_limit_m": 0.0}, "tip_lead_limit_m")):
+        with pytest.raises(ValueError, match=message):
+            MTJParams(dt_s=0.05, predict_tip=True, **kw)
+    with pytest.raises(ValueError, match="needs predict_tip"):
+        MTJParams(dt_s=0.05, tip_lead_s=0.025)
+
+
+def test_tip_lead_shrinks_the_friction_limit_cycle_of_a_hold():
+    """A twin of the training ranges with 0.2-2 N of friction per tendon and 0.64x damping:
+    with these gains the hold at eq. 17's first point hunts in a 4 Hz limit cycle about 8 mm
+    from the target; half a period of lead (the hold's lag) takes a third of it off
+    (docs/robustness.md, cause 3). The mean distance over the last 5 s of a 30 s hold."""
+    from tdcr_twin.control.baselines import compliance_params
+    from tdcr_twin.tasks.plants import PlantVariant
+    from tdcr_twin.tasks.trajectories import eq17
+
+    robot = preset("long")
+    twin = {"damping_scale": 0.639, "stiffness_scale": 0.940, "disk_mass_scale": 0.910,
+            "tendon_friction_n": np.array([1.637, 1.953, 0.214, 1.220, 1.486, 0.904])}
+    gains = Gains.from_vector([5.98, 5.98, 4.80, 10.42, 10.42, 12.63, 0.197, 0.197, 0.148])
+    target = eq17().sample([0.0])[0][0]
+
+    def hold(lead):
+        ctl = MTJController(robot, compliance_params(tendon_damping_n_s_m=283.0, tip_lead_s=lead))
+        plant = PlantVariant("friction", twin_parameters=twin).make(robot, "twin")
+        m, dist = plant.reset(), []
+        for _ in range(600):
+            m = plant.apply(ctl.step(m.tip_m, m.tendon_lengths_m, target, np.zeros(3), gains, m.tip_age_s))
+            dist.append(np.linalg.norm(plant.true_tip_m - target))
+        return float(np.mean(dist[-100:]))
+
+    without, with_lead = hold(0.0), hold(0.025)
+    assert without > 5e-3  # the limit cycle: far beyond the 1 mm a hold should settle within
+    assert with_lead < 0.8 * without
+
+
 def test_tendon_damping_opposes_the_fast_part_of_each_tendon_s_length_rate():
     """c v_hp less its mean: a tendon paid out quickly gets more tension than the others; a
     constant rate fades with the high-pass; zero c (the default) changes nothing."""
