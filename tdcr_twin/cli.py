@@ -235,7 +235,8 @@ def build_parser(extensions=()) -> argparse.ArgumentParser:
   {EXIT_BAD_INPUT}  bad input: arguments, robot or path file, or a path outside the workspace
   {EXIT_DID_NOT_TRACK}  the run did not track; a warning on standard error says why, and metrics.json,
      results.md and the --json line hold "tracked": false and "problems":
-       preroll_timed_out  the tip was not within 1 mm of the path's first point after 20 s
+       preroll_timed_out  the tip had not settled within 1 mm of the path's first point (for 0.5 s)
+                          after 20 s
        diverged           a non-finite tip or tension, a failed plant (simulation or statics),
                           or a tip error above max({DIVERGED_MIN_ERROR_M * 1e3:g} mm, {DIVERGED_PATH_FRACTION:g} x \
 the path's bounding-box diagonal)

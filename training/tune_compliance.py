@@ -14,9 +14,9 @@ training set and its starting point (the grid's best), and is what the summary r
 
 Cost of a candidate (metres): the mean, over every path and plant, of the run's RMSE of the
 tip-error norm (eq. 16), where a run that diverged or saturated (``evaluation.track``'s
-verdict) costs ``FAILURE_COST_M`` (a pre-roll that timed out counts by the RMSE that
-follows: on a twin with tendon friction the tip can hunt around the path's first point
-for longer than the 20 s pre-roll and then track the path); the worse of that and the
+verdict) costs ``FAILURE_COST_M`` and a pre-roll that timed out (the tip never settled at
+the path's first point: on a twin with tendon friction it can hunt around it for longer
+than the 20 s pre-roll) adds its final distance (``run_cost``); the worse of that and the
 same mean over the first ``MARGIN_PATHS`` paths, on the first plant only (the PCC plant or
 the nominal twin), with every gain ``GAIN_MARGIN`` times larger (a gain margin: a
 quasi-static plant alone rewards gains at its stability edge).

@@ -1,16 +1,18 @@
 """Closed-loop tracking runs and their metrics (eq. 16), the same protocol for every
 controller and plant:
 
-1. pre-roll: hold the reference at the path's first point until the tip is within
-   ``settle_tol_m`` (1 mm) or ``preroll_timeout_s`` passes (reported);
+1. pre-roll: hold the reference at the path's first point until the tip has stayed within
+   ``settle_tol_m`` (1 mm) of it for ``settle_hold_s`` (0.5 s, as ``hardware.run`` holds it: a
+   tip swinging through the point, or hunting about it, has not settled there) or
+   ``preroll_timeout_s`` passes (reported);
 2. the path runs for its duration; only this part counts in the RMSE, unless
    ``from_rest`` is set, which counts the approach from the straight arm too.
 
 The verdict (``metrics["tracked"]``, ``metrics["problems"]``): a run did not track when any
 of these holds (thresholds: the constants below, keyword arguments of ``compute_metrics``):
 
-- ``preroll_timed_out``: the pre-roll ended at ``preroll_timeout_s`` with the tip still
-  ``settle_tol_m`` or more from the path's first point;
+- ``preroll_timed_out``: the pre-roll ended at ``preroll_timeout_s`` without the tip having
+  settled at the path's first point;
 - ``diverged``: a tip position or tension is not finite, or the plant failed (the twin's
   simulation became non-finite, the PCC statics did not converge: the run stops there), or
   the tip error exceeded ``max(DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION * path size)``
@@ -155,8 +157,8 @@ class TrackingResult:
 
 
 def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, duration_s: float | None = None,
-          settle_tol_m: float = 1e-3, preroll_timeout_s: float = 20.0, from_rest: bool = False,
-          progress: bool = False, on_step=None) -> TrackingResult:
+          settle_tol_m: float = 1e-3, settle_hold_s: float = 0.5, preroll_timeout_s: float = 20.0,
+          from_rest: bool = False, progress: bool = False, on_step=None) -> TrackingResult:
     """Run ``controller`` with gains from ``tuner`` on ``plant`` along ``trajectory``.
 
     ``on_step(k, reference, measurement)`` is called after every control period (for video).
@@ -187,19 +189,24 @@ def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, du
 
     start, start_vel = trajectory.sample([0.0])
     start, start_vel = start[0], np.zeros(3)
-    t_pre = 0.0
+    if not (np.isfinite(settle_hold_s) and settle_hold_s >= 0):
+        raise ValueError(f"settle_hold_s must be a finite time >= 0 [s], got {settle_hold_s!r}")
+    t_pre = near_s = 0.0  # near_s: how long the tip has been within settle_tol_m
+    k_pre, k_pre_max = 0, int(np.ceil(preroll_timeout_s / dt - 1e-9))  # whole periods (no drift in a sum of dt)
     converged = False
     pre_error, failure, stage = None, None, "in the pre-roll"
     n = int(round(duration / dt))
     try:
-        while t_pre < preroll_timeout_s:
+        while k_pre < k_pre_max:
             stage = f"in the pre-roll at {t_pre + dt:.2f} s"
             T, g = control(start, start_vel)
-            t_pre += dt
+            k_pre += 1
+            t_pre = k_pre * dt
             if from_rest:
                 rows.append((t_pre, start, plant.true_tip_m, T, g.as_vector()))  # end of the period, as below
             pre_error = float(np.linalg.norm(plant.true_tip_m - start))
-            if pre_error < settle_tol_m:
+            near_s = near_s + dt if pre_error < settle_tol_m else 0.0
+            if near_s >= settle_hold_s - 1e-9 and pre_error < settle_tol_m:
                 converged = True
                 break
         t0 = t_pre if from_rest else 0.0

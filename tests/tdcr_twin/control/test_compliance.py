@@ -95,7 +95,7 @@ def test_compliance_law_holds_a_deep_single_tendon_bend_where_the_paper_law_runs
     assert paper.tensions_n.max() >= robot.tendons.working_limit_n - 1e-9
     law = MTJParams(use_h=False, law="compliance")
     res = track(MTJController(robot, law), FixedGains(Gains(0.2, 8.0, 0.0)), PCCPlant(robot), path,
-                preroll_timeout_s=0.05)
+                preroll_timeout_s=0.5)  # the straight arm settles at the path's start in the 0.5 s hold
     assert np.linalg.norm(res.reference_m[-1] - res.tip_m[-1]) < 1e-4
     assert res.metrics["tracked"] and res.tensions_n.max() < 60
 

@@ -109,6 +109,46 @@ def test_non_finite_values_and_a_timed_out_preroll_are_reported():
     assert "after 0.5 s the tip was still 12.0 mm from" in m["problems"]["preroll_timed_out"]
 
 
+class _ScriptedTipPlant(PCCPlant):
+    """A PCC plant whose true tip follows ``tips`` (one per period, then the last) whatever
+    the tensions: the pre-roll's verdict in isolation."""
+
+    def __init__(self, robot, tips):
+        super().__init__(robot)
+        self.tips, self.k = [np.asarray(t, float) for t in tips], 0
+
+    def apply(self, tensions_n):
+        self.k += 1
+        return super().apply(tensions_n)
+
+    @property
+    def true_tip_m(self):
+        return self.tips[min(self.k, len(self.tips)) - 1]
+
+
+def test_the_preroll_settles_only_when_the_tip_stays_within_the_tolerance_for_the_hold_time():
+    """A tip swinging through the path's first point is not settled there (``hardware.run``
+    holds it 0.5 s too): 9 periods within 1 mm, then out, then 10 within: the pre-roll ends
+    at the 10th of those; a tip that passes through once times out, reporting its distance."""
+    robot = preset("default")
+    path = point_to_point(np.array([[0, 0, 0.4], [0.05, 0, 0.395]]), move_s=1.0, dwell_s=0.0)
+    start = path.sample([0.0])[0][0]
+    off = start + np.array([0.005, 0, 0])
+
+    def run(tips, **kw):
+        return track(MTJController(robot, MTJParams(dt_s=0.05, use_h=False)), FixedGains(Gains(0, 0, 0)),
+                     _ScriptedTipPlant(robot, tips), path, duration_s=0.1, preroll_timeout_s=3.0, **kw)
+
+    res = run([start] * 9 + [off] + [start] * 20)
+    assert res.preroll_converged and res.preroll_s == pytest.approx(1.0)  # 9 + 1 out + 10 in
+    fly_by = run([off] * 5 + [start] + [off] * 100)
+    assert not fly_by.preroll_converged and fly_by.preroll_s == pytest.approx(3.0)
+    assert fly_by.preroll_error_m == pytest.approx(0.005) and "preroll_timed_out" in fly_by.metrics["problems"]
+    assert run([off] * 5 + [start] + [off] * 100, settle_hold_s=0.0).preroll_s == pytest.approx(0.3)  # a crossing
+    with pytest.raises(ValueError, match="settle_hold_s"):
+        run([start], settle_hold_s=-1.0)
+
+
 class _FailingPlant(PCCPlant):
     """A PCC plant whose simulation 'blows up' at its ``fail_at``-th period."""
 
@@ -124,7 +164,7 @@ class _FailingPlant(PCCPlant):
 
 
 @pytest.mark.parametrize("fail_at, samples, where", [(1, 0, "in the pre-roll at 0.05 s"),
-                                                     (6, 4, "at t = 0.25 s of the path")])
+                                                     (15, 4, "at t = 0.25 s of the path")])  # 10 periods settle
 def test_a_failing_plant_ends_the_run_as_diverged(fail_at, samples, where):
     robot = preset("default")
     path = point_to_point(np.array([[0, 0, 0.4], [0.05, 0, 0.395]]), move_s=1.0, dwell_s=0.0)
