@@ -82,7 +82,7 @@ def main(argv=None) -> int:
                               f"{pre:>9} {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<7.1f} "
                               f"{time.perf_counter() - t0:>5.1f}s")
         print(f"every run within the tension limits and with max error < 100 mm: {'yes' if all_ok else 'NO'}")
-        print("(! = the pre-roll timed out: the path's first point was not reached within 1 mm in 20 s)")
+        print("(! = the pre-roll timed out: the tip had not settled within 1 mm of the path's first point in 20 s)")
     return 0
 
 

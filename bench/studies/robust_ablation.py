@@ -8,7 +8,8 @@ it could reach):
 - no offset age (``tip_offset_age_s`` 0: the camera's correction used as soon as it comes);
 - no tendon damping (``tendon_damping_n_s_m`` 0);
 - no null-space leak (``null_leak_s`` 0) and no reference governor (``error_limit_m`` off),
-  the two parts the workspace needed (``bench/studies/law_ablation.py``), for comparison.
+  the two parts the workspace needed (``bench/studies/law_ablation.py``), for comparison;
+- no tip lead (``tip_lead_s`` 0), on an arm whose baseline has one (`long`).
 
 The conditions are the robustness bench's (``bench.studies.robustness.conditions``, its seed):
 nominal, the 100 and 150 ms cameras, the USB camera, and the twins inside and outside the
@@ -26,17 +27,27 @@ import os
 from bench.common import Bench, parser
 from bench.studies.robustness import PATHS, RIG_ARM, cell, conditions, path_job, run_all, summary
 from tdcr_twin.robot import preset
+from tdcr_twin.control.baselines import make_controller
 
 PARTS = {  # row name -> MTJParams overrides of the installed fixed baseline
     "installed": {},
-    "no tip prediction": {"predict_tip": False, "tip_offset_age_s": 0.0},
+    "no tip prediction": {"predict_tip": False, "tip_offset_age_s": 0.0, "tip_lead_s": 0.0},  # the lead needs it
     "no offset age": {"tip_offset_age_s": 0.0},
     "no tendon damping": {"tendon_damping_n_s_m": 0.0},
     "no null-space leak": {"null_leak_s": 0.0},
     "no reference governor": {"error_limit_m": None},
+    "no tip lead": {"tip_lead_s": 0.0},
 }
 COLUMNS = ("nominal", "delay 100 ms", "delay 150 ms", "USB camera", "inside", "outside", "cascade",
            "cascade 1.5 N 0.6x")
+
+
+def parts_for(arm: str) -> dict:
+    """The rows of PARTS that change ``arm``'s installed fixed baseline (a part it does not use,
+    such as a lead `default` runs without, is left out), "installed" first."""
+    _, params = make_controller("fixed", arm, "twin")
+    return {name: over for name, over in PARTS.items()
+            if not over or any(getattr(params, k) != v for k, v in over.items())}
 
 
 def table_markdown(results: dict) -> str:
@@ -71,9 +82,10 @@ def main(argv=None) -> int:
         for arm in arms:
             conds = {c: vs for c, vs in conditions(preset(arm).n_tendons, args.twins, cascade=arm == RIG_ARM).items()
                      if c in COLUMNS}
-            jobs = [(arm, "fixed", v, over) for over in PARTS.values() for vs in conds.values() for v in vs]
+            parts = parts_for(arm)
+            jobs = [(arm, "fixed", v, over) for over in parts.values() for vs in conds.values() for v in vs]
             runs = iter(run_all(path_job, jobs, args.workers, f"{arm} ablation"))
-            results[arm] = {part: {c: summary([next(runs) for _ in vs]) for c, vs in conds.items()} for part in PARTS}
+            results[arm] = {part: {c: summary([next(runs) for _ in vs]) for c, vs in conds.items()} for part in parts}
         print(f"{'path':<5} {'robot':<8} {'law':<22} {'condition':<18} {'mean':>9} {'worst':>9} {'tracked':>8}")
         for arm in arms:
             for part, rows in results[arm].items():

@@ -18,7 +18,7 @@ the 100 ms camera and on the inside twins (hold i and path i on twin i).
 
 Per arm, controller and condition: mean and worst RMSE of the tip-error norm (eq. 16) and the
 share of runs that tracked (evaluation.track's verdict: not diverged, not inaccurate, not
-saturated, pre-roll done). The twins are drawn with this bench's own seed (ROBUSTNESS_SEED),
+saturated, the pre-roll settled). The twins are drawn with this bench's own seed (ROBUSTNESS_SEED),
 not the training's, the transfer table's or any tuning's. Writes robustness.png (RMSE against
 camera delay and against the inside and outside twins' mean friction, per arm and
 controller) and results.json into --out; ``--save`` keeps the table for the README.
@@ -122,20 +122,24 @@ def path_job(job) -> dict:
     arm, name, variant, overrides = job if len(job) == 4 else (*job, {})
     robot = preset(arm)
     t0 = time.perf_counter()
+    # the controller outside the try: a bad override (MTJParams refuses it) stops the bench, not a row of inf
+    if variant.name == CASCADE:  # the rig's cascade: its soft limit bounds the tensions
+        from hardware.config import RigConfig
+
+        rig = RigConfig.load()
+        tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n, **overrides)
+    else:
+        tuner, params = _controller(name, arm, **overrides)
     try:
-        if variant.name == CASCADE:  # the rig's cascade: its soft limit bounds the tensions
+        if variant.name == CASCADE:
             from hardware.cascade_plant import TIMESTEP_S, CascadePlant
-            from hardware.config import RigConfig
             from tdcr_twin.sim.model import ModelOptions
             from tdcr_twin.sim.twin import Twin
 
-            rig = RigConfig.load()
-            tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n, **overrides)
             twin = Twin(robot, ModelOptions(timestep_s=TIMESTEP_S))
             twin.set_parameters(**variant.twin_parameters)
             plant = CascadePlant(twin, rig, camera=variant.camera, rng=np.random.default_rng(variant.seed))
         else:
-            tuner, params = _controller(name, arm, **overrides)
             plant = variant.make(robot, "twin", dt_s=params.dt_s)
         res = track(MTJController(robot, params), tuner, plant, PATHS[arm]())
         m = res.metrics

@@ -2,7 +2,7 @@
 one row per part and condition, and each switched-off part really off (the overrides reach the
 controller): without the tip prediction the 100 ms camera costs the path, with it not."""
 
-from bench.studies.robust_ablation import PARTS, main, table_markdown
+from bench.studies.robust_ablation import PARTS, main, parts_for, table_markdown
 from tests.bench.bench_output import rows_after, run_bench
 
 
@@ -15,8 +15,10 @@ def test_robust_ablation_quick(capsys):
         words = r[2:-3]
         part = next(p for p in PARTS if " ".join(words).startswith(p + " ") or " ".join(words) == p)
         mm[(part, " ".join(words)[len(part) + 1:])] = float(r[-3].removesuffix("mm"))
-    assert {p for p, _ in mm} == set(PARTS)
-    assert len(mm) == len(PARTS) * 6  # nominal, 100 ms, 150 ms, USB camera, inside, outside
+    parts = parts_for("default")
+    assert {p for p, _ in mm} == set(parts) and len(mm) == len(parts) * 6  # nominal, 100 ms, 150 ms, USB, in, out
+    assert "no tip lead" not in parts and "no tip lead" in parts_for("long")  # `default` runs without a lead
+    assert set(parts_for("long")) == set(PARTS)
     assert mm[("installed", "delay 100 ms")] < 1.5 * mm[("installed", "nominal")]
     assert mm[("no tip prediction", "delay 100 ms")] > 3 * mm[("installed", "delay 100 ms")]
 
