@@ -22,7 +22,17 @@ from tdcr_twin.control.tuners import agent_state
 from .config import RigConfig
 from .safety import SafetyMonitor
 
-__all__ = ["Cascade", "servo_tendon_lengths", "straight_tendon_lengths", "tension_pi"]
+__all__ = ["Cascade", "outer_every", "servo_tendon_lengths", "straight_tendon_lengths", "tension_pi"]
+
+
+def outer_every(rig: RigConfig, period_s: float) -> int:
+    """Inner periods per MTJ step for a controller of period ``period_s`` [s] on ``rig``: a
+    whole number of the rig's inner periods (ValueError if it is not)."""
+    n = period_s / rig.inner.period_s
+    if not (np.isfinite(n) and round(n) >= 1 and abs(n - round(n)) < 1e-9):
+        raise ValueError(f"the controller's period {period_s} s is not a whole number of the rig's inner period "
+                         f"({rig.inner.period_s} s, {rig.source})")
+    return int(round(n))
 
 
 def tension_pi(rig: RigConfig, n_tendons: int) -> TensionPI:
@@ -53,13 +63,12 @@ class Cascade:
     """Outer MTJ + inner tension PI + safety clamps for one robot on one rig.
 
     tuner: a gain tuner (fixed, fuzzy or the DRL actor; ``tdcr_twin.control.baselines``).
-    params: MTJ parameters; their period must be the rig's outer period.
+    params: MTJ parameters; their period is the outer loop's, a whole number of the rig's inner
+    periods (``outer_every``).
     """
 
     def __init__(self, robot, rig: RigConfig, tuner, params: MTJParams, safety: SafetyMonitor | None = None):
-        if abs(params.dt_s - rig.outer_period_s) > 1e-12:
-            raise ValueError(f"MTJ period {params.dt_s} s differs from the rig's outer period "
-                             f"{rig.outer_period_s} s (inner.period_s x inner.outer_every)")
+        self.outer_every = outer_every(rig, params.dt_s)
         self.robot, self.rig, self.tuner = robot, rig, tuner
         self.n = robot.n_tendons
         if self.n != len(rig.servos.ids):

@@ -2,8 +2,8 @@
 ``tdcr_twin.tasks.plants`` (``reset()``, ``apply(tensions)`` -> ``Measurement``): the MTJ's
 tensions are desired tensions for the inner loop, not forces on the arm.
 
-Per outer period (the rig's ``inner.period_s x inner.outer_every``, 50 ms with
-configs/rig.toml), ``outer_every`` times:
+Per control period ``dt_s`` (a whole number of the rig's inner periods, ``cascade.outer_every``;
+10 ms each with configs/rig.toml), once every inner period:
 
 1. the tension PI of the rig (``cascade.tension_pi``: its bandwidth, rate limit and angle
    range) turns the desired tensions (clamped to [min_pretension_n, soft_limit_n], as the
@@ -32,7 +32,7 @@ from tdcr_twin.tasks.camera import Camera, CameraModel
 from tdcr_twin.tasks.plants import Measurement
 
 from .ax12a import STALL_TORQUE_NM, TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
-from .cascade import servo_tendon_lengths, straight_tendon_lengths, tension_pi
+from .cascade import outer_every, servo_tendon_lengths, straight_tendon_lengths, tension_pi
 from .config import RigConfig
 
 __all__ = ["CascadePlant"]
@@ -46,9 +46,9 @@ class CascadePlant:
     robot_or_twin: a robot (a twin is built for it with the emulator's 5 ms timestep) or a
     ``sim.twin.Twin`` whose physical parameters are kept, its timestep dividing the rig's inner
     period; rig: the rig (default configs/rig.toml); its robot must have as many tendons as
-    it has servos."""
+    it has servos; dt_s: the control period [s], the controller's."""
 
-    def __init__(self, robot_or_twin, rig: RigConfig | None = None, *, camera: CameraModel | None = None,
+    def __init__(self, robot_or_twin, rig: RigConfig | None = None, *, dt_s: float = 0.05, camera: CameraModel | None = None,
                  rng: np.random.Generator | None = None, tip_payload_kg: float = 0.0, backlash_rad: float = 0.0,
                  loadcell_noise_n: float = 0.0):
         from tdcr_twin.sim.model import ModelOptions
@@ -71,7 +71,8 @@ class CascadePlant:
             raise ValueError(f"the rig's inner period ({inner.period_s} s) must be a multiple of the twin's timestep "
                              f"({self.twin.timestep_s} s)")
         self.physics_steps = int(round(steps))
-        self.dt_s = self.rig.outer_period_s
+        self.outer_every = outer_every(self.rig, dt_s)
+        self.dt_s = float(dt_s)
         self.k = inner.series_stiffness_n_m
         if not self.twin.series:
             self.twin.use_series_actuators(self.k, damping_n_s_m=0.02 * self.k * self.twin.timestep_s)
@@ -122,7 +123,7 @@ class CascadePlant:
         safety, s = self.rig.safety, self.rig.servos
         desired = np.clip(T, safety.min_pretension_n, safety.soft_limit_n)
         dt = self.twin.timestep_s
-        for _ in range(self.rig.inner.outer_every):
+        for _ in range(self.outer_every):
             goal = s.ticks(self.pi.step(desired, self.load_cells(), self.rig.inner.period_s)) / TICKS_PER_RAD
             for _ in range(self.physics_steps):
                 move = position_loop_move(goal - self.shaft, self.margin_rad, self.speed_rad_s * dt)

@@ -89,14 +89,13 @@ class ServoSetup:
 class InnerLoop:
     """The per-tendon tension PI (``tdcr_twin.control.inner``) and the bus cycle.
 
-    period_s: inner period (load-cell rate) [s]; outer_every: inner periods per MTJ step
-    (the MTJ period is period_s * outer_every); bandwidth_hz and rate_limit_rad_s: see
+    period_s: inner period (load-cell rate) [s]; the MTJ runs every whole number of these, its
+    controller's period (``MTJParams.dt_s``; ``cascade.outer_every``); bandwidth_hz and rate_limit_rad_s: see
     ``TensionPIParams.from_stiffness``; series_stiffness_n_m: stiffness of tendon, spring
     and load cell in series [N/m] (measure it: tension against winding angle).
     """
 
     period_s: float = 0.01
-    outer_every: int = 5
     bandwidth_hz: float = 3.0
     rate_limit_rad_s: float = 6.0
     series_stiffness_n_m: float = 3000.0
@@ -157,7 +156,7 @@ class RigConfig:
             (s.direction in (1, -1), "servos.direction must be 1 or -1"),
             (0 <= s.min_ticks < s.max_ticks <= TICKS_MAX, "servos.min_ticks < max_ticks within 0-1023"),
             (all(s.min_ticks <= z <= s.max_ticks for z in s.zero_ticks), "servos.zero_ticks within the angle limits"),
-            (i.period_s > 0 and i.outer_every >= 1, "inner.period_s > 0 and inner.outer_every >= 1"),
+            (i.period_s > 0, "inner.period_s > 0"),
             (i.bandwidth_hz > 0 and i.rate_limit_rad_s > 0 and i.series_stiffness_n_m > 0,
              "inner.bandwidth_hz, rate_limit_rad_s, series_stiffness_n_m must be > 0"),
             (0 <= f.min_pretension_n < f.soft_limit_n < f.trip_limit_n,
@@ -170,10 +169,6 @@ class RigConfig:
         for ok, message in checks:
             if not ok:
                 raise RigConfigError(f"{self.source}: {message}")
-
-    @property
-    def outer_period_s(self) -> float:
-        return self.inner.period_s * self.inner.outer_every
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_RIG) -> "RigConfig":

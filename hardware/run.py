@@ -10,7 +10,8 @@ DIR/emulator.json of a running ``python -m hardware.emulator`` (``connect``).
 One fixed-period cycle at the load-cell rate (``inner.period_s`` of the rig file, times
 ``--time-scale`` against an emulator that runs slower than real time):
 
-    read the board -> check (safety) -> [every outer_every cycles: read servos and the
+    read the board -> check (safety) -> [every outer_every cycles (the controller's period, in
+    inner periods: ``cascade.outer_every``): read servos and the
     camera tip, MTJ step with the gain tuner -> desired tensions, clamped] -> tension PI ->
     sync-write six goal positions -> log
 
@@ -176,7 +177,7 @@ class CascadeRun:
         cfg = rig.cfg
         self.period_s = cfg.inner.period_s
         self.wall_period_s = cfg.inner.period_s * time_scale
-        self.every = cfg.inner.outer_every
+        self.every = cascade.outer_every
         self.duration_s = trajectory.duration_s if duration_s is None else float(duration_s)
         self.preroll_s, self.preroll_tol_m = preroll_s, preroll_tol_m
         self.progress = progress
@@ -659,11 +660,11 @@ def build_run(args, cfg: RigConfig) -> RunSetup:
     traj = load_trajectory(args.trajectory)
     try:  # a real arm runs the gains tuned on the twin, the plant it was identified as
         tuner, params = make_controller(args.controller, robot.name, "twin", law=args.law, policy=args.policy,
-                                        dt_s=cfg.outer_period_s, limit_n=cfg.safety.soft_limit_n,
+                                        limit_n=cfg.safety.soft_limit_n,
                                         floor_n=cfg.safety.min_pretension_n + FLOOR_MARGIN_N)
+        cascade = Cascade(robot, cfg, tuner, params)  # at the controller's own period
     except (ValueError, OSError) as exc:
         raise BadInput(exc) from None
-    cascade = Cascade(robot, cfg, tuner, params)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log = CycleLog(out / "log.csv")

@@ -21,6 +21,12 @@ same mean over the first ``MARGIN_PATHS`` paths, on the first plant only (the PC
 the nominal twin), with every gain ``GAIN_MARGIN`` times larger (a gain margin: a
 quasi-static plant alone rewards gains at its stability edge).
 
+``--period S`` runs the law at that control period (``MTJParams.dt_s``; the twins' timestep
+then divides it, ``ModelOptions.for_period``), ``--preview S`` with that reference preview
+(``MTJParams.reference_preview_s``) and ``--highpass S`` with that high-pass on the tendon
+damping (``MTJParams.tendon_damping_highpass_s``); the entry's params carry them. A
+candidate's runs are shared out to ``--workers`` processes (default 2).
+
 0. With ``--leads`` (robust family): the validation family picks the tip lead
    (``MTJParams.tip_lead_s``) among those given at the start gains; the search runs with it
    and the entry's params carry it.
@@ -46,6 +52,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -67,6 +74,7 @@ from tdcr_twin.tasks.camera import CameraModel  # noqa: E402
 from tdcr_twin.tasks.plants import PCCPlant, PlantVariant, TwinPlant  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.tasks.trajectories import eq15, eq17  # noqa: E402
+from tdcr_twin.sim.model import ModelOptions  # noqa: E402
 from tdcr_twin.sim.twin import RandomizationRanges, Twin  # noqa: E402
 from training.tune_baselines import fuzzy_from, to_gains, to_theta  # noqa: E402
 
@@ -106,29 +114,37 @@ class PlantSet:
     randomized parameters across resets). ``family`` "nominal": the nominal twin and
     ``n_twins`` randomized ones, ideal camera; "robust": ``robust_family``."""
 
-    def __init__(self, robot, plant: str, n_twins: int, seed: int, family: str = "nominal"):
+    def __init__(self, robot, plant: str, n_twins: int, seed: int, family: str = "nominal", dt_s: float = 0.05):
         self.robot, self.plant, self.family = robot, plant, family
+        options = ModelOptions().for_period(dt_s)  # the twins' timestep divides the control period
         self.twins, self.variants = [], []
         if family not in ("nominal", "robust"):
             raise ValueError(f"family must be 'nominal' or 'robust', got {family!r}")
         if plant == "twin" and family == "robust":
             self.variants = robust_family(robot, n_twins, seed)
-            self.twins = [Twin(robot) for _ in self.variants]
+            self.twins = [Twin(robot, options) for _ in self.variants]
         elif plant == "twin":
-            self.twins = [Twin(robot)]
+            self.twins = [Twin(robot, options)]
             for k in range(n_twins):
-                tw = Twin(robot)
+                tw = Twin(robot, options)
                 tw.randomize(np.random.default_rng([seed, k]))
                 self.twins.append(tw)
         elif plant != "pcc":
             raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
 
-    def plants(self, dt_s: float) -> list:
+    def __len__(self) -> int:
+        return len(self.twins) if self.plant == "twin" else 1
+
+    def make(self, i: int, dt_s: float):
+        """A fresh plant object of the ``i``-th plant."""
         if self.plant == "pcc":
-            return [PCCPlant(self.robot, dt_s=dt_s)]
+            return PCCPlant(self.robot, dt_s=dt_s)
         if self.variants:
-            return [v.make(self.robot, "twin", dt_s=dt_s, twin=tw) for v, tw in zip(self.variants, self.twins)]
-        return [TwinPlant(tw, dt_s=dt_s) for tw in self.twins]
+            return self.variants[i].make(self.robot, "twin", dt_s=dt_s, twin=self.twins[i])
+        return TwinPlant(self.twins[i], dt_s=dt_s)
+
+    def plants(self, dt_s: float) -> list:
+        return [self.make(i, dt_s) for i in range(len(self))]
 
 
 def run_cost(robot, params, tuner, plant, traj) -> float:
@@ -150,26 +166,78 @@ def run_cost(robot, params, tuner, plant, traj) -> float:
 
 WORST_WEIGHT = 0.5  # the robust family's cost: (1 - this) x the mean run cost + this x the worst
 
+# Runs in worker processes (``share``): the workers are forked after the task is built, so they
+# inherit its plant sets and paths (path references are closures, twins MuJoCo objects: neither
+# pickles); a job names them by their key here and carries only its tuner and parameters.
+_SHARED: dict = {}
+_POOL = None
 
-def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
-    """Mean run cost over ``paths`` x plants (the robust family: with the worst run's,
-    ``WORST_WEIGHT``); ``make_tuner(scale)`` builds a fresh tuner."""
-    costs = [run_cost(robot, params, make_tuner(1.0), p, traj) for traj in paths for p in plants.plants(params.dt_s)]
+
+def share(task, workers: int) -> None:
+    """Run the costs of ``task``'s training and validation sets in ``workers`` forked processes
+    (1: in this one). Every run builds its plant afresh from the same description, so the
+    costs are the same either way."""
+    global _POOL
+    if _POOL is not None:
+        _POOL.terminate()
+        _POOL = None
+    _SHARED.clear()
+    if workers <= 1:
+        return
+    import multiprocessing
+
+    for plants, paths in ((task.plants, task.train), (task.val_plants, task.val)):
+        _SHARED[(id(plants), id(paths))] = (task.robot, plants, paths)
+    _POOL = multiprocessing.get_context("fork").Pool(workers)
+
+
+def _shared_run(job) -> float:
+    key, params, tuner, i, j = job
+    robot, plants, paths = _SHARED[key]
+    return run_cost(robot, params, tuner, plants.make(i, params.dt_s), paths[j])
+
+
+def _run_costs(robot, params, plants: PlantSet, paths, jobs) -> list[float]:
+    """Run costs of ``jobs`` [(tuner, plant index, path index)], in the workers where these
+    plants and paths are shared, else here."""
+    key = (id(plants), id(paths))
+    if _POOL is not None and key in _SHARED:
+        return _POOL.map(_shared_run, [(key, params, tuner, i, j) for tuner, i, j in jobs], chunksize=1)
+    return [run_cost(robot, params, tuner, plants.make(i, params.dt_s), paths[j]) for tuner, i, j in jobs]
+
+
+def _set_jobs(params, make_tuner, plants: PlantSet, paths) -> list:
+    return [(make_tuner(1.0), i, j) for j in range(len(paths)) for i in range(len(plants))]
+
+
+def _margin_jobs(make_tuner, paths) -> list:
+    return [(make_tuner(GAIN_MARGIN), 0, j) for j in range(min(MARGIN_PATHS, len(paths)))]
+
+
+def _set_value(plants: PlantSet, costs) -> float:
     if plants.family == "robust":
         return float((1 - WORST_WEIGHT) * np.mean(costs) + WORST_WEIGHT * np.max(costs))
     return float(np.mean(costs))
 
 
+def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
+    """Mean run cost over ``paths`` x plants (the robust family: with the worst run's,
+    ``WORST_WEIGHT``); ``make_tuner(scale)`` builds a fresh tuner."""
+    return _set_value(plants, _run_costs(robot, params, plants, paths, _set_jobs(params, make_tuner, plants, paths)))
+
+
 def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     """The mean run cost over the first ``MARGIN_PATHS`` paths on the first plant with every
     gain ``GAIN_MARGIN`` times larger (``make_tuner(GAIN_MARGIN)``)."""
-    return float(np.mean([run_cost(robot, params, make_tuner(GAIN_MARGIN), p, traj)
-                          for traj in paths[:MARGIN_PATHS] for p in plants.plants(params.dt_s)[:1]]))
+    return float(np.mean(_run_costs(robot, params, plants, paths, _margin_jobs(make_tuner, paths))))
 
 
 def candidate_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
-    """The cost the baselines are tuned on: the worse of ``set_cost`` and ``margin_cost``."""
-    return max(set_cost(robot, params, make_tuner, plants, paths), margin_cost(robot, params, make_tuner, plants, paths))
+    """The cost the baselines are tuned on: the worse of ``set_cost`` and ``margin_cost`` (their
+    runs in one batch, so that the workers share them out)."""
+    jobs = _set_jobs(params, make_tuner, plants, paths)
+    costs = _run_costs(robot, params, plants, paths, jobs + _margin_jobs(make_tuner, paths))
+    return max(_set_value(plants, costs[:len(jobs)]), float(np.mean(costs[len(jobs):])))
 
 
 def fuzzy_params(tuner) -> dict:
@@ -261,6 +329,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--filter-start", type=float, metavar="S",
                     help="with --family robust: also search the velocity filter's time constant (velocity_filter_s, "
                          "the tip's and the tendons' rates), from S [s]")
+    ap.add_argument("--period", type=float, metavar="S",
+                    help="the control period [s] (MTJParams.dt_s; default the law's 50 ms); the entry's params carry "
+                         "it. The rig runs the MTJ every whole number of its inner periods (10 ms)")
+    ap.add_argument("--preview", type=float, default=0.0, metavar="S",
+                    help="the reference preview [s] (MTJParams.reference_preview_s; with --period: 50 ms less the "
+                         "period keeps the 50 ms loop's aim)")
+    ap.add_argument("--highpass", type=float, metavar="S",
+                    help="the tendon damping's high-pass time constant [s] (MTJParams.tendon_damping_highpass_s; "
+                         "default the law's); the entry's params carry it")
     ap.add_argument("--leads", metavar="S,S,...",
                     help="robust family: tip leads [s] (MTJParams.tip_lead_s, at most the period) the validation "
                          "family chooses among at the start gains before the search (needs --start or "
@@ -269,6 +346,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="skip the grid and start Nelder-Mead at the installed baseline's gains")
     ap.add_argument("--start", metavar="KPxy,KPz,KIxy,KIz,KDxy,KDz",
                     help="skip the grid and start Nelder-Mead here")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                    help="processes the runs of a candidate are shared out to (default: 2, or 1 on one core)")
     ap.add_argument("--fixed-evals", type=int, default=45, help="Nelder-Mead evaluations after the grid")
     ap.add_argument("--fuzzy-evals", type=int, default=20)
     ap.add_argument("--out", default="training/results/compliance", help="output folder")
@@ -293,19 +372,26 @@ def parse_args(argv=None) -> argparse.Namespace:
         if start.shape != (6,) or not np.all(np.isfinite(start)) or np.any(start < 0) or np.any(start[:4] <= 0):
             ap.error(f"--start needs six gains, K_P and K_I > 0, K_D >= 0; got {args.start!r}")
         args.start = start
+    if args.period is not None and not (np.isfinite(args.period) and 0.001 <= args.period <= 0.2):
+        ap.error(f"--period must be a control period in [0.001, 0.2] s, got {args.period!r}")
+    if args.highpass is not None and not (np.isfinite(args.highpass) and 0 < args.highpass <= 10.0):
+        ap.error(f"--highpass must be a time in (0, 10] s, got {args.highpass!r}")
+    if not (np.isfinite(args.preview) and 0 <= args.preview <= 1.0):
+        ap.error(f"--preview must be in [0, 1] s, got {args.preview!r}")
+    period = 0.05 if args.period is None else args.period
     if args.leads is not None:
         try:
             leads = [float(v) for v in args.leads.split(",")]
         except ValueError:
             leads = []
-        if not leads or not all(np.isfinite(v) and 0 <= v <= 0.05 for v in leads):
-            ap.error(f"--leads needs leads in [0, 0.05] s (at most the 50 ms period), comma-separated; got {args.leads!r}")
+        if not leads or not all(np.isfinite(v) and 0 <= v <= period + 1e-12 for v in leads):
+            ap.error(f"--leads needs leads in [0, {period:g}] s (at most the period), comma-separated; got {args.leads!r}")
         if args.family != "robust" or args.plant != "twin":
             ap.error("--leads applies to --family robust on the twin plant")
         if args.start is None and not args.start_installed:
             ap.error("--leads needs --start or --start-installed (the lead is chosen at the start gains)")
         args.leads = leads
-    for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals"):
+    for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals", "workers"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
     return args
@@ -317,7 +403,8 @@ def install_from(summary: dict, entry: dict) -> int:
     return 0
 
 
-TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s", "tip_lead_s")  # law_params' and choose_lead's, into an entry's params
+TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s", "tip_lead_s", "dt_s", "reference_preview_s",
+                "tendon_damping_highpass_s")  # law_params', choose_lead's, --period's, --preview's and --highpass's
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
@@ -420,7 +507,7 @@ def report_runs(task: Task, fixed: Gains, fuzzy_theta) -> dict:
     for name, traj in (("eq15", eq15()), ("eq17", eq17())):
         costs = {}
         for key, tuner in (("fixed_m", FixedGains(fixed)), ("fuzzy_m", fuzzy_from(fuzzy_theta, fixed.as_vector()))):
-            p = PlantSet(task.robot, task.plants.plant, 0, 0).plants(task.params.dt_s)[0]  # no randomized twin
+            p = PlantSet(task.robot, task.plants.plant, 0, 0, dt_s=task.params.dt_s).plants(task.params.dt_s)[0]  # no randomized twin
             costs[key] = run_cost(task.robot, task.params, tuner, p, traj)
         report[name] = costs
     return report
@@ -431,16 +518,22 @@ def main(argv=None) -> int:
     if args.install_from:
         return install_from(args.summary, args.entry)
     robot = load(args.robot)
-    params = compliance_params()
+    fixed_params = {} if args.period is None else {"dt_s": args.period}  # what the entry carries besides the search's
+    if args.preview:
+        fixed_params["reference_preview_s"] = args.preview
+    if args.highpass is not None:
+        fixed_params["tendon_damping_highpass_s"] = args.highpass
+    params = compliance_params(**fixed_params)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
     task = Task(robot, params,
-                PlantSet(robot, args.plant, args.twins, args.seed, args.family),
+                PlantSet(robot, args.plant, args.twins, args.seed, args.family, dt_s=params.dt_s),
                 training_paths(robot, np.random.default_rng(args.seed), args.paths),
-                PlantSet(robot, args.plant, args.twins, args.seed + 1, args.family),
+                PlantSet(robot, args.plant, args.twins, args.seed + 1, args.family, dt_s=params.dt_s),
                 training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths))
+    share(task, args.workers)
     search = Search(out / f"compliance_{robot.name}_{args.plant}.json", {
         "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
         "training_paths": [p.name for p in task.train], "validation_paths": [p.name for p in task.val],
@@ -461,11 +554,12 @@ def main(argv=None) -> int:
                                           damping_start=args.damping_start if robust else None,
                                           filter_start=args.filter_start if robust else None)
     task = replace(task, params=params)
-    if lead:
-        search.save(fixed={**search.header["fixed"], "tip_lead_s": lead})
+    if lead or fixed_params:
+        search.save(fixed={**search.header["fixed"], **fixed_params, **({"tip_lead_s": lead} if lead else {})})
     fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
     report = {} if args.no_report else report_runs(task, fixed, fuzzy_theta)
     fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, fixed.as_vector()))
+    share(task, 1)  # the workers end
     search.save(fuzzy={**fuzzy, "validation_m": fuzzy_val}, report_only=report, wall_s=time.perf_counter() - search.t0)
     print(f"fixed gains {np.round(fixed.as_vector(), 4).tolist()}: validation {fixed_val * 1e3:.2f} mm\n"
           f"fuzzy {fuzzy}: validation {fuzzy_val * 1e3:.2f} mm\n"

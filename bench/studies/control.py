@@ -69,9 +69,9 @@ def main(argv=None) -> int:
                 for pname in ("pcc", "twin"):
                     for law, gname in (("compliance", "fixed"), ("compliance", "fuzzy"),
                                        ("paper", "fixed"), ("paper", "fuzzy")):
-                        plant = PCCPlant(rob) if pname == "pcc" else TwinPlant(rob)
                         t0 = time.perf_counter()
                         tuner, params = make_controller(gname, rname, pname, law=law)
+                        plant = (PCCPlant if pname == "pcc" else TwinPlant)(rob, dt_s=params.dt_s)
                         res = track(MTJController(rob, params), tuner, plant, traj)
                         m = res.metrics
                         all_ok &= m["tensions_within_limits"] and m["max_error_m"] < 0.1

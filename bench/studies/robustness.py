@@ -127,7 +127,7 @@ def path_job(job) -> dict:
         from hardware.config import RigConfig
 
         rig = RigConfig.load()
-        tuner, params = _controller(name, arm, dt_s=rig.outer_period_s, limit_n=rig.safety.soft_limit_n, **overrides)
+        tuner, params = _controller(name, arm, limit_n=rig.safety.soft_limit_n, **overrides)
     else:
         tuner, params = _controller(name, arm, **overrides)
     try:
@@ -138,7 +138,8 @@ def path_job(job) -> dict:
 
             twin = Twin(robot, ModelOptions(timestep_s=TIMESTEP_S))
             twin.set_parameters(**variant.twin_parameters)
-            plant = CascadePlant(twin, rig, camera=variant.camera, rng=np.random.default_rng(variant.seed))
+            plant = CascadePlant(twin, rig, dt_s=params.dt_s, camera=variant.camera,
+                                 rng=np.random.default_rng(variant.seed))
         else:
             plant = variant.make(robot, "twin", dt_s=params.dt_s)
         res = track(MTJController(robot, params), tuner, plant, PATHS[arm]())

@@ -27,6 +27,7 @@ from bench.common import Bench, parser
 from tdcr_twin.control import MTJController
 from tdcr_twin.control.baselines import make_controller
 from tdcr_twin.robot import preset
+from tdcr_twin.sim.model import ModelOptions
 from tdcr_twin.sim.twin import Twin
 from tdcr_twin.tasks.evaluation import held_out_draws, track
 from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
         for rname in arms:
             traj, policy = PATHS[rname](), policies[rname]
             robot = preset(rname)
-            twin = Twin(robot)
+            twins = {}  # one twin per control period (its timestep divides it)
             draws = held_out_draws(robot.n_tendons, args.twins)
             results = {}
             for name in NAMES:
@@ -79,12 +80,14 @@ def main(argv=None) -> int:
                                    for plant in ("pcc", "twin"))
                 laws = f"{on_pcc[1].law} / {on_twin[1].law}"
                 pcc = rmse(robot, on_pcc, PCCPlant(robot), traj)
+                dt = on_twin[1].dt_s
+                twin = twins.setdefault(dt, Twin(robot, ModelOptions().for_period(dt)))
                 twin.nominal()
-                nominal = rmse(robot, on_twin, TwinPlant(twin), traj)
+                nominal = rmse(robot, on_twin, TwinPlant(twin, dt_s=dt), traj)
                 held = []
                 for d in draws:
                     twin.set_parameters(**d)
-                    held.append(rmse(robot, on_twin, TwinPlant(twin), traj))
+                    held.append(rmse(robot, on_twin, TwinPlant(twin, dt_s=dt), traj))
                 results[name] = (pcc, nominal, np.array(held), laws)
             for name in NAMES:
                 pcc, nominal, held, laws = results[name]

@@ -148,7 +148,7 @@ def main(argv=None) -> int:
         rig = RigConfig.load()
         cyc = bus_cycle(rig, cycles, out)
         print(f"bus cycle on the emulator at {rig.baud} bit/s ({cycles} cycles; inner period "
-              f"{rig.inner.period_s * 1e3:.0f} ms, outer {rig.outer_period_s * 1e3:.0f} ms)")
+              f"{rig.inner.period_s * 1e3:.0f} ms; servo positions read at most once a period)")
         print(f"{'transaction':<22} {'median':>9} {'p99':>9}")
         for k, (med, p99) in ((k, v) for k, v in cyc.items() if k != "errors"):
             print(f"{k:<22} {med * 1e3:7.2f}ms {p99 * 1e3:7.2f}ms")

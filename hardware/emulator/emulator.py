@@ -286,7 +286,7 @@ class Emulator:
             (protocol.read_packet(self.board.id, ADDR_SAMPLE, SAMPLE_LENGTH), 6 + SAMPLE_LENGTH, self.board):
                 1.0 / inner.period_s,
             (protocol.read_packet(self.servos[0].id, ADDR_PRESENT_POSITION, 2), 8, self.servos[0]):
-                len(self.servos) / (inner.period_s * inner.outer_every),
+                len(self.servos) / inner.period_s,  # at most once an inner period (a controller's period)
         }
         bus_s = 0.0
         for (packet, answer, device), rate in reads_per_s.items():

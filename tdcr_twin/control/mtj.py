@@ -116,6 +116,14 @@ does not stop it; the limit keeps a jump of the lengths (a slipping tendon) from
 loop (without it the lead took twins with 0.3-0.5x damping and 2-3 N from 10 to 50-60 mm).
 Chosen per arm on the validation family (``training/tune_compliance.py --leads``).
 
+**Reference preview** (``reference_preview_s`` p): the law acts on the reference p ahead along
+its velocity, ``X_d + p v_d``. The plants are given the reference at the end of the period the
+tensions are held over, so a loop of period dt already aims dt ahead; a loop run faster (the
+rig's 10 ms inner period rather than the camera's 50 ms) keeps that aim with p = 50 ms - dt.
+The tip lags a move by the arm's own delay, which the preview takes off the error of a
+smooth path (on ``long``'s training paths at 12.5 ms: 11.2 -> 3.8 mm on one of moves with
+p = 37.5 ms; 4.4 mm at 50 ms).
+
 **Tendon damping** (``tendon_damping_n_s_m`` c, ``tendon_damping_highpass_s`` tau): each tension
 gets ``c * v_hp``, v_hp the fast part of its tendon's length rate (the filtered rate minus its
 low-pass with time constant tau; tau 0: all of it), less the mean over the tendons. A tendon
@@ -218,7 +226,9 @@ class MTJParams:
     coefficient [N s/m] and high-pass time constant [s] (module docstring; 0: off; the
     compliance law only); tip_lead_s, tip_lead_limit_m: how far ahead the predicted tip is
     extrapolated along the lengths' last motion [s] (at most dt_s; 0: off; needs predict_tip)
-    and the longest such extrapolation [m] (module docstring, "Lead")."""
+    and the longest such extrapolation [m] (module docstring, "Lead"); reference_preview_s:
+    how far ahead along its velocity the reference is taken [s] (module docstring, "Reference
+    preview"; 0: off)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -243,8 +253,11 @@ class MTJParams:
     tendon_damping_highpass_s: float = 0.0
     tip_lead_s: float = 0.0
     tip_lead_limit_m: float = 0.002
+    reference_preview_s: float = 0.0
 
     def __post_init__(self):
+        if not (_is_number(self.reference_preview_s) and 0 <= self.reference_preview_s <= 1.0):
+            raise ValueError(f"reference_preview_s must be a finite time in [0, 1] s, got {self.reference_preview_s!r}")
         if not isinstance(self.predict_tip, (bool, np.bool_)):
             raise ValueError(f"predict_tip must be True or False, got {self.predict_tip!r}")
         if not (_is_number(self.tip_history_s) and self.tip_history_s >= self.dt_s):
@@ -380,6 +393,8 @@ class MTJController:
             for name, v in (("tip_m", tip), ("reference_m", ref), ("reference_velocity_m_s", ref_vel)):
                 if v.shape != (3,) or not np.all(np.isfinite(v)):
                     raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
+        if p.reference_preview_s > 0:
+            ref = ref + p.reference_preview_s * ref_vel
         if p.jacobian == "full":
             J = self.kinematics.jacobian(tendon_lengths_m)
         else:  # the compliance law needs J_theta too: one evaluation for both

@@ -28,7 +28,7 @@ depend on damping, armature or timestep.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +72,15 @@ class ModelOptions:
             raise ValueError(f"joint_layout must be 'midpoint' or 'chord', got {self.joint_layout!r}")
         if not (self.armature_kg_m2 >= 0 and np.isfinite(self.armature_kg_m2)):
             raise ValueError(f"armature_kg_m2 must be a finite number >= 0, got {self.armature_kg_m2!r}")
+
+    def for_period(self, period_s: float) -> "ModelOptions":
+        """These options with the largest timestep up to this one that divides ``period_s``
+        (a control period, which the twin's plants hold their tensions over in whole steps):
+        50 ms keeps 12.5 ms, 10 ms gives 10 ms, 30 ms 10 ms."""
+        if not (isinstance(period_s, (int, float, np.floating)) and np.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period_s must be a finite time > 0 [s], got {period_s!r}")
+        steps = int(np.ceil(period_s / self.timestep_s - 1e-9))
+        return replace(self, timestep_s=period_s / steps)
 
 
 def joint_offsets(l: float, m: int, layout: str = "midpoint") -> list[float]:

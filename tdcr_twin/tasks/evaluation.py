@@ -156,6 +156,9 @@ class TrackingResult:
         return self.metrics
 
 
+VIDEO_FRAME_S = 0.05  # the rollout video's frame period [s] (a frame every whole number of control periods)
+
+
 def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, duration_s: float | None = None,
           settle_tol_m: float = 1e-3, settle_hold_s: float = 0.5, preroll_timeout_s: float = 20.0,
           from_rest: bool = False, progress: bool = False, on_step=None) -> TrackingResult:
@@ -312,16 +315,19 @@ def run_tracking(robot, tuner, plant_name: str, trajectory: Trajectory, out_dir,
     if plant_name == "pcc":
         plant = PCCPlant(robot, dt_s=params.dt_s)
     elif video:
+        from ..sim.model import ModelOptions
         from ..sim.render import VideoRecorder
         from ..sim.twin import Twin
 
-        plant = TwinPlant(Twin(robot, scene=True), dt_s=params.dt_s)
+        plant = TwinPlant(Twin(robot, ModelOptions().for_period(params.dt_s), scene=True), dt_s=params.dt_s)
         path = trajectory.position(np.linspace(0, duration_s or trajectory.duration_s, 400))
         out.mkdir(parents=True, exist_ok=True)
-        recorder = VideoRecorder(plant.twin, out / "tracking.mp4", camera=camera, fps=1.0 / params.dt_s)
+        every = max(1, int(round(VIDEO_FRAME_S / params.dt_s)))  # a frame every ~50 ms, whatever the period
+        recorder = VideoRecorder(plant.twin, out / "tracking.mp4", camera=camera, fps=1.0 / (every * params.dt_s))
 
         def on_step(k, ref, m):
-            recorder.frame(reference=path, target=ref, caption=f"{label}, twin")
+            if k % every == 0:
+                recorder.frame(reference=path, target=ref, caption=f"{label}, twin")
     else:
         plant = TwinPlant(robot, dt_s=params.dt_s)
     if progress:

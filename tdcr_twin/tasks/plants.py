@@ -99,13 +99,17 @@ class PCCPlant:
 
 
 class TwinPlant:
-    """MuJoCo dynamics: each control period holds the tensions for several physics steps."""
+    """MuJoCo dynamics: each control period holds the tensions for several physics steps.
+    Given a robot, the twin's timestep is the largest up to the default that divides ``dt_s``
+    (``ModelOptions.for_period``); a twin given must have one that does."""
 
     def __init__(self, robot_or_twin, *, dt_s: float = 0.05, camera: CameraModel | None = None,
                  rng: np.random.Generator | None = None, tip_payload_kg: float = 0.0):
+        from ..sim.model import ModelOptions
         from ..sim.twin import Twin
 
-        self.twin = robot_or_twin if isinstance(robot_or_twin, Twin) else Twin(robot_or_twin)
+        self.twin = robot_or_twin if isinstance(robot_or_twin, Twin) else \
+            Twin(robot_or_twin, ModelOptions().for_period(dt_s))
         steps = dt_s / self.twin.timestep_s
         if not (dt_s > 0 and abs(steps - round(steps)) < 1e-9 and round(steps) >= 1):
             raise ValueError(f"dt_s ({dt_s}) must be a positive multiple of the twin's timestep "
@@ -168,9 +172,10 @@ class PlantVariant:
             return PCCPlant(robot, dt_s=dt_s, camera=self.camera, rng=rng, tip_payload_kg=self.tip_payload_kg)
         if plant != "twin":
             raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
+        from ..sim.model import ModelOptions
         from ..sim.twin import Twin
 
-        twin = Twin(robot) if twin is None else twin
+        twin = Twin(robot, ModelOptions().for_period(dt_s)) if twin is None else twin
         twin.nominal()
         if self.twin_parameters:
             twin.set_parameters(**self.twin_parameters)

@@ -36,7 +36,7 @@ def test_the_cascade_plant_follows_the_emulator_s_body_on_the_same_desired_tensi
     tips_body, tips_plant, t_body, t_plant = [], [], [], []
     for desired in DESIRED:
         for _ in range(int(round(2.0 / plant.dt_s))):
-            for _ in range(rig.inner.outer_every):
+            for _ in range(plant.outer_every):
                 command(body, rig.servos.ticks(pi.step(np.asarray(desired), body.tension, rig.inner.period_s)))
                 run(body, steps * cfg.timestep_s)
             tips_body.append(body.twin.tip_position())
@@ -72,3 +72,15 @@ def test_the_cascade_plant_measures_what_the_cascade_sees_and_refuses_bad_input(
         CascadePlant(Twin(plant.robot))  # the twin's 12.5 ms step does not divide the 10 ms inner period
     with pytest.raises(ValueError, match=">= 0"):
         CascadePlant(plant.twin, backlash_rad=-1.0)
+
+
+def test_the_cascade_plant_runs_at_the_controller_s_period_in_whole_inner_periods():
+    rig = RigConfig.load()
+    plant = CascadePlant(preset("long"), rig, dt_s=0.01)  # the MTJ every inner period
+    assert plant.outer_every == 1 and plant.dt_s == 0.01
+    m0 = plant.reset()
+    m1 = plant.apply(np.full(6, 3.0))
+    assert m1.time_s - m0.time_s == pytest.approx(rig.inner.period_s)
+    assert CascadePlant(preset("long"), rig).outer_every == 5  # 50 ms by default
+    with pytest.raises(ValueError, match="whole number of the rig's inner period"):
+        CascadePlant(preset("long"), rig, dt_s=0.015)

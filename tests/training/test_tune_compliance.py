@@ -41,7 +41,8 @@ def test_a_short_search_logs_every_evaluation_and_installs_its_result(tmp_path, 
     writing exactly that into the baselines file (here a temporary one)."""
     out = tmp_path / "search"
     assert tc.main(["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--fixed-evals", "2", "--fuzzy-evals", "1",
-                    "--start", "0.2,0.2,8,8,0,0", "--no-report", "--out", str(out)]) == 0
+                    "--start", "0.2,0.2,8,8,0,0", "--no-report", "--period", "0.025", "--preview", "0.025",
+                    "--out", str(out)]) == 0
     summary = json.loads((out / "compliance_default_pcc.json").read_text())
     stages = [r["stage"] for r in summary["log"]]
     assert stages.count("fixed") >= 2 and stages.count("fuzzy") >= 1
@@ -59,6 +60,29 @@ def test_a_short_search_logs_every_evaluation_and_installs_its_result(tmp_path, 
     assert all(v == 0.0 or abs(v) >= 1e-9 for v in entry["fixed"])
     assert entry["provenance"]["training_paths"] == summary["training_paths"]
     assert "tune_compliance.py" in entry["provenance"]["command"]
+    assert entry["params"] == {"dt_s": 0.025, "reference_preview_s": 0.025}  # the period and preview it ran at
+
+
+def test_a_candidate_costs_the_same_in_two_worker_processes_as_in_this_one():
+    """share(task, 2): the runs go to forked workers that inherit the plants and paths; each
+    run builds its plant afresh, so the costs are identical to the serial ones."""
+    from tdcr_twin.control import FixedGains
+    from tdcr_twin.control.baselines import compliance_gains, compliance_params
+
+    robot = preset("default")
+    params = compliance_params()
+    task = tc.Task(robot, params, tc.PlantSet(robot, "pcc", 0, 0), tc.training_paths(robot, np.random.default_rng(0), 3),
+                   tc.PlantSet(robot, "pcc", 0, 1), tc.training_paths(robot, np.random.default_rng(1), 1))
+    g = compliance_gains("default", "pcc")
+    costs = []
+    try:
+        for workers in (2, 1):
+            tc.share(task, workers)
+            costs.append((tc.candidate_cost(robot, params, lambda k: FixedGains(g.scaled(k)), task.plants, task.train),
+                          tc.set_cost(robot, params, lambda k: FixedGains(g.scaled(k)), task.val_plants, task.val)))
+    finally:
+        tc.share(task, 1)
+    assert costs[0] == costs[1] and all(0 < c < tc.FAILURE_COST_M for c in costs[0])
 
 
 def test_bad_arguments_and_an_unfinished_search_are_refused(tmp_path, capsys):
@@ -95,8 +119,11 @@ def test_the_robust_family_spans_cameras_and_the_training_ranges_corners_with_it
         def __init__(self):
             self.family = "robust"
 
-        def plants(self, dt_s):
-            return costs
+        def __len__(self):
+            return len(costs)
+
+        def make(self, i, dt_s):
+            return costs[i]
 
     from tdcr_twin.control.baselines import compliance_params
 
@@ -144,6 +171,12 @@ def test_a_hold_that_never_settled_costs_its_distance_on_top_of_the_rmse(monkeyp
 def test_the_lead_stage_picks_the_validation_s_best_and_its_entry_carries_it(tmp_path, monkeypatch, capsys):
     for argv, message in ((["--plant", "twin", "--family", "robust", "--start-installed", "--leads", "0,0.2"],
                            "--leads needs leads in [0, 0.05]"),
+                          (["--plant", "twin", "--family", "robust", "--start-installed", "--period", "0.01",
+                            "--leads", "0,0.025"], "--leads needs leads in [0, 0.01]"),
+                          (["--plant", "twin", "--period", "0.0001"], "--period must be"),
+                          (["--plant", "twin", "--preview", "-0.1"], "--preview must be"),
+                          (["--plant", "twin", "--highpass", "0"], "--highpass must be"),
+                          (["--plant", "twin", "--workers", "0"], "--workers must be"),
                           (["--plant", "twin", "--family", "robust", "--leads", "0,0.025"], "needs --start"),
                           (["--plant", "pcc", "--start-installed", "--leads", "0.025"], "--family robust")):
         with pytest.raises(SystemExit) as exc:

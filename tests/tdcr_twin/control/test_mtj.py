@@ -369,3 +369,53 @@ def test_tendon_damping_opposes_the_fast_part_of_each_tendon_s_length_rate():
         MTJParams(tendon_damping_n_s_m=10.0)
     with pytest.raises(ValueError, match="tendon_damping_highpass_s"):
         MTJParams(law="compliance", tendon_damping_highpass_s=-1.0)
+
+
+def test_reference_preview_acts_on_the_reference_that_far_ahead_along_its_velocity():
+    """reference_preview_s p: the law given (X_d, v_d) commands what it commands without the
+    preview given (X_d + p v_d, v_d), step after step (the compliance law, with its integral and
+    tip prediction); bad values are refused."""
+    from tdcr_twin.control.baselines import compliance_params
+
+    robot = preset("long")
+    p = 0.04
+    base = np.asarray(_rest_lengths(robot))
+    g = Gains.from_vector([2.0, 2.0, 1.5, 5.0, 5.0, 4.0, 0.05, 0.05, 0.04])
+    with_preview = MTJController(robot, compliance_params(dt_s=0.01, reference_preview_s=p))
+    without = MTJController(robot, compliance_params(dt_s=0.01))
+    tip = np.array([0.0, 0.0, robot.total_length_m - 1e-3])
+    for k in range(6):
+        ref = np.array([0.01 + 0.002 * k, -0.003 * k, 0.49])
+        vel = np.array([0.2, -0.3, 0.01 * k])
+        L = base - np.array([1, -0.5, -0.5, 0.5, 0, -0.5]) * 1e-4 * k
+        a = with_preview.step(tip + 1e-4 * k, L, ref, vel, g)
+        b = without.step(tip + 1e-4 * k, L, ref + p * vel, vel, g)
+        assert np.allclose(a, b, atol=1e-12)
+    assert not np.allclose(a, MTJController(robot, compliance_params(dt_s=0.01)).step(tip, L, ref, vel, g))
+    for bad in (-0.01, float("nan"), 2.0):
+        with pytest.raises(ValueError, match="reference_preview_s"):
+            MTJParams(reference_preview_s=bad)
+
+
+def test_a_faster_loop_with_the_reference_preview_keeps_the_slower_loop_s_aim_on_a_move():
+    """The plants get the reference at the end of each period, so a 50 ms loop aims 50 ms ahead
+    and a 10 ms one only 10 ms: along a training move on `long`'s twin, the 10 ms loop lags more
+    than the 50 ms one without a preview, and with p = 40 ms it tracks about as the 50 ms loop."""
+    from tdcr_twin.control.baselines import make_controller
+    from tdcr_twin.tasks.benchmark import training_paths
+    from tdcr_twin.tasks.evaluation import track
+    from tdcr_twin.tasks.plants import TwinPlant
+
+    robot = preset("long")
+    path = training_paths(robot, np.random.default_rng(1), 1)[0]  # minimum-jerk moves
+
+    def rmse(**kw):
+        tuner, params = make_controller("fixed", "long", "twin", law="compliance", **kw)
+        res = track(MTJController(robot, params), tuner, TwinPlant(robot, dt_s=params.dt_s), path, duration_s=6.0)
+        return res.metrics["rmse_m"]["norm"]
+
+    slow = rmse(dt_s=0.05, tip_lead_s=0.0, reference_preview_s=0.0)
+    fast = rmse(dt_s=0.01, tip_lead_s=0.0, reference_preview_s=0.0)
+    fast_preview = rmse(dt_s=0.01, tip_lead_s=0.0, reference_preview_s=0.04)
+    assert fast > 1.5 * slow
+    assert fast_preview < 1.25 * slow and fast_preview < 0.7 * fast

@@ -8,7 +8,7 @@ from tdcr_twin.pcc.statics import PCCStatics
 from tdcr_twin.robot import preset
 from tdcr_twin.sim.twin import Twin
 from tdcr_twin.tasks.camera import CameraModel
-from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
+from tdcr_twin.tasks.plants import PCCPlant, PlantVariant, TwinPlant
 
 
 def test_pcc_plant_is_the_statics_model_with_a_camera():
@@ -59,7 +59,23 @@ def test_twin_plant_holds_each_command_for_its_period_and_sees_the_twins_tip():
         np.testing.assert_allclose(seen[k].tip_m, truth[k - 1][0])
     assert np.linalg.norm(truth[2][0] - truth[0][0]) > 1e-4  # the commands moved it
     with pytest.raises(ValueError, match="positive multiple of the twin's timestep"):
-        TwinPlant(robot, dt_s=1.5 * twin.timestep_s)
+        TwinPlant(twin, dt_s=1.5 * twin.timestep_s)  # a twin given keeps its timestep
+
+
+def test_a_twin_plant_built_for_a_period_gets_the_largest_timestep_that_divides_it():
+    from tdcr_twin.sim.model import ModelOptions
+
+    default = ModelOptions().timestep_s
+    assert default == 0.0125
+    for period, step in ((0.05, 0.0125), (0.01, 0.01), (0.03, 0.01), (0.0125, 0.0125), (0.02, 0.01)):
+        assert ModelOptions().for_period(period).timestep_s == pytest.approx(step)
+    plant = TwinPlant(preset("long"), dt_s=0.01)
+    assert plant.steps == 1 and plant.twin.timestep_s == pytest.approx(0.01)
+    plant = PlantVariant("x", twin_parameters={"damping_scale": 0.8}).make(preset("long"), "twin", dt_s=0.03)
+    assert plant.steps == 3 and plant.twin.timestep_s == pytest.approx(0.01)
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(ValueError, match="period_s"):
+            ModelOptions().for_period(bad)
 
 
 def test_a_tip_payload_bends_the_arm_as_its_weight_would():
