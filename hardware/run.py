@@ -193,7 +193,10 @@ class CascadeRun:
         self._deadline: float | None = None
         self._ticks = np.zeros(cascade.n, dtype=int)
         self._tip = np.full(3, np.nan)
-        self._tip_valid = False
+        self._tip_valid = False  # a new valid frame this outer cycle (the log's tip_valid, the verdict's samples)
+        self._last_reading = None  # the newest valid frame, which a law that predicts the tip acts on
+        self._tip_usable = False  # that frame is at most max_tip_age_s old
+        self._act_on_latest = bool(cascade.mtj.params.predict_tip)
         self._reproj = float("nan")
         self._ref = np.full(3, np.nan)
         self._goal = np.zeros(cascade.n, dtype=int)
@@ -280,16 +283,25 @@ class CascadeRun:
         if self.cycle % self.every == 0:
             self._ticks = self.read_servos()
             reading = self.rig.latest_tip()
+            now = time.monotonic()
             fresh = (reading is not None and reading.seqs != self._tip_seqs
-                     and time.monotonic() - reading.t_s <= self.max_tip_age_s)
+                     and now - reading.t_s <= self.max_tip_age_s)
             self._tip_valid = bool(fresh and reading.valid)
             self._tip_seqs = reading.seqs if reading is not None else None
             self._tip_reason = ("no camera reading yet" if reading is None else reading.reason or
                                 "no new camera frames" if not fresh else "")
-            self._tip = reading.tip_m if self._tip_valid else np.full(3, np.nan)
-            self._reproj = float(np.nanmax(reading.reprojection_px)) if self._tip_valid else float("nan")
-            self._tip_age = ((time.monotonic() - reading.t_s) / self.time_scale if self._tip_valid
-                             else float("nan"))
+            if self._tip_valid:
+                self._last_reading = reading
+            # An MTJ faster than the cameras (its period shorter than a frame's) acts every period
+            # on the newest valid frame with its age, which a law that predicts the tip accounts
+            # for (MTJParams.predict_tip); any other law acts on new frames only, as before.
+            last = self._last_reading if self._act_on_latest else (reading if self._tip_valid else None)
+            self._tip_usable = last is not None and now - last.t_s <= self.max_tip_age_s
+            if self._tip_usable and not self._tip_valid:
+                self._tip_reason = ""
+            self._tip = last.tip_m if self._tip_usable else np.full(3, np.nan)
+            self._reproj = float(np.nanmax(last.reprojection_px)) if self._tip_usable else float("nan")
+            self._tip_age = (now - last.t_s) / self.time_scale if self._tip_usable else float("nan")
             ref = outer(t, T)
             if ref is not None:
                 self._ref = ref
@@ -300,11 +312,14 @@ class CascadeRun:
         g = self.cascade.gains.as_vector() if self.cascade.gains is not None else np.full(9, np.nan)
         L = self.cascade.tendon_lengths(self._ticks, T)
         flags = sorted(safety.flags | ({"overrun"} if overrun else set()))
+        new = self._tip_valid  # the log's tip: the new frame of this cycle, none between frames
         row = {"wall_s": time.monotonic(), "t_s": t, "phase": self.phase, "cycle": self.cycle,
-               "tip_valid": int(self._tip_valid), "reprojection_px": self._reproj, "tip_age_s": self._tip_age,
+               "tip_valid": int(new), "reprojection_px": self._reproj if new else float("nan"),
+               "tip_age_s": self._tip_age if new else float("nan"),
                "sequence": int(sample.sequence), "overrun": int(overrun), "flags": "|".join(flags)}
         n = self.cascade.n
-        row |= {**named("ref", self._ref[:3]), **named("tip", self._tip[:3]), **named("gains", g[:9]),
+        row |= {**named("ref", self._ref[:3]), **named("tip", self._tip[:3] if new else np.full(3, np.nan)),
+                **named("gains", g[:9]),
                 **named("desired", self.cascade.desired_n[:n]), **named("tensions", T[:n]),
                 **named("goals", self._goal[:n], int), **named("positions", self._ticks[:n], int),
                 **named("lengths", L[:n])}
@@ -316,8 +331,8 @@ class CascadeRun:
     def _outer_mtj(self, reference_at):
         def outer(t, T):
             ref, vel = reference_at(t)
-            self.cascade.safety.check_tip(self._tip_valid, "" if self._tip_valid else self._tip_reason, t)
-            if self._tip_valid:
+            self.cascade.safety.check_tip(self._tip_usable, "" if self._tip_usable else self._tip_reason, t)
+            if self._tip_usable:
                 self.cascade.outer(t, self._tip, self._ticks, T, ref, vel, tip_age_s=self._tip_age)
             return ref
         return outer
@@ -406,7 +421,9 @@ class CascadeRun:
         hold = self._outer_mtj(lambda t: (start, np.zeros(3)))
         while t - t_pre0 < self.preroll_s:
             t, _ = self.cycle_once(hold)
-            if self._tip_valid and np.linalg.norm(self._tip - start) < self.preroll_tol_m:
+            if not self._tip_valid:  # judged on new frames; a cycle between two keeps the count
+                continue
+            if np.linalg.norm(self._tip - start) < self.preroll_tol_m:
                 near_since = t if near_since is None else near_since
                 if t - near_since > 0.5:
                     converged = True

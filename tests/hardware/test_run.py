@@ -103,6 +103,28 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
     assert (tmp_path / "run" / "tracking.png").exists() and (tmp_path / "run" / "results.md").exists()
 
 
+def test_the_default_controller_acts_every_inner_period_on_the_newest_frame(emulator, tmp_path):
+    """`long`'s default (the compliance law at 10 ms, the rig's inner period) is faster than the
+    20 fps cameras: it acts every period on the newest frame and its age (its tip prediction),
+    its desired tensions change between frames too, the log's tip is the new frames' only, and
+    the pre-roll (judged on new frames) converges."""
+    from tdcr_twin.control.baselines import make_controller
+
+    assert make_controller("fixed", "long", "twin")[1].dt_s == RigConfig.load().inner.period_s
+    code, summary, stderr, emu = run_controller(emulator, tmp_path / "run", "--trajectory", "eq17", "--controller",
+                                                "fixed", "--duration", "2", "--preroll-s", "30")
+    assert code == 0, stderr[-3000:]
+    assert summary["preroll_converged"] is True
+    log = load_log(tmp_path / "run" / "log.csv")
+    track = np.array(log["phase"]) == "track"
+    new = log["tip_valid"][track] == 1
+    assert 0.1 < np.mean(new) < 0.45  # about one cycle in five has a new frame
+    assert np.all(np.isnan(log["tip_x_m"][track][~new])) and np.all(np.isfinite(log["tip_x_m"][track][new]))
+    desired = np.column_stack([log[f"Td{i}_n"][track] for i in range(1, 7)])
+    changed = np.any(np.abs(np.diff(desired, axis=0)) > 1e-9, axis=1)
+    assert np.mean(changed[~new[1:]]) > 0.8  # the MTJ ran on the cycles between frames
+
+
 def wait_for_phase(proc: subprocess.Popen, log_path: Path, phase: str, timeout_s: float = 120.0) -> None:
     """Until the run's log reaches ``phase``; NotReached if the run ended first. ``timeout_s`` of
     wall time only bounds a hung run, no judgment of speed: the phases waited for start within
