@@ -9,7 +9,9 @@ it could reach):
 - no tendon damping (``tendon_damping_n_s_m`` 0);
 - no null-space leak (``null_leak_s`` 0) and no reference governor (``error_limit_m`` off),
   the two parts the workspace needed (``bench/studies/law_ablation.py``), for comparison;
-- no tip lead (``tip_lead_s`` 0), on an arm whose baseline has one (`long`).
+- no tip lead (``tip_lead_s`` 0), on an arm whose baseline has one (`long`);
+- no reference preview (``reference_preview_s`` 0) and the 50 ms period (``dt_s`` 0.05, no
+  preview), on an arm whose baseline runs faster than 50 ms (`long`, at 10 ms).
 
 The conditions are the robustness bench's (``bench.studies.robustness.conditions``, its seed):
 nominal, the 100 and 150 ms cameras, the USB camera, and the twins inside and outside the
@@ -37,6 +39,8 @@ PARTS = {  # row name -> MTJParams overrides of the installed fixed baseline
     "no null-space leak": {"null_leak_s": 0.0},
     "no reference governor": {"error_limit_m": None},
     "no tip lead": {"tip_lead_s": 0.0},
+    "no reference preview": {"reference_preview_s": 0.0},
+    "50 ms period": {"dt_s": 0.05, "reference_preview_s": 0.0},
 }
 COLUMNS = ("nominal", "delay 100 ms", "delay 150 ms", "USB camera", "inside", "outside", "cascade",
            "cascade 1.5 N 0.6x")
