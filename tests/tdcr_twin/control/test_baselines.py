@@ -145,12 +145,12 @@ def test_compliance_baselines_hold_deep_targets_on_their_plant(name, plant_name,
     robot = preset(robot_name)
     for T in DEEP_TENSIONS[robot_name]:
         target = PCCStatics(robot).solve(T).tip_m
-        plant = PCCPlant(robot) if plant_name == "pcc" else TwinPlant(robot)
         tuner, params = make_controller(name, robot_name, plant_name)
+        plant = (PCCPlant if plant_name == "pcc" else TwinPlant)(robot, dt_s=params.dt_s)  # at the law's period
         ctl = MTJController(robot, params)
         assert params.law == "compliance"
         m = plant.reset()
-        for _ in range(200):
+        for _ in range(int(round(10.0 / params.dt_s))):
             g = tuner.gains(np.concatenate([m.tip_m, target - m.tip_m, m.tensions_n]), -ctl.velocity)
             T_cmd = ctl.step(m.tip_m, m.tendon_lengths_m, target, np.zeros(3), g)
             assert np.all(T_cmd >= ctl.slack.floor_n - 1e-9) and np.all(T_cmd <= robot.tendons.working_limit_n + 1e-9)
