@@ -206,7 +206,7 @@ def _run_costs(robot, params, plants: PlantSet, paths, jobs) -> list[float]:
     return [run_cost(robot, params, tuner, plants.make(i, params.dt_s), paths[j]) for tuner, i, j in jobs]
 
 
-def _set_jobs(params, make_tuner, plants: PlantSet, paths) -> list:
+def _set_jobs(make_tuner, plants: PlantSet, paths) -> list:
     return [(make_tuner(1.0), i, j) for j in range(len(paths)) for i in range(len(plants))]
 
 
@@ -223,7 +223,7 @@ def _set_value(plants: PlantSet, costs) -> float:
 def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     """Mean run cost over ``paths`` x plants (the robust family: with the worst run's,
     ``WORST_WEIGHT``); ``make_tuner(scale)`` builds a fresh tuner."""
-    return _set_value(plants, _run_costs(robot, params, plants, paths, _set_jobs(params, make_tuner, plants, paths)))
+    return _set_value(plants, _run_costs(robot, params, plants, paths, _set_jobs(make_tuner, plants, paths)))
 
 
 def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
@@ -235,7 +235,7 @@ def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
 def candidate_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     """The cost the baselines are tuned on: the worse of ``set_cost`` and ``margin_cost`` (their
     runs in one batch, so that the workers share them out)."""
-    jobs = _set_jobs(params, make_tuner, plants, paths)
+    jobs = _set_jobs(make_tuner, plants, paths)
     costs = _run_costs(robot, params, plants, paths, jobs + _margin_jobs(make_tuner, paths))
     return max(_set_value(plants, costs[:len(jobs)]), float(np.mean(costs[len(jobs):])))
 
