@@ -24,12 +24,17 @@ quasi-static plant alone rewards gains at its stability edge).
 ``--period S`` runs the law at that control period (``MTJParams.dt_s``; the twins' timestep
 then divides it, ``ModelOptions.for_period``), ``--preview S`` with that reference preview
 (``MTJParams.reference_preview_s``) and ``--highpass S`` with that high-pass on the tendon
-damping (``MTJParams.tendon_damping_highpass_s``); the entry's params carry them. A
+damping (``MTJParams.tendon_damping_highpass_s``) and ``--friction-comp N`` with that friction
+compensation (``MTJParams.friction_compensation_n``); the entry's params carry them. A
 candidate's runs are shared out to ``--workers`` processes (default 2).
 
 0. With ``--leads`` (robust family): the validation family picks the tip lead
-   (``MTJParams.tip_lead_s``) among those given at the start gains; the search runs with it
-   and the entry's params carry it.
+   (``MTJParams.tip_lead_s``) among those given at the start gains; then, with
+   ``--friction-comps``, the friction compensation (``MTJParams.friction_compensation_n``)
+   the same way; the search runs with them and the entry's params carry them. With
+   ``--choose-only`` (and ``--start-installed``) the run ends there: ``--install`` then
+   writes the installed entry back with the chosen parameters and the choice in its
+   provenance (``chosen``), its gains and fuzzy tuner unchanged.
 1. Fixed gains: a grid of one K_P, K_I and K_D for all axes (``GRID``, 27 candidates), then
    Nelder-Mead on the logarithms of six gains (x and y share theirs, the arm being symmetric
    about its axis to within its tendon pattern; K_D + ``tune_baselines.KD_OFFSET_S`` so that zero is
@@ -68,7 +73,8 @@ from scipy.optimize import minimize  # noqa: E402
 
 from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
 from tdcr_twin.control import FixedGains, Gains, MTJController  # noqa: E402
-from tdcr_twin.control.baselines import COMPLIANCE_FILE, compliance_gains, compliance_params  # noqa: E402
+from tdcr_twin.control.baselines import (COMPLIANCE_FILE, compliance_gains, compliance_params,  # noqa: E402
+                                         make_controller)
 from tdcr_twin.tasks.evaluation import track  # noqa: E402
 from tdcr_twin.tasks.camera import CameraModel  # noqa: E402
 from tdcr_twin.tasks.plants import PCCPlant, PlantVariant, TwinPlant  # noqa: E402
@@ -115,7 +121,7 @@ class PlantSet:
     ``n_twins`` randomized ones, ideal camera; "robust": ``robust_family``."""
 
     def __init__(self, robot, plant: str, n_twins: int, seed: int, family: str = "nominal", dt_s: float = 0.05):
-        self.robot, self.plant, self.family = robot, plant, family
+        self.robot, self.plant, self.family, self.seed = robot, plant, family, seed
         options = ModelOptions().for_period(dt_s)  # the twins' timestep divides the control period
         self.twins, self.variants = [], []
         if family not in ("nominal", "robust"):
@@ -309,6 +315,25 @@ class Task:
     val: list
 
 
+def _choices(ap, args, name: str, lo: float, hi: float, unit: str, what: str):
+    """Stage 0's values of ``--NAME`` (comma-separated, in [lo, hi]), checked against what the
+    stage needs (the robust family on the twin, start gains); None if not given."""
+    text, flag = getattr(args, name), "--" + name.replace("_", "-")
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or not all(np.isfinite(v) and lo <= v <= hi + 1e-12 for v in values):
+        ap.error(f"{flag} needs {what.format(hi=hi)}, comma-separated; got {text!r}")
+    if args.family != "robust" or args.plant != "twin":
+        ap.error(f"{flag} applies to --family robust on the twin plant")
+    if args.start is None and not args.start_installed:
+        ap.error(f"{flag} needs --start or --start-installed (chosen at the start gains)")
+    return values
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     """The command line, checked; ``args.start``: None or the six gains of ``--start``;
     ``args.summary``, ``args.entry``: with ``--install-from``, the finished search it names and
@@ -338,6 +363,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--highpass", type=float, metavar="S",
                     help="the tendon damping's high-pass time constant [s] (MTJParams.tendon_damping_highpass_s; "
                          "default the law's); the entry's params carry it")
+    ap.add_argument("--friction-comp", type=float, metavar="N",
+                    help="the friction compensation [N] (MTJParams.friction_compensation_n; default off); the "
+                         "entry's params carry it")
+    ap.add_argument("--friction-comps", metavar="N,N,...",
+                    help="robust family: friction compensations [N] (MTJParams.friction_compensation_n) the "
+                         "validation family chooses among at the start gains, after --leads (needs --start or "
+                         "--start-installed)")
+    ap.add_argument("--choose-only", action="store_true",
+                    help="with --start-installed: stage 0 only (--leads, --friction-comps) at the installed law; "
+                         "--install writes the installed entry back with what was chosen")
     ap.add_argument("--leads", metavar="S,S,...",
                     help="robust family: tip leads [s] (MTJParams.tip_lead_s, at most the period) the validation "
                          "family chooses among at the start gains before the search (needs --start or "
@@ -376,21 +411,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error(f"--period must be a control period in [0.001, 0.2] s, got {args.period!r}")
     if args.highpass is not None and not (np.isfinite(args.highpass) and 0 < args.highpass <= 10.0):
         ap.error(f"--highpass must be a time in (0, 10] s, got {args.highpass!r}")
+    if args.friction_comp is not None and not (np.isfinite(args.friction_comp) and 0 <= args.friction_comp <= 10.0):
+        ap.error(f"--friction-comp must be a tension in [0, 10] N, got {args.friction_comp!r}")
     if not (np.isfinite(args.preview) and 0 <= args.preview <= 1.0):
         ap.error(f"--preview must be in [0, 1] s, got {args.preview!r}")
     period = 0.05 if args.period is None else args.period
-    if args.leads is not None:
-        try:
-            leads = [float(v) for v in args.leads.split(",")]
-        except ValueError:
-            leads = []
-        if not leads or not all(np.isfinite(v) and 0 <= v <= period + 1e-12 for v in leads):
-            ap.error(f"--leads needs leads in [0, {period:g}] s (at most the period), comma-separated; got {args.leads!r}")
-        if args.family != "robust" or args.plant != "twin":
-            ap.error("--leads applies to --family robust on the twin plant")
-        if args.start is None and not args.start_installed:
-            ap.error("--leads needs --start or --start-installed (the lead is chosen at the start gains)")
-        args.leads = leads
+    args.leads = _choices(ap, args, "leads", 0.0, period, "s", "leads in [0, {hi:g}] s (at most the period)")
+    args.friction_comps = _choices(ap, args, "friction_comps", 0.0, 10.0, "N", "tensions in [0, {hi:g}] N")
+    if args.choose_only and not (args.start_installed and (args.leads or args.friction_comps)):
+        ap.error("--choose-only needs --start-installed and --leads or --friction-comps")
     for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals", "workers"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
@@ -404,7 +433,8 @@ def install_from(summary: dict, entry: dict) -> int:
 
 
 TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s", "tip_lead_s", "dt_s", "reference_preview_s",
-                "tendon_damping_highpass_s")  # law_params', choose_lead's, --period's, --preview's and --highpass's
+                "tendon_damping_highpass_s", "friction_compensation_n")
+# law_params', choose_lead's, --period's, --preview's, --highpass's and --friction-comp's
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
@@ -420,20 +450,57 @@ def law_params(theta) -> dict:
     return out
 
 
-def choose_lead(search: Search, task: Task, start, leads) -> float:
-    """Stage 0 (``--leads``): the validation family picks the tip lead (``MTJParams.tip_lead_s``)
-    among ``leads`` [s] at the start gains and the start's tendon damping (task.params); the
-    search then runs with it. Returns the chosen lead."""
+CHOICES = {"lead": ("tip_lead_s", "s"), "friction_compensation": ("friction_compensation_n", "n")}  # stage 0
+
+
+def choose(search: Search, task: Task, start, what: str, values) -> float:
+    """Stage 0 (``--leads``, ``--friction-comps``): the validation family picks ``what``
+    (``CHOICES``: the MTJ parameter and its unit) among ``values`` at the start gains and
+    task.params (the start's tendon damping, an earlier choice); the search then runs with
+    it. The choice is saved under ``what``. Returns the chosen value."""
+    field_name, unit = CHOICES[what]
     g = to_gains(to_theta(start))
     costs = []
-    for lead in leads:
-        cost = set_cost(task.robot, replace(task.params, tip_lead_s=lead), lambda k: FixedGains(g.scaled(k)),
+    for v in values:
+        cost = set_cost(task.robot, replace(task.params, **{field_name: v}), lambda k: FixedGains(g.scaled(k)),
                         task.val_plants, task.val)
         costs.append(cost)
-        print(f"lead {lead:.4f} s: validation {cost * 1e3:.2f} mm", file=sys.stderr, flush=True)
-    best = float(leads[int(np.argmin(costs))])
-    search.save(lead={"choices_s": list(leads), "validation_m": costs, "chosen_s": best})
+        print(f"{what} {v:.4f} {unit}: validation {cost * 1e3:.2f} mm", file=sys.stderr, flush=True)
+    best = float(values[int(np.argmin(costs))])
+    search.save(**{what: {f"choices_{unit}": list(values), "validation_m": costs, f"chosen_{unit}": best}})
     return best
+
+
+def installed_entry(robot_name: str, plant: str) -> dict:
+    """The robot's own installed entry on ``plant`` (ValueError if it has none: a choice at
+    the installed gains needs them)."""
+    table = json.loads(COMPLIANCE_FILE.read_text()) if COMPLIANCE_FILE.exists() else {}
+    if plant not in table.get(robot_name, {}):
+        raise ValueError(f"no compliance-law baseline installed for {robot_name!r} on the {plant} plant "
+                         f"({COMPLIANCE_FILE}): search one first")
+    return table[robot_name][plant]
+
+
+def chosen_entry(installed: dict, summary: dict) -> dict:
+    """``--choose-only``: the installed entry with stage 0's choices in its params and, in its
+    provenance, what chose them (``chosen``: the command and each choice's validation costs)."""
+    params = dict(installed.get("params", {}))
+    made = {}
+    for what, (field_name, unit) in CHOICES.items():
+        if what in summary:
+            chosen = summary[what][f"chosen_{unit}"]
+            if chosen:
+                params[field_name] = chosen
+            else:
+                params.pop(field_name, None)
+            made[what] = summary[what]
+    if not made:
+        raise ValueError("--choose-only needs --leads or --friction-comps (nothing was chosen)")
+    entry = {**installed, "params": params}
+    entry["provenance"] = {**installed.get("provenance", {}),
+                           "chosen": {"command": summary["command"], "validation_paths": summary["validation_paths"],
+                                      **made}}
+    return entry
 
 
 def tune_fixed(search: Search, task: Task, start, evals: int, damping_start: float | None = None,
@@ -523,7 +590,12 @@ def main(argv=None) -> int:
         fixed_params["reference_preview_s"] = args.preview
     if args.highpass is not None:
         fixed_params["tendon_damping_highpass_s"] = args.highpass
+    if args.friction_comp:
+        fixed_params["friction_compensation_n"] = args.friction_comp
     params = compliance_params(**fixed_params)
+    if args.choose_only:  # the installed law: its period, damping, lead and the rest
+        installed_entry(robot.name, args.plant)  # refused here if there is none
+        params = make_controller("fixed", robot.name, args.plant, law="compliance")[1]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -545,11 +617,22 @@ def main(argv=None) -> int:
         start = compliance_gains(robot.name, args.plant).as_vector()[[0, 2, 3, 5, 6, 8]]
     robust = args.family == "robust" and args.plant == "twin"
     lead = 0.0
-    if args.leads and robust:
-        if args.damping_start is not None:
+    if (args.leads or args.friction_comps) and robust:
+        if args.damping_start is not None and not args.choose_only:
             task = replace(task, params=replace(task.params, tendon_damping_n_s_m=args.damping_start))
-        lead = choose_lead(search, task, start, args.leads)
-        task = replace(task, params=replace(task.params, tip_lead_s=lead))
+        if args.leads:
+            lead = choose(search, task, start, "lead", args.leads)
+            task = replace(task, params=replace(task.params, tip_lead_s=lead))
+        if args.friction_comps:
+            comp = choose(search, task, start, "friction_compensation", args.friction_comps)
+            task = replace(task, params=replace(task.params, friction_compensation_n=comp))
+    if args.choose_only:
+        share(task, 1)
+        entry = chosen_entry(installed_entry(robot.name, args.plant), search.header)
+        print(f"chosen: {entry['params']}", file=sys.stderr)
+        if args.install:
+            print(f"installed into {install(robot.name, args.plant, entry)}")
+        return 0
     fixed, params, fixed_val = tune_fixed(search, task, start, args.fixed_evals,
                                           damping_start=args.damping_start if robust else None,
                                           filter_start=args.filter_start if robust else None)

@@ -11,7 +11,11 @@ it could reach):
   the two parts the workspace needed (``bench/studies/law_ablation.py``), for comparison;
 - no tip lead (``tip_lead_s`` 0), on an arm whose baseline has one (`long`);
 - no reference preview (``reference_preview_s`` 0) and the 50 ms period (``dt_s`` 0.05, no
-  preview), on an arm whose baseline runs faster than 50 ms (`long`, at 10 ms).
+  preview and no friction compensation, which at 50 ms keeps the holds from settling: on
+  `default`'s validation family 2 of 24 pre-rolls settled with 1 N, 19 of 24 without), on an
+  arm whose baseline runs faster than 50 ms (`long`, at 10 ms);
+- no friction compensation (``friction_compensation_n`` 0), on an arm whose baseline has one
+  (`long`).
 
 The conditions are the robustness bench's (``bench.studies.robustness.conditions``, its seed):
 nominal, the 100 and 150 ms cameras, the USB camera, and the twins inside and outside the
@@ -40,7 +44,8 @@ PARTS = {  # row name -> MTJParams overrides of the installed fixed baseline
     "no reference governor": {"error_limit_m": None},
     "no tip lead": {"tip_lead_s": 0.0},
     "no reference preview": {"reference_preview_s": 0.0},
-    "50 ms period": {"dt_s": 0.05, "reference_preview_s": 0.0},
+    "50 ms period": {"dt_s": 0.05, "reference_preview_s": 0.0, "friction_compensation_n": 0.0},  # 50 ms: off
+    "no friction compensation": {"friction_compensation_n": 0.0},
 }
 COLUMNS = ("nominal", "delay 100 ms", "delay 150 ms", "USB camera", "inside", "outside", "cascade",
            "cascade 1.5 N 0.6x")

@@ -132,6 +132,22 @@ on the arm's vibration: a damper at the actuators, where it cannot destabilize t
 damping term on the camera's tip can. The high-pass keeps it off the commanded motion (c on the
 whole rate held eq. 15 back to 18 mm with 300 N s/m). Measured on eq. 15, ``default``, 0.52x
 damping: 49.5 mm without, 14.5 mm with c = 100 N s/m and tau = 0.1 s (nominal 6.4 -> 4.0 mm).
+
+**Friction compensation** (``friction_compensation_n`` f, ``friction_compensation_tau_s`` tau):
+each tension gets ``f * sigma``, sigma the sign of the rate at which the law's own command
+for that tendon moves (low-passed with time constant tau; a rate of exactly zero keeps the
+last sign). Friction along a tendon's routing takes up to f off what a tendon being wound in
+passes on to the arm and adds it to one being paid out, so the arm does not move until the
+command has changed by 2f: a dead zone in every tendon, and a dead zone inside a loop with an
+integral is a limit cycle (the integral winds through the zone, the tendon breaks free and
+overshoots; its size is set by the friction over the arm's stiffness, not by the gains). The
+compensation is that dead zone's inverse. Measured on ``long``, eq. 17's first point, 10 ms,
+the twin with 1.5 N per tendon and 0.6x damping: without it the error whirls about the hold
+at 3.8-4.2 mm (the same with K_P or K_I halved or doubled, 15.6 mm with no integral); with
+f = 1 N, tau = 50 ms it settles within 1 mm in 1.9 s, and on the same twin without friction
+in 2.3 s as without the compensation. The rate is the command's, not the measured tendon's:
+a stuck tendon does not move, so a Coulomb term on its measured velocity is zero exactly
+when it is needed (3.8 mm with f = 1 N on the measured rate). The compliance law only.
 """
 
 from __future__ import annotations
@@ -228,7 +244,10 @@ class MTJParams:
     extrapolated along the lengths' last motion [s] (at most dt_s; 0: off; needs predict_tip)
     and the longest such extrapolation [m] (module docstring, "Lead"); reference_preview_s:
     how far ahead along its velocity the reference is taken [s] (module docstring, "Reference
-    preview"; 0: off)."""
+    preview"; 0: off); friction_compensation_n, friction_compensation_tau_s: the friction
+    compensation's tension [N] (0: off; the compliance law only) and the time constant [s] of the
+    low-pass on the command's rate that gives its sign (0: none) (module docstring, "Friction
+    compensation")."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -254,8 +273,18 @@ class MTJParams:
     tip_lead_s: float = 0.0
     tip_lead_limit_m: float = 0.002
     reference_preview_s: float = 0.0
+    friction_compensation_n: float = 0.0
+    friction_compensation_tau_s: float = 0.05
 
     def __post_init__(self):
+        if not (_is_number(self.friction_compensation_n) and self.friction_compensation_n >= 0):
+            raise ValueError(f"friction_compensation_n must be a finite tension >= 0 [N], got "
+                             f"{self.friction_compensation_n!r}")
+        if not (_is_number(self.friction_compensation_tau_s) and self.friction_compensation_tau_s >= 0):
+            raise ValueError(f"friction_compensation_tau_s must be a finite time >= 0 [s], got "
+                             f"{self.friction_compensation_tau_s!r}")
+        if self.friction_compensation_n > 0 and self.law != "compliance":
+            raise ValueError("friction_compensation_n applies to the compliance law only")
         if not (_is_number(self.reference_preview_s) and 0 <= self.reference_preview_s <= 1.0):
             raise ValueError(f"reference_preview_s must be a finite time in [0, 1] s, got {self.reference_preview_s!r}")
         if not isinstance(self.predict_tip, (bool, np.bool_)):
@@ -334,6 +363,9 @@ class MTJController:
         self._lengths_prev = None
         self.length_velocity = None  # filtered tendon-length rates [m/s] (tendon_damping_n_s_m)
         self._length_velocity_slow = None  # their low-passed part (tendon_damping_highpass_s)
+        self._command_prev = None  # the last raw tensions [N] (friction_compensation_n)
+        self.command_rate = np.zeros(self.robot.n_tendons)  # their low-passed rate [N/s]
+        self.friction_sign = np.zeros(self.robot.n_tendons)  # sigma, the compensation's sign per tendon
         self.saturated = False
         self.governing = False  # the reference governor is engaged (error_limit_m)
 
@@ -450,6 +482,18 @@ class MTJController:
         d = self.params.tendon_damping_n_s_m * v
         return d - d.mean()
 
+    def _friction_sign(self, command_n) -> np.ndarray:
+        """sigma per tendon: the sign of the low-passed rate of the law's command (module
+        docstring, "Friction compensation"); a rate of zero keeps the last sign."""
+        if self._command_prev is not None:
+            tau = self.params.friction_compensation_tau_s
+            a = 1.0 if tau == 0 else 1.0 - np.exp(-self.params.dt_s / tau)
+            self.command_rate = self.command_rate + a * ((command_n - self._command_prev) * self._inv_dt
+                                                         - self.command_rate)
+            self.friction_sign = np.where(self.command_rate != 0, np.sign(self.command_rate), self.friction_sign)
+        self._command_prev = np.array(command_n, dtype=float)
+        return self.friction_sign
+
     def _compliance_step(self, J, lengths_m, e, edot, gains: Gains) -> np.ndarray:
         """``law="compliance"`` (module docstring): T = T_P + T_I, then the slack handling."""
         p = self.params
@@ -470,6 +514,8 @@ class MTJController:
         raw_T = -J.T @ F / lam_max + self.tension_integral
         if p.tendon_damping_n_s_m > 0:
             raw_T = raw_T + self._tendon_damping(lengths_m)
+        if p.friction_compensation_n > 0:
+            raw_T = raw_T + p.friction_compensation_n * self._friction_sign(raw_T)
         T = self.slack.apply(raw_T, J)
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())

@@ -176,6 +176,12 @@ def test_the_lead_stage_picks_the_validation_s_best_and_its_entry_carries_it(tmp
                           (["--plant", "twin", "--period", "0.0001"], "--period must be"),
                           (["--plant", "twin", "--preview", "-0.1"], "--preview must be"),
                           (["--plant", "twin", "--highpass", "0"], "--highpass must be"),
+                          (["--plant", "twin", "--friction-comp", "-1"], "--friction-comp must be"),
+                          (["--plant", "twin", "--family", "robust", "--start-installed", "--friction-comps", "1,x"],
+                           "--friction-comps needs tensions"),
+                          (["--plant", "twin", "--friction-comps", "1"], "--family robust"),
+                          (["--plant", "twin", "--family", "robust", "--start-installed", "--choose-only"],
+                           "--choose-only needs"),
                           (["--plant", "twin", "--workers", "0"], "--workers must be"),
                           (["--plant", "twin", "--family", "robust", "--leads", "0,0.025"], "needs --start"),
                           (["--plant", "pcc", "--start-installed", "--leads", "0.025"], "--family robust")):
@@ -193,7 +199,7 @@ def test_the_lead_stage_picks_the_validation_s_best_and_its_entry_carries_it(tmp
 
     task = tc.Task(preset("default"), compliance_params(), "train plants", ["train"], "val plants", ["val"])
     search = tc.Search(tmp_path / "s.json", {})
-    assert tc.choose_lead(search, task, np.array([1.0, 1.0, 10.0, 10.0, 0.1, 0.1]), [0.0, 0.025, 0.05]) == 0.025
+    assert tc.choose(search, task, np.array([1.0, 1.0, 10.0, 10.0, 0.1, 0.1]), "lead", [0.0, 0.025, 0.05]) == 0.025
     assert all(plants == "val plants" and paths == ["val"] for _, plants, paths in seen)  # validation only
     assert json.loads((tmp_path / "s.json").read_text())["lead"]["chosen_s"] == 0.025
     entry = tc.entry_of({"command": "c", "training_paths": [], "validation_paths": [], "twins": 8, "family": "robust",
@@ -203,3 +209,39 @@ def test_the_lead_stage_picks_the_validation_s_best_and_its_entry_carries_it(tmp
                                    "validation_m": 0.01}})
     assert entry["params"] == {"tendon_damping_n_s_m": 100.0, "tip_lead_s": 0.025}
     replace(compliance_params(), **entry["params"])  # valid MTJParams
+
+
+def test_choose_only_writes_the_installed_entry_back_with_the_validation_family_s_choice(tmp_path, monkeypatch):
+    """--choose-only: stage 0 at the installed law, on the validation family only; the entry
+    keeps its gains and fuzzy tuner, its params get the chosen friction compensation and its
+    provenance the choice (a zero choice removes the parameter)."""
+    table = {"long": {"twin": {"fixed": [1.0] * 9, "params": {"dt_s": 0.01, "friction_compensation_n": 0.5},
+                               "fuzzy": {"e_scale_m": 0.005}, "provenance": {"command": "the search"}}}}
+    file = tmp_path / "compliance_baselines.json"
+    file.write_text(json.dumps(table))
+    monkeypatch.setattr(tc, "COMPLIANCE_FILE", file)
+    seen = []
+
+    def fake_cost(robot, params, make_tuner, plants, paths):  # lowest at 1 N
+        seen.append((params.friction_compensation_n, params.dt_s, plants.seed))
+        return abs(params.friction_compensation_n - 1.0) + 0.01
+
+    monkeypatch.setattr(tc, "set_cost", fake_cost)
+    monkeypatch.setattr(tc, "share", lambda task, workers: None)
+    argv = ["--robot", "long", "--plant", "twin", "--family", "robust", "--start-installed", "--twins", "1",
+            "--paths", "1", "--val-paths", "1", "--seed", "3", "--friction-comps", "0,1,1.5", "--choose-only",
+            "--install", "--out", str(tmp_path / "run")]
+    assert tc.main(argv) == 0
+    assert [v for v, _, _ in seen] == [0.0, 1.0, 1.5]
+    assert all(seed == 4 for _, _, seed in seen)  # the validation family (seed + 1)
+    from tdcr_twin.control.baselines import compliance_tuned_params
+    assert all(dt == compliance_tuned_params("long", "twin")["dt_s"] for _, dt, _ in seen)  # the installed law's
+    entry = json.loads(file.read_text())["long"]["twin"]
+    assert entry["fixed"] == [1.0] * 9 and entry["fuzzy"] == {"e_scale_m": 0.005}
+    assert entry["params"] == {"dt_s": 0.01, "friction_compensation_n": 1.0}
+    chosen = entry["provenance"]["chosen"]
+    assert chosen["friction_compensation"]["chosen_n"] == 1.0 and "--choose-only" in chosen["command"]
+    assert entry["provenance"]["command"] == "the search"
+    off = tc.chosen_entry(entry, {"command": "c", "validation_paths": [],
+                                  "friction_compensation": {"choices_n": [0.0], "validation_m": [0.1], "chosen_n": 0.0}})
+    assert "friction_compensation_n" not in off["params"]

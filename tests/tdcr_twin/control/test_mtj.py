@@ -419,3 +419,73 @@ def test_a_faster_loop_with_the_reference_preview_keeps_the_slower_loop_s_aim_on
     fast_preview = rmse(dt_s=0.01, tip_lead_s=0.0, reference_preview_s=0.04)
     assert fast > 1.5 * slow
     assert fast_preview < 1.25 * slow and fast_preview < 0.7 * fast
+
+
+def test_friction_compensation_adds_f_on_the_sign_of_each_tendon_s_command_rate():
+    """The compensated law commands the uncompensated one's raw tensions plus f sigma, sigma the
+    sign of each tendon's command rate (tau 0: the last change; a change of zero keeps the last
+    sign; with tau the sign of the low-passed rate); it feeds nothing back into the law."""
+    robot = preset("long")
+    f = 1.25
+    g = Gains.from_vector([2.0, 2.0, 1.5, 5.0, 5.0, 4.0, 0.0, 0.0, 0.0])
+    base = np.asarray(_rest_lengths(robot))
+    tip = np.array([0.0, 0.0, robot.total_length_m - 1e-3])
+    common = dict(law="compliance", use_h=False, dt_s=0.01, tendon_damping_n_s_m=50.0)
+    for tau in (0.0, 0.03):
+        plain = MTJController(robot, MTJParams(**common))
+        comp = MTJController(robot, MTJParams(**common, friction_compensation_n=f, friction_compensation_tau_s=tau))
+        prev, rate, sigma = None, np.zeros(6), np.zeros(6)
+        a = 1.0 if tau == 0 else 1 - np.exp(-0.01 / tau)
+        for k in range(12):
+            ref = np.array([0.01 * np.sin(k / 3), 0.004 * k, 0.49])
+            L = base - np.array([1, -0.5, -0.5, 0.5, 0, -0.5]) * 1e-4 * np.cos(k / 2)
+            plain.step(tip, L, ref, np.zeros(3), g)
+            comp.step(tip, L, ref, np.zeros(3), g)
+            raw = plain.last["raw_tensions_n"]
+            if prev is not None:
+                rate = rate + a * ((raw - prev) / 0.01 - rate)
+                sigma = np.where(rate != 0, np.sign(rate), sigma)
+            prev = raw.copy()
+            np.testing.assert_allclose(comp.last["raw_tensions_n"], raw + f * sigma, atol=1e-12)
+        assert np.all(np.abs(sigma) == 1)
+        np.testing.assert_allclose(comp.tension_integral, plain.tension_integral, atol=1e-12)
+    # an unchanged command (no integral, the same measurement): tau 0 keeps the last sign
+    hold = MTJController(robot, MTJParams(law="compliance", use_h=False, dt_s=0.01, velocity_filter_s=0.0,
+                                          friction_compensation_n=f, friction_compensation_tau_s=0.0))
+    g0 = Gains.from_vector([2.0, 2.0, 1.5, 0, 0, 0, 0, 0, 0])
+    ref = np.array([0.01, 0.0, 0.49])
+    hold.step(tip, base, ref, np.zeros(3), g0)
+    hold.step(tip + [0.002, 0, 0], base, ref, np.zeros(3), g0)
+    kept = hold.friction_sign.copy()
+    for _ in range(3):
+        hold.step(tip + [0.002, 0, 0], base, ref, np.zeros(3), g0)
+    assert np.any(kept != 0) and np.array_equal(hold.friction_sign, kept)
+    for bad in (-0.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="friction_compensation_n"):
+            MTJParams(law="compliance", friction_compensation_n=bad)
+    with pytest.raises(ValueError, match="friction_compensation_tau_s"):
+        MTJParams(law="compliance", friction_compensation_tau_s=-0.1)
+    with pytest.raises(ValueError, match="compliance law only"):
+        MTJParams(friction_compensation_n=1.0)
+
+
+@pytest.mark.parametrize("friction_n, compensated, settles", [(1.5, 0.0, False), (1.5, 1.0, True), (0.0, 1.0, True)])
+def test_friction_compensation_ends_the_limit_cycle_tendon_friction_keeps_about_a_hold(friction_n, compensated, settles):
+    """`long`'s twin baseline holding eq. 17's start on its twin with 1.5 N per tendon and 0.6x
+    damping: without the compensation the error whirls about the hold at about 4 mm; with
+    f = 1 N it settles within 1 mm, and it still does on the twin without friction."""
+    from tdcr_twin.control.baselines import make_controller
+    from tdcr_twin.tasks.evaluation import track
+    from tdcr_twin.tasks.plants import PlantVariant
+    from tdcr_twin.tasks.trajectories import eq17
+
+    robot = preset("long")
+    tuner, params = make_controller("fixed", "long", "twin", friction_compensation_n=compensated)
+    plant = PlantVariant("x", twin_parameters={"damping_scale": 0.6, "tendon_friction_n": friction_n}).make(
+        robot, "twin", dt_s=params.dt_s)
+    res = track(MTJController(robot, params), tuner, plant, eq17(), duration_s=params.dt_s, from_rest=True,
+                preroll_timeout_s=8.0)
+    assert res.preroll_converged is settles
+    if not settles:
+        last = np.linalg.norm(res.reference_m - res.tip_m, axis=1)[-100:]
+        assert last.mean() > 2.5e-3
