@@ -20,7 +20,7 @@ import numpy as np
 
 from .bus.loadcells import Calibration, LoadCellBoard
 from .bus.servos import BusError, ServoBus
-from .config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from .vision import Camera, CameraConfig, CameraModel, MarkerConfig, StereoTracker
 
 __all__ = ["Rig", "RigError", "TipThread"]

@@ -62,8 +62,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .ax12a import TICKS_PER_RAD
-from .config import DEFAULT_RIG, RigConfig
+from tdcr_twin.rig.ax12a import TICKS_PER_RAD
+from tdcr_twin.rig.config import DEFAULT_RIG, RigConfig
 from .log import CycleLog, load_log, named, stacked, tracking_result
 from .safety import Trip
 

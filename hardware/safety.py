@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import SafetyLimits
+from tdcr_twin.rig.config import SafetyLimits
 
 __all__ = ["SafetyMonitor", "Trip"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hardware.config import DEFAULT_RIG
+from tdcr_twin.rig.config import DEFAULT_RIG
 
 DEFAULT_RIG_NAME = "configs/rig.toml"  # identify's --rig default: DEFAULT_RIG, named as the help shows it
 from tdcr_twin import cli as twin_cli

@@ -43,8 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.ax12a import TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
-from hardware.config import RigConfig, RigConfigError, read_toml, winding_rad
+from tdcr_twin.rig.ax12a import TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
+from tdcr_twin.rig.config import RigConfig, RigConfigError, read_toml, winding_rad
 from hardware.log import camera_samples, group, missing, read_columns, stacked
 from tdcr_twin.control.baselines import IDENTIFIED_SUFFIX
 from tdcr_twin.validation.replay import play
@@ -100,7 +100,7 @@ class ServoDrive:
 
             e = goal - shaft;  shaft += clip(e, -v dt, v dt)  if |e| > margin  else 0
 
-        (``hardware.ax12a.position_loop_move``, the emulator's servo model too).
+        (``tdcr_twin.rig.ax12a.position_loop_move``, the emulator's servo model too).
         """
         t_goal_s, goals, times_s = np.asarray(t_goal_s, float), np.asarray(goals, float), np.asarray(times_s, float)
         k = np.clip(np.searchsorted(t_goal_s, times_s, side="right") - 1, 0, len(t_goal_s) - 1)

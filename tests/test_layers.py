@@ -27,8 +27,8 @@ LAYERS = [  # package, what it must not load
     ("tdcr_twin.pcc", {"mujoco", "dm_control", "torch", "hardware", "sim2real", "training"}),
     ("tdcr_twin.control", {"mujoco", "dm_control", "torch", "gymnasium", "hardware", "sim2real", "training"}),
     ("tdcr_twin", {"torch", "torchrl", "hardware", "sim2real", "training", "bench", "dynamixel_sdk", "cv2"}),
-    ("hardware.ax12a", {"dynamixel_sdk", "serial", "mujoco"}),
-    ("hardware.config", {"dynamixel_sdk", "serial", "mujoco"}),
+    ("tdcr_twin.rig.ax12a", {"dynamixel_sdk", "serial", "mujoco"}),
+    ("tdcr_twin.rig.config", {"dynamixel_sdk", "serial", "mujoco"}),
     ("hardware", {"sim2real", "training", "bench", "torch"}),
     ("sim2real", {"training", "bench", "torch"}),
     ("training", {"hardware", "sim2real", "bench", "dynamixel_sdk", "cv2"}),
@@ -47,16 +47,17 @@ def test_a_layer_loads_nothing_of_the_layers_above_it(package, forbidden):
 
 
 ROOT = Path(__file__).resolve().parents[1]
-SUB = ("pcc", "sim", "control", "tasks", "validation", "envs", "cli", "demo")
+SUB = ("pcc", "sim", "control", "tasks", "rig", "validation", "envs", "cli", "demo")
 NEVER = {  # module prefix -> the prefixes it must never import (its layers above, docs/architecture.md)
     "tdcr_twin": ("hardware", "sim2real", "training", "bench"),
     "tdcr_twin.robot": tuple(f"tdcr_twin.{s}" for s in SUB),
     "tdcr_twin.plots": tuple(f"tdcr_twin.{s}" for s in SUB),
     "tdcr_twin.pcc": tuple(f"tdcr_twin.{s}" for s in SUB if s != "pcc"),
-    "tdcr_twin.sim": tuple(f"tdcr_twin.{s}" for s in ("control", "tasks", "validation", "envs", "cli", "demo")),
-    "tdcr_twin.control": tuple(f"tdcr_twin.{s}" for s in ("sim", "tasks", "validation", "envs", "cli", "demo")),
-    "tdcr_twin.validation": tuple(f"tdcr_twin.{s}" for s in ("control", "tasks", "envs", "cli", "demo")),
-    "tdcr_twin.tasks": tuple(f"tdcr_twin.{s}" for s in ("validation", "envs", "cli", "demo")),
+    "tdcr_twin.sim": tuple(f"tdcr_twin.{s}" for s in ("control", "tasks", "rig", "validation", "envs", "cli", "demo")),
+    "tdcr_twin.control": tuple(f"tdcr_twin.{s}" for s in ("sim", "tasks", "rig", "validation", "envs", "cli", "demo")),
+    "tdcr_twin.validation": tuple(f"tdcr_twin.{s}" for s in ("control", "tasks", "rig", "envs", "cli", "demo")),
+    "tdcr_twin.tasks": tuple(f"tdcr_twin.{s}" for s in ("rig", "validation", "envs", "cli", "demo")),
+    "tdcr_twin.rig": tuple(f"tdcr_twin.{s}" for s in ("validation", "envs", "cli", "demo")),
     "tdcr_twin.envs": tuple(f"tdcr_twin.{s}" for s in ("validation", "cli", "demo")),
     "hardware": ("sim2real", "training", "bench"),
     "sim2real": ("training", "bench"),

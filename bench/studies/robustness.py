@@ -5,7 +5,7 @@ of noise, 5 % of the frames dropped); a 20 g tip payload; twins inside the train
 (configs/randomization.toml: damping 0.5-2x, friction 0-2 N per tendon, stiffness and disk
 mass 0.9-1.1x) and outside them (friction 2-3 N per tendon, damping 0.3-0.5x or 2-3x, either
 side equally likely); the same inside twins with the 100 ms camera; on `long` (the rig's
-robot), the rig's cascade (hardware.cascade_plant: the tension PI at 10 ms, the servos' speed
+robot), the rig's cascade (tdcr_twin.rig.cascade_plant: the tension PI at 10 ms, the servos' speed
 and resolution, the series springs, the 40 N soft limit) with the emulator's cameras (20 fps,
 50 ms late) on the emulator's robot as shipped (configs/emulator.toml) and with 1.5 N friction and
 0.6x damping (configs/emulator_friction.toml). ``--workspace`` adds the
@@ -39,6 +39,7 @@ import numpy as np
 from bench.common import QUICK_SLOTS, Bench, parser
 from tdcr_twin.control import MTJController
 from tdcr_twin.control.baselines import make_controller
+from tdcr_twin.rig.cascade_plant import variant_plant
 from tdcr_twin.robot import preset
 from tdcr_twin.sim.twin import RandomizationRanges
 from tdcr_twin.tasks.camera import CameraModel
@@ -74,7 +75,6 @@ def outside_draws(n_tendons: int, n: int, seed: int = ROBUSTNESS_SEED) -> list[d
     return out
 
 
-CASCADE = "cascade"  # the name of a plant variant that path_job runs through the rig's cascade
 CASCADE_CAMERA = CameraModel(latency_s=0.05, jitter_s=0.01, fps=20.0, noise_m=0.0003)  # the emulator's cameras
 
 
@@ -88,7 +88,7 @@ def _emulated(name: str) -> dict:
 
 def conditions(n_tendons: int, twins: int, cascade: bool = False) -> dict[str, list[PlantVariant]]:
     """The table's rows: condition name -> the plant variants it runs (one run each); with
-    ``cascade``, the rig's inner loop and servos (``hardware.cascade_plant``) on the emulator's
+    ``cascade``, the rig's inner loop and servos (``tdcr_twin.rig.cascade_plant``) on the emulator's
     robot as shipped (configs/emulator.toml) and on configs/emulator_friction.toml's."""
     delayed = {f"delay {ms} ms": [PlantVariant(f"delay {ms} ms", camera=CameraModel(latency_s=ms / 1e3))]
                for ms in DELAYS_MS}
@@ -102,8 +102,9 @@ def conditions(n_tendons: int, twins: int, cascade: bool = False) -> dict[str, l
         "outside": [PlantVariant(f"outside {i}", twin_parameters=d) for i, d in enumerate(outside)],
         "inside + 100 ms": [PlantVariant(f"inside {i} + 100 ms", camera=CameraModel(latency_s=0.1), twin_parameters=d)
                             for i, d in enumerate(inside)],
-        **({"cascade": [PlantVariant(CASCADE, camera=CASCADE_CAMERA, twin_parameters=_emulated("emulator.toml"))],
-            "cascade 1.5 N 0.6x": [PlantVariant(CASCADE, camera=CASCADE_CAMERA,
+        **({"cascade": [PlantVariant("cascade", camera=CASCADE_CAMERA, twin_parameters=_emulated("emulator.toml"),
+                                     cascade=True)],
+            "cascade 1.5 N 0.6x": [PlantVariant("cascade 1.5 N 0.6x", camera=CASCADE_CAMERA, cascade=True,
                                                 twin_parameters=_emulated("emulator_friction.toml"))]}
            if cascade else {}),
     }
@@ -123,25 +124,16 @@ def path_job(job) -> dict:
     robot = preset(arm)
     t0 = time.perf_counter()
     # the controller outside the try: a bad override (MTJParams refuses it) stops the bench, not a row of inf
-    if variant.name == CASCADE:  # the rig's cascade: its soft limit bounds the tensions
-        from hardware.config import RigConfig
+    rig = None
+    if variant.cascade:  # the rig's cascade: its soft limit bounds the tensions
+        from tdcr_twin.rig.config import RigConfig
 
         rig = RigConfig.load()
         tuner, params = _controller(name, arm, limit_n=rig.safety.soft_limit_n, **overrides)
     else:
         tuner, params = _controller(name, arm, **overrides)
     try:
-        if variant.name == CASCADE:
-            from hardware.cascade_plant import TIMESTEP_S, CascadePlant
-            from tdcr_twin.sim.model import ModelOptions
-            from tdcr_twin.sim.twin import Twin
-
-            twin = Twin(robot, ModelOptions(timestep_s=TIMESTEP_S))
-            twin.set_parameters(**variant.twin_parameters)
-            plant = CascadePlant(twin, rig, dt_s=params.dt_s, camera=variant.camera,
-                                 rng=np.random.default_rng(variant.seed))
-        else:
-            plant = variant.make(robot, "twin", dt_s=params.dt_s)
+        plant = variant_plant(variant, robot, dt_s=params.dt_s, rig=rig)
         res = track(MTJController(robot, params), tuner, plant, PATHS[arm]())
         m = res.metrics
         out = {"rmse_m": m["rmse_m"]["norm"], "tracked": m["tracked"], "problems": sorted(m["problems"]),

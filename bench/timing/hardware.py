@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import Bench, child_env, parser
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator import Emulator
 from hardware.emulator.physics import EmulatorConfig
 

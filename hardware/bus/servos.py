@@ -43,7 +43,7 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from ..ax12a import (  # noqa: F401  (the control table and geometry, re-exported for callers of this module)
+from tdcr_twin.rig.ax12a import (  # noqa: F401  (the control table and geometry, re-exported for callers of this module)
     ADDR_CCW_ANGLE_LIMIT,
     ADDR_CCW_COMPLIANCE_MARGIN,
     ADDR_CCW_COMPLIANCE_SLOPE,

@@ -26,7 +26,7 @@ import sys
 import threading
 import time
 
-from ..config import DEFAULT_RIG, RigConfig
+from tdcr_twin.rig.config import DEFAULT_RIG, RigConfig
 from .emulator import FAULTS, Emulator, Fault
 from .physics import DEFAULT_EMULATOR, EmulatorConfig
 

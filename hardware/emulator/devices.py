@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware import ax12a as ax
+from tdcr_twin.rig import ax12a as ax
 from hardware.bus import protocol as p
 
 

@@ -41,7 +41,7 @@ import threading
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-from ..config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from .physics import EmulatorConfig, RobotBody
 
 FAULTS = __doc__[__doc__.index("Faults (``--fault``"):]  # the specification ``Fault.parse`` reads, for --help
@@ -275,7 +275,7 @@ class Emulator:
         ``RobotBody.settle_slack``, the cameras' frame time (``RobotBody.frame_cost_s``) at
         camera_fps, and the bus's round trips (``EmulatedBus.round_trip_s``, the bus started,
         no host on it yet) at the reads of a second of hardware.run's cycle."""
-        from ..ax12a import ADDR_PRESENT_POSITION
+        from tdcr_twin.rig.ax12a import ADDR_PRESENT_POSITION
         from ..bus import protocol
         from ..bus.loadcells import ADDR_SAMPLE, SAMPLE_LENGTH
 

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..ax12a import STALL_TORQUE_NM as AX12A_STALL_TORQUE_NM
-from ..ax12a import TICKS_MAX, TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
-from ..config import RigConfig, read_toml
+from tdcr_twin.rig.ax12a import STALL_TORQUE_NM as AX12A_STALL_TORQUE_NM
+from tdcr_twin.rig.ax12a import TICKS_MAX, TICKS_PER_RAD, moving_speed_rad_s, position_loop_move
+from tdcr_twin.rig.config import RigConfig, read_toml
 
 __all__ = ["EmulatorConfig", "Faults", "RobotBody"]
 

@@ -152,18 +152,25 @@ class TwinPlant:
 class PlantVariant:
     """One plant the robot may be: ``camera`` (None: the ideal one), ``twin_parameters``
     (``Twin.set_parameters`` keywords: damping_scale, stiffness_scale, disk_mass_scale,
-    tendon_friction_n; the twin only), ``tip_payload_kg`` and ``seed`` (of the camera's jitter,
-    noise and drops). ``make`` builds it afresh, so that every run starts from the same plant."""
+    tendon_friction_n; the twin only), ``tip_payload_kg``, ``seed`` (of the camera's jitter,
+    noise and drops) and ``cascade``: the twin driven through the rig's inner tension loop and
+    servos, as ``hardware.run`` drives the robot (``tdcr_twin.rig.cascade_plant.variant_plant``
+    builds it; ``make`` refuses it). ``make`` builds it afresh, so that every run starts from
+    the same plant."""
 
     name: str = "nominal"
     camera: CameraModel | None = None
     twin_parameters: dict = field(default_factory=dict)
     tip_payload_kg: float = 0.0
     seed: int = 0
+    cascade: bool = False
 
     def make(self, robot: Robot, plant: str = "twin", *, dt_s: float = 0.05, twin=None):
         """The plant ("pcc" or "twin"; ``twin``: a ``sim.twin.Twin`` of ``robot`` to reuse, its
         parameters set here) of this variant."""
+        if self.cascade:
+            raise ValueError(f"plant variant {self.name!r} runs through the rig's cascade: build it with "
+                             "tdcr_twin.rig.cascade_plant.variant_plant")
         rng = np.random.default_rng(self.seed)
         if plant == "pcc":
             if self.twin_parameters:

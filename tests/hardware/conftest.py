@@ -2,7 +2,7 @@
 
 import pytest
 
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator import Emulator
 from hardware.emulator.physics import EmulatorConfig
 from tests.hardware.emulated_runs import TIME_SCALE

@@ -4,8 +4,9 @@ closed form, and a controller period that is not a whole number of the rig's inn
 import numpy as np
 import pytest
 
-from hardware.cascade import Cascade, straight_tendon_lengths
-from hardware.config import TICKS_PER_RAD, RigConfig
+from hardware.cascade import Cascade
+from tdcr_twin.rig.cascade import straight_tendon_lengths
+from tdcr_twin.rig.config import TICKS_PER_RAD, RigConfig
 from tdcr_twin.control.baselines import baseline_params, make_tuner
 from tdcr_twin.robot import preset
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator import Fault
 from hardware.log import load_log
 from tests.hardware.emulated_runs import (ATTEMPT_TIME_SCALES, RUN_ATTEMPTS, RUN_TIMEOUT_S, ROOT, finish, start_run,

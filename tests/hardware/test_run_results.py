@@ -6,7 +6,7 @@ verdict), from a real log file through the run's own judging and writing (``judg
 import numpy as np
 import pytest
 
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.log import CycleLog, load_log, named
 from hardware.run import (EXIT_DONE, EXIT_PROBLEMS, EXIT_TRIPPED, MAX_LATE_FRACTION, judge, results_verdict,
                           write_tracking_results)

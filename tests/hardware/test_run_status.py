@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from hardware.bus.servos import BusError, ServoBus
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator import Emulator, Fault
 from hardware.emulator.physics import EmulatorConfig
 from hardware.log import load_log

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hardware.bus.loadcells import LoadCellSample
-from hardware.config import SafetyLimits
+from tdcr_twin.rig.config import SafetyLimits
 from hardware.safety import SafetyMonitor, Trip
 
 

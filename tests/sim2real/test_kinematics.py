@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from tests.hardware.emulated_runs import ATTEMPT_TIME_SCALES, RUN_ATTEMPTS, RUN_TIMEOUT_S, starved
 
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator import Emulator
 from hardware.emulator.physics import EmulatorConfig
 from tdcr_twin.pcc.kinematics import Kinematics

@@ -4,7 +4,7 @@ settled), ``command`` (torque and goals) and ``run`` (physics steps for some sec
 
 import threading
 
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator.devices import AX12A, LoadCellBoardDevice
 from hardware.emulator.physics import EmulatorConfig, RobotBody
 

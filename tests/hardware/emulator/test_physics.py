@@ -7,9 +7,9 @@ import threading
 import numpy as np
 import pytest
 
-from hardware.config import TICKS_PER_RAD, RigConfig
+from tdcr_twin.rig.config import TICKS_PER_RAD, RigConfig
 from hardware.emulator.devices import AX12A, LoadCellBoardDevice
-from hardware.ax12a import NO_LOAD_SPEED_RAD_S as AX12A_NO_LOAD_SPEED_RAD_S
+from tdcr_twin.rig.ax12a import NO_LOAD_SPEED_RAD_S as AX12A_NO_LOAD_SPEED_RAD_S
 from hardware.emulator.physics import EmulatorConfig, RobotBody
 from tests.hardware.emulator.body import command, run
 

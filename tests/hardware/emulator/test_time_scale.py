@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hardware.bus.servos import ServoBus
-from hardware.config import RigConfig
+from tdcr_twin.rig.config import RigConfig
 from hardware.emulator.emulator import (MAX_BUSY, RUN_PER_LOAD, TIME_SCALE_STEP, Emulator, MachineCost, free_cores,
                                         needed_time_scale, suggest_time_scale)
 from hardware.emulator.physics import EmulatorConfig

@@ -1,13 +1,13 @@
-"""hardware/cascade_plant.py: the twin behind the rig's tension loop and servos, held
+"""tdcr_twin/rig/cascade_plant.py: the twin behind the rig's tension loop and servos, held
 against the emulator's body (the same model behind the serial bus) on the same desired
 tensions, and the checks on what it is given."""
 
 import numpy as np
 import pytest
 
-from hardware.cascade import tension_pi
-from hardware.cascade_plant import CascadePlant
-from hardware.config import TICKS_PER_RAD, RigConfig
+from tdcr_twin.rig.cascade import tension_pi
+from tdcr_twin.rig.cascade_plant import CascadePlant
+from tdcr_twin.rig.config import TICKS_PER_RAD, RigConfig
 from tests.hardware.emulator.body import command, make_body, run
 from tdcr_twin.robot import preset
 from tdcr_twin.sim.model import ModelOptions
@@ -84,3 +84,27 @@ def test_the_cascade_plant_runs_at_the_controller_s_period_in_whole_inner_period
     assert CascadePlant(preset("long"), rig).outer_every == 5  # 50 ms by default
     with pytest.raises(ValueError, match="whole number of the rig's inner period"):
         CascadePlant(preset("long"), rig, dt_s=0.015)
+
+
+def test_a_plant_variant_runs_through_the_cascade_only_where_it_says_so():
+    """variant_plant: a cascade variant is a CascadePlant on a 5 ms twin with the variant's
+    friction and camera, the same run twice for the same seed; a plain variant is what its
+    make builds; make refuses a cascade variant."""
+    from tdcr_twin.rig.cascade_plant import TIMESTEP_S, variant_plant
+    from tdcr_twin.tasks.camera import CameraModel
+    from tdcr_twin.tasks.plants import PlantVariant, TwinPlant
+
+    robot = preset("long")
+    camera = CameraModel(latency_s=0.05, jitter_s=0.01, fps=20.0, noise_m=0.0003)
+    v = PlantVariant("rig", camera=camera, twin_parameters={"tendon_friction_n": 1.5}, seed=3, cascade=True)
+    plant = variant_plant(v, robot, dt_s=0.01)
+    assert isinstance(plant, CascadePlant) and plant.dt_s == 0.01 and plant.twin.timestep_s == TIMESTEP_S
+    assert np.allclose(plant.twin.parameters()["tendon_frictionloss"], 1.5)
+
+    def run(p):
+        return np.array([p.apply(np.full(6, 3.0)).tip_m for _ in range(12)])
+
+    np.testing.assert_array_equal(run(plant), run(variant_plant(v, robot, dt_s=0.01)))
+    assert isinstance(variant_plant(PlantVariant("plain"), robot, dt_s=0.01), TwinPlant)
+    with pytest.raises(ValueError, match="variant_plant"):
+        v.make(robot, "twin", dt_s=0.01)

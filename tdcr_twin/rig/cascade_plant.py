@@ -11,7 +11,7 @@ Per control period ``dt_s`` (a whole number of the rig's inner periods, ``cascad
    goal positions in whole servo ticks within the angle limits;
 2. for every physics step of the inner period, the AX-12A position loop moves each shaft
    towards its goal at the servo's speed (the moving-speed register; 0 = 114 rpm) unless the
-   goal is within the compliance margin (``hardware.ax12a.position_loop_move``), and stops
+   goal is within the compliance margin (``ax12a.position_loop_move``), and stops
    winding against more than the stall torque (1.5 N m); the pulley follows with a dead band
    (``backlash_rad``); it winds the tendon's series spring (``Twin.use_series_actuators``),
    so the tension follows from the servo's angle and the arm's motion.
@@ -21,7 +21,10 @@ the servo-derived tendon lengths (``cascade.servo_tendon_lengths``, as the casca
 radius times the winding of the ticks, plus the spring's stretch) and the load cells'
 tensions (with ``loadcell_noise_n`` of noise). The emulator's body
 (``hardware.emulator.physics.RobotBody``) is the same model behind a serial bus;
-tests/hardware/test_cascade_plant.py holds the two against each other.
+tests/tdcr_twin/rig/test_cascade_plant.py holds the two against each other.
+
+``variant_plant`` builds the plant a ``tasks.plants.PlantVariant`` is, through the cascade where
+the variant says so (``PlantVariant.cascade``): the robustness bench and the tuning family use it.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from .ax12a import STALL_TORQUE_NM, TICKS_PER_RAD, moving_speed_rad_s, position_
 from .cascade import outer_every, servo_tendon_lengths, straight_tendon_lengths, tension_pi
 from .config import RigConfig
 
-__all__ = ["CascadePlant"]
+__all__ = ["CascadePlant", "variant_plant"]
 
 TIMESTEP_S = 0.005  # the physics timestep of a twin built here: the emulator's (configs/emulator.toml)
 
@@ -152,3 +155,21 @@ class CascadePlant:
     @property
     def true_tip_m(self) -> np.ndarray:
         return self.twin.tip_position()
+
+
+def variant_plant(variant, robot, *, dt_s: float, twin=None, rig: RigConfig | None = None):
+    """The twin plant ``variant`` (a ``tasks.plants.PlantVariant``) is, at the control period
+    ``dt_s`` [s]: with ``variant.cascade`` a ``CascadePlant`` on ``rig`` (default
+    configs/rig.toml) with the variant's camera, twin parameters and payload, else
+    ``variant.make(robot, "twin", ...)``. ``twin``: a ``sim.twin.Twin`` of ``robot`` to reuse
+    (for a cascade one whose timestep divides the rig's inner period, ``TIMESTEP_S``; its
+    parameters are set here)."""
+    if not variant.cascade:
+        return variant.make(robot, "twin", dt_s=dt_s, twin=twin)
+    from tdcr_twin.sim.model import ModelOptions
+    from tdcr_twin.sim.twin import Twin
+
+    twin = Twin(robot, ModelOptions(timestep_s=TIMESTEP_S)) if twin is None else twin
+    twin.set_parameters(**variant.twin_parameters)  # from the nominal model
+    return CascadePlant(twin, rig, dt_s=dt_s, camera=variant.camera, rng=np.random.default_rng(variant.seed),
+                        tip_payload_kg=variant.tip_payload_kg)

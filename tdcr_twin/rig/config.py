@@ -19,7 +19,7 @@ from .ax12a import TICKS_MAX, TICKS_PER_RAD
 
 __all__ = ["CameraSetup", "InnerLoop", "RigConfig", "SafetyLimits", "ServoSetup", "DEFAULT_RIG"]
 
-DEFAULT_RIG = Path(__file__).resolve().parents[1] / "configs" / "rig.toml"
+DEFAULT_RIG = Path(__file__).resolve().parents[2] / "configs" / "rig.toml"
 
 
 def read_toml(path: str | Path, what: str, error=ValueError) -> dict:

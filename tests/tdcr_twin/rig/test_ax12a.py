@@ -1,4 +1,4 @@
-"""hardware/ax12a.py: the AX-12A's facts in one SDK-free place, the datasheet's control table,
+"""tdcr_twin/rig/ax12a.py: the AX-12A's facts in one SDK-free place, the datasheet's control table,
 the position geometry and the moving-speed register, and every user reading them from there."""
 
 import math
@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from hardware import ax12a
+from tdcr_twin.rig import ax12a
 
 
 def test_the_moving_speed_register_in_closed_form():
@@ -39,7 +39,7 @@ def test_the_ax12a_facts_live_in_one_sdk_free_module_that_every_copy_agrees_with
     # sim2real, above hardware, takes the same constant (no copy of its own)
     assert identify.TICKS_PER_RAD is ax12a.TICKS_PER_RAD
     # the rig's configuration reads no SDK
-    code = ("import sys, hardware.config, hardware.ax12a; "
+    code = ("import sys, tdcr_twin.rig.config, tdcr_twin.rig.ax12a; "
             "sys.exit(int('dynamixel_sdk' in sys.modules or 'hardware.bus.servos' in sys.modules))")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 

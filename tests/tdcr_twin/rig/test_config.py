@@ -1,4 +1,4 @@
-"""hardware/config.py: the winding-angle and tick mapping of the rig's servos, and rig files
+"""tdcr_twin/rig/config.py: the winding-angle and tick mapping of the rig's servos, and rig files
 that cannot describe a rig refused with the key at fault."""
 
 from dataclasses import replace
@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hardware.config import TICKS_PER_RAD, RigConfig, RigConfigError
+from tdcr_twin.rig.config import TICKS_PER_RAD, RigConfig, RigConfigError
 
 
 def test_winding_angles_map_to_ticks_within_the_limits():

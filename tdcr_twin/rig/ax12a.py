@@ -2,7 +2,7 @@
 addresses (see hardware/PROTOCOL.md), its position geometry (ticks 0..1023 over 0..300
 degrees), its moving-speed register, and the model of its position loop that the emulator's
 servos and the log replay share (``position_loop_move``). ``hardware.bus.servos`` (the bus,
-through the Dynamixel SDK), ``hardware.config``, the emulator and ``sim2real.identify`` read
+through the Dynamixel SDK), ``config``, the emulator and ``sim2real.identify`` read
 them from here."""
 
 import math
