@@ -135,8 +135,8 @@ damping: 49.5 mm without, 14.5 mm with c = 100 N s/m and tau = 0.1 s (nominal 6.
 
 **Friction compensation** (``friction_compensation_n`` f, ``friction_compensation_tau_s`` tau):
 each tension gets ``f * sigma``, sigma the sign of the rate at which the law's own command
-for that tendon moves (low-passed with time constant tau; a rate of exactly zero keeps the
-last sign). Friction along a tendon's routing takes up to f off what a tendon being wound in
+for that tendon moves (T_P + T_I, before the tendon damping; low-passed with time constant tau;
+a rate of exactly zero keeps the last sign). Friction along a tendon's routing takes up to f off what a tendon being wound in
 passes on to the arm and adds it to one being paid out, so the arm does not move until the
 command has changed by 2f: a dead zone in every tendon, and a dead zone inside a loop with an
 integral is a limit cycle (the integral winds through the zone, the tendon breaks free and
@@ -147,7 +147,10 @@ at 3.8-4.2 mm (the same with K_P or K_I halved or doubled, 15.6 mm with no integ
 f = 1 N, tau = 50 ms it settles within 1 mm in 1.9 s, and on the same twin without friction
 in 2.3 s as without the compensation. The rate is the command's, not the measured tendon's:
 a stuck tendon does not move, so a Coulomb term on its measured velocity is zero exactly
-when it is needed (3.8 mm with f = 1 N on the measured rate). The compliance law only.
+when it is needed (3.8 mm with f = 1 N on the measured rate). The tendon damping is left out
+of the rate: on the rig it acts on servo-derived lengths, one 0.29 degree tick in a 10 ms
+period a rate step of several newtons, whose sign would turn the compensation into a +-f
+dither. The compliance law only.
 """
 
 from __future__ import annotations
@@ -511,14 +514,15 @@ class MTJController:
         h = np.exp(-(np.abs(e) * self._inv_e + np.abs(edot) * self._inv_edot)) * self.force_prev if p.use_h else 0.0
         F = gains.kp * e + gains.kd * edot + h  # eq. 7 without its integral, which is T_I
         self.force_prev = F
-        raw_T = -J.T @ F / lam_max + self.tension_integral
+        command = -J.T @ F / lam_max + self.tension_integral  # T_P + T_I
+        raw_T = command
         if p.tendon_damping_n_s_m > 0:
             raw_T = raw_T + self._tendon_damping(lengths_m)
         if p.friction_compensation_n > 0:
-            raw_T = raw_T + p.friction_compensation_n * self._friction_sign(raw_T)
+            raw_T = raw_T + p.friction_compensation_n * self._friction_sign(command)
         T = self.slack.apply(raw_T, J)
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
-                     "compliance_max_m_n": lam_max, "governing": self.governing}
+                     "command_n": command, "compliance_max_m_n": lam_max, "governing": self.governing}
         return T

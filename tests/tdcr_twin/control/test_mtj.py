@@ -423,8 +423,9 @@ def test_a_faster_loop_with_the_reference_preview_keeps_the_slower_loop_s_aim_on
 
 def test_friction_compensation_adds_f_on_the_sign_of_each_tendon_s_command_rate():
     """The compensated law commands the uncompensated one's raw tensions plus f sigma, sigma the
-    sign of each tendon's command rate (tau 0: the last change; a change of zero keeps the last
-    sign; with tau the sign of the low-passed rate); it feeds nothing back into the law."""
+    sign of the rate of each tendon's command T_P + T_I (the tendon damping left out; tau 0: the
+    last change; a change of zero keeps the last sign; with tau the sign of the low-passed
+    rate); it feeds nothing back into the law."""
     robot = preset("long")
     f = 1.25
     g = Gains.from_vector([2.0, 2.0, 1.5, 5.0, 5.0, 4.0, 0.0, 0.0, 0.0])
@@ -441,11 +442,12 @@ def test_friction_compensation_adds_f_on_the_sign_of_each_tendon_s_command_rate(
             L = base - np.array([1, -0.5, -0.5, 0.5, 0, -0.5]) * 1e-4 * np.cos(k / 2)
             plain.step(tip, L, ref, np.zeros(3), g)
             comp.step(tip, L, ref, np.zeros(3), g)
-            raw = plain.last["raw_tensions_n"]
+            raw, command = plain.last["raw_tensions_n"], plain.last["command_n"]
+            assert k == 0 or not np.allclose(raw, command)  # the damping (from the 2nd step) is not in the command
             if prev is not None:
-                rate = rate + a * ((raw - prev) / 0.01 - rate)
+                rate = rate + a * ((command - prev) / 0.01 - rate)
                 sigma = np.where(rate != 0, np.sign(rate), sigma)
-            prev = raw.copy()
+            prev = command.copy()
             np.testing.assert_allclose(comp.last["raw_tensions_n"], raw + f * sigma, atol=1e-12)
         assert np.all(np.abs(sigma) == 1)
         np.testing.assert_allclose(comp.tension_integral, plain.tension_integral, atol=1e-12)
