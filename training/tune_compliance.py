@@ -153,21 +153,28 @@ class PlantSet:
         return [self.make(i, dt_s) for i in range(len(self))]
 
 
-def run_cost(robot, params, tuner, plant, traj) -> float:
-    """A run's cost [m]: its RMSE, plus the tip's distance from the path's first point when its
-    pre-roll timed out (a loop in a limit cycle about the hold: on twins with tendon friction and
-    little damping, gains that track the path hunt around the start by several mm and the path's
-    RMSE alone still rewarded them); ``FAILURE_COST_M`` for a diverged or saturated run."""
+def run_outcome(robot, params, tuner, plant, traj) -> tuple[float, bool]:
+    """A run's cost [m] and whether its pre-roll settled. The cost: its RMSE, plus the tip's
+    distance from the path's first point when its pre-roll timed out (a loop in a limit cycle
+    about the hold: on twins with tendon friction and little damping, gains that track the path
+    hunt around the start by several mm and the path's RMSE alone still rewarded them);
+    ``FAILURE_COST_M`` for a diverged or saturated run (not settled either)."""
     try:
         m = track(MTJController(robot, params), tuner, plant, traj).metrics
     except (RuntimeError, ValueError, FloatingPointError):  # a plant failure the run did not catch
-        return FAILURE_COST_M
+        return FAILURE_COST_M, False
     rmse = m["rmse_m"]["norm"]
     if {"diverged", "saturated"} & set(m["problems"]) or not np.isfinite(rmse):
-        return FAILURE_COST_M
-    if not m["preroll_converged"] and m["preroll_error_m"] is not None:
+        return FAILURE_COST_M, False
+    settled = bool(m["preroll_converged"])
+    if not settled and m["preroll_error_m"] is not None:
         rmse += m["preroll_error_m"]  # a hold that never settled: a limit cycle the path's RMSE may hide
-    return float(min(rmse, FAILURE_COST_M))
+    return float(min(rmse, FAILURE_COST_M)), settled
+
+
+def run_cost(robot, params, tuner, plant, traj) -> float:
+    """A run's cost [m] (``run_outcome``)."""
+    return run_outcome(robot, params, tuner, plant, traj)[0]
 
 
 WORST_WEIGHT = 0.5  # the robust family's cost: (1 - this) x the mean run cost + this x the worst
@@ -197,19 +204,23 @@ def share(task, workers: int) -> None:
     _POOL = multiprocessing.get_context("fork").Pool(workers)
 
 
-def _shared_run(job) -> float:
+def _shared_run(job) -> tuple[float, bool]:
     key, params, tuner, i, j = job
     robot, plants, paths = _SHARED[key]
-    return run_cost(robot, params, tuner, plants.make(i, params.dt_s), paths[j])
+    return run_outcome(robot, params, tuner, plants.make(i, params.dt_s), paths[j])
 
 
-def _run_costs(robot, params, plants: PlantSet, paths, jobs) -> list[float]:
-    """Run costs of ``jobs`` [(tuner, plant index, path index)], in the workers where these
-    plants and paths are shared, else here."""
+def _run_outcomes(robot, params, plants: PlantSet, paths, jobs) -> list[tuple[float, bool]]:
+    """Run outcomes (``run_outcome``) of ``jobs`` [(tuner, plant index, path index)], in the
+    workers where these plants and paths are shared, else here."""
     key = (id(plants), id(paths))
     if _POOL is not None and key in _SHARED:
         return _POOL.map(_shared_run, [(key, params, tuner, i, j) for tuner, i, j in jobs], chunksize=1)
-    return [run_cost(robot, params, tuner, plants.make(i, params.dt_s), paths[j]) for tuner, i, j in jobs]
+    return [run_outcome(robot, params, tuner, plants.make(i, params.dt_s), paths[j]) for tuner, i, j in jobs]
+
+
+def _run_costs(robot, params, plants: PlantSet, paths, jobs) -> list[float]:
+    return [cost for cost, _ in _run_outcomes(robot, params, plants, paths, jobs)]
 
 
 def _set_jobs(make_tuner, plants: PlantSet, paths) -> list:
@@ -230,6 +241,13 @@ def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     """Mean run cost over ``paths`` x plants (the robust family: with the worst run's,
     ``WORST_WEIGHT``); ``make_tuner(scale)`` builds a fresh tuner."""
     return _set_value(plants, _run_costs(robot, params, plants, paths, _set_jobs(make_tuner, plants, paths)))
+
+
+def set_outcome(robot, params, make_tuner, plants: PlantSet, paths) -> tuple[float, int]:
+    """``set_cost`` and how many of its runs' pre-rolls did not settle (the verdict's "not
+    tracked")."""
+    outcomes = _run_outcomes(robot, params, plants, paths, _set_jobs(make_tuner, plants, paths))
+    return _set_value(plants, [c for c, _ in outcomes]), sum(not ok for _, ok in outcomes)
 
 
 def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
@@ -456,18 +474,23 @@ CHOICES = {"lead": ("tip_lead_s", "s"), "friction_compensation": ("friction_comp
 def choose(search: Search, task: Task, start, what: str, values) -> float:
     """Stage 0 (``--leads``, ``--friction-comps``): the validation family picks ``what``
     (``CHOICES``: the MTJ parameter and its unit) among ``values`` at the start gains and
-    task.params (the start's tendon damping, an earlier choice); the search then runs with
-    it. The choice is saved under ``what``. Returns the chosen value."""
+    task.params (the start's tendon damping, an earlier choice): the fewest runs whose
+    pre-roll did not settle (what the verdict calls not tracked, and the targets count), then
+    the lowest cost; the search then runs with it. The choice is saved under ``what``.
+    Returns the chosen value."""
     field_name, unit = CHOICES[what]
     g = to_gains(to_theta(start))
-    costs = []
+    costs, unsettled = [], []
     for v in values:
-        cost = set_cost(task.robot, replace(task.params, **{field_name: v}), lambda k: FixedGains(g.scaled(k)),
-                        task.val_plants, task.val)
+        cost, n = set_outcome(task.robot, replace(task.params, **{field_name: v}), lambda k: FixedGains(g.scaled(k)),
+                              task.val_plants, task.val)
         costs.append(cost)
-        print(f"{what} {v:.4f} {unit}: validation {cost * 1e3:.2f} mm", file=sys.stderr, flush=True)
-    best = float(values[int(np.argmin(costs))])
-    search.save(**{what: {f"choices_{unit}": list(values), "validation_m": costs, f"chosen_{unit}": best}})
+        unsettled.append(n)
+        print(f"{what} {v:.4f} {unit}: validation {cost * 1e3:.2f} mm, {n} pre-rolls not settled", file=sys.stderr,
+              flush=True)
+    best = float(values[min(range(len(values)), key=lambda k: (unsettled[k], costs[k]))])
+    search.save(**{what: {f"choices_{unit}": list(values), "validation_m": costs, "unsettled": unsettled,
+                          f"chosen_{unit}": best}})
     return best
 
 

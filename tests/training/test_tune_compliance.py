@@ -127,7 +127,7 @@ def test_the_robust_family_spans_cameras_and_the_training_ranges_corners_with_it
 
     from tdcr_twin.control.baselines import compliance_params
 
-    monkeypatch.setattr(tc, "run_cost", lambda robot, params, tuner, plant, traj: plant)
+    monkeypatch.setattr(tc, "run_outcome", lambda robot, params, tuner, plant, traj: (plant, True))
     got = tc.set_cost(robot, compliance_params(), lambda k: None, Fixed(), [None])
     assert got == pytest.approx((1 - tc.WORST_WEIGHT) * np.mean(costs) + tc.WORST_WEIGHT * max(costs))
 
@@ -190,18 +190,21 @@ def test_the_lead_stage_picks_the_validation_s_best_and_its_entry_carries_it(tmp
         assert exc.value.code == 2 and message in capsys.readouterr().err
     seen = []
 
-    def fake_cost(robot, params, make_tuner, plants, paths):  # validation cost per lead: lowest at 0.025
+    def fake_outcome(robot, params, make_tuner, plants, paths):  # lowest cost at 0.025, fewest unsettled at 0.05
         seen.append((params.tip_lead_s, plants, paths))
-        return abs(params.tip_lead_s - 0.025) + 0.01
+        return abs(params.tip_lead_s - 0.025) + 0.01, int(params.tip_lead_s < 0.05)
 
-    monkeypatch.setattr(tc, "set_cost", fake_cost)
+    monkeypatch.setattr(tc, "set_outcome", fake_outcome)
     from tdcr_twin.control.baselines import compliance_params
 
     task = tc.Task(preset("default"), compliance_params(), "train plants", ["train"], "val plants", ["val"])
     search = tc.Search(tmp_path / "s.json", {})
-    assert tc.choose(search, task, np.array([1.0, 1.0, 10.0, 10.0, 0.1, 0.1]), "lead", [0.0, 0.025, 0.05]) == 0.025
+    start = np.array([1.0, 1.0, 10.0, 10.0, 0.1, 0.1])
+    assert tc.choose(search, task, start, "lead", [0.0, 0.025, 0.05]) == 0.05  # the verdict first
+    assert tc.choose(search, task, start, "lead", [0.0, 0.025, 0.04]) == 0.025  # then the cost
     assert all(plants == "val plants" and paths == ["val"] for _, plants, paths in seen)  # validation only
-    assert json.loads((tmp_path / "s.json").read_text())["lead"]["chosen_s"] == 0.025
+    saved = json.loads((tmp_path / "s.json").read_text())["lead"]
+    assert saved["chosen_s"] == 0.025 and saved["unsettled"] == [1, 1, 1]
     entry = tc.entry_of({"command": "c", "training_paths": [], "validation_paths": [], "twins": 8, "family": "robust",
                          "fixed": {"gains": [1] * 9, "tendon_damping_n_s_m": 100.0, "tip_lead_s": 0.025,
                                    "validation_m": 0.01},
@@ -222,11 +225,11 @@ def test_choose_only_writes_the_installed_entry_back_with_the_validation_family_
     monkeypatch.setattr(tc, "COMPLIANCE_FILE", file)
     seen = []
 
-    def fake_cost(robot, params, make_tuner, plants, paths):  # lowest at 1 N
+    def fake_outcome(robot, params, make_tuner, plants, paths):  # lowest at 1 N, every pre-roll settled
         seen.append((params.friction_compensation_n, params.dt_s, plants.seed))
-        return abs(params.friction_compensation_n - 1.0) + 0.01
+        return abs(params.friction_compensation_n - 1.0) + 0.01, 0
 
-    monkeypatch.setattr(tc, "set_cost", fake_cost)
+    monkeypatch.setattr(tc, "set_outcome", fake_outcome)
     monkeypatch.setattr(tc, "share", lambda task, workers: None)
     argv = ["--robot", "long", "--plant", "twin", "--family", "robust", "--start-installed", "--twins", "1",
             "--paths", "1", "--val-paths", "1", "--seed", "3", "--friction-comps", "0,1,1.5", "--choose-only",
