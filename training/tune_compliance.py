@@ -240,7 +240,7 @@ def _set_value(plants: PlantSet, costs) -> float:
 def set_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     """Mean run cost over ``paths`` x plants (the robust family: with the worst run's,
     ``WORST_WEIGHT``); ``make_tuner(scale)`` builds a fresh tuner."""
-    return _set_value(plants, _run_costs(robot, params, plants, paths, _set_jobs(make_tuner, plants, paths)))
+    return set_outcome(robot, params, make_tuner, plants, paths)[0]
 
 
 def set_outcome(robot, params, make_tuner, plants: PlantSet, paths) -> tuple[float, int]:
@@ -333,7 +333,7 @@ class Task:
     val: list
 
 
-def _choices(ap, args, name: str, lo: float, hi: float, unit: str, what: str):
+def _choices(ap, args, name: str, lo: float, hi: float, what: str):
     """Stage 0's values of ``--NAME`` (comma-separated, in [lo, hi]), checked against what the
     stage needs (the robust family on the twin, start gains); None if not given."""
     text, flag = getattr(args, name), "--" + name.replace("_", "-")
@@ -434,8 +434,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     if not (np.isfinite(args.preview) and 0 <= args.preview <= 1.0):
         ap.error(f"--preview must be in [0, 1] s, got {args.preview!r}")
     period = 0.05 if args.period is None else args.period
-    args.leads = _choices(ap, args, "leads", 0.0, period, "s", "leads in [0, {hi:g}] s (at most the period)")
-    args.friction_comps = _choices(ap, args, "friction_comps", 0.0, 10.0, "N", "tensions in [0, {hi:g}] N")
+    args.leads = _choices(ap, args, "leads", 0.0, period, "leads in [0, {hi:g}] s (at most the period)")
+    args.friction_comps = _choices(ap, args, "friction_comps", 0.0, 10.0, "tensions in [0, {hi:g}] N")
     if args.choose_only and not (args.start_installed and (args.leads or args.friction_comps)):
         ap.error("--choose-only needs --start-installed and --leads or --friction-comps")
     for name in ("paths", "val_paths", "fixed_evals", "fuzzy_evals", "workers"):
@@ -452,7 +452,7 @@ def install_from(summary: dict, entry: dict) -> int:
 
 TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s", "tip_lead_s", "dt_s", "reference_preview_s",
                 "tendon_damping_highpass_s", "friction_compensation_n")
-# law_params', choose_lead's, --period's, --preview's, --highpass's and --friction-comp's
+# law_params', choose's, --period's, --preview's, --highpass's and --friction-comp's
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
