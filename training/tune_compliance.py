@@ -25,7 +25,9 @@ quasi-static plant alone rewards gains at its stability edge).
 then divides it, ``ModelOptions.for_period``), ``--preview S`` with that reference preview
 (``MTJParams.reference_preview_s``) and ``--highpass S`` with that high-pass on the tendon
 damping (``MTJParams.tendon_damping_highpass_s``) and ``--friction-comp N`` with that friction
-compensation (``MTJParams.friction_compensation_n``); the entry's params carry them. A
+compensation (``MTJParams.friction_compensation_n``) and ``--friction-adapt G`` with that
+friction adaptation (``MTJParams.friction_adaptation_n_m_s``, also with ``--choose-only``);
+the entry's params carry them. A
 candidate's runs are shared out to ``--workers`` processes (default 2).
 
 0. With ``--leads`` (robust family): the validation family picks the tip lead
@@ -384,6 +386,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--friction-comp", type=float, metavar="N",
                     help="the friction compensation [N] (MTJParams.friction_compensation_n; default off); the "
                          "entry's params carry it")
+    ap.add_argument("--friction-adapt", type=float, metavar="G",
+                    help="the friction adaptation's rate [N per m of error per s] "
+                         "(MTJParams.friction_adaptation_n_m_s; default off; with --choose-only it is set on the "
+                         "installed law before the choice); the entry's params carry it")
     ap.add_argument("--friction-comps", metavar="N,N,...",
                     help="robust family: friction compensations [N] (MTJParams.friction_compensation_n) the "
                          "validation family chooses among at the start gains, after --leads (needs --start or "
@@ -431,6 +437,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error(f"--highpass must be a time in (0, 10] s, got {args.highpass!r}")
     if args.friction_comp is not None and not (np.isfinite(args.friction_comp) and 0 <= args.friction_comp <= 10.0):
         ap.error(f"--friction-comp must be a tension in [0, 10] N, got {args.friction_comp!r}")
+    if args.friction_adapt is not None and not (np.isfinite(args.friction_adapt) and 0 <= args.friction_adapt <= 1e4):
+        ap.error(f"--friction-adapt must be a rate in [0, 10000] N/(m s), got {args.friction_adapt!r}")
     if not (np.isfinite(args.preview) and 0 <= args.preview <= 1.0):
         ap.error(f"--preview must be in [0, 1] s, got {args.preview!r}")
     period = 0.05 if args.period is None else args.period
@@ -451,8 +459,8 @@ def install_from(summary: dict, entry: dict) -> int:
 
 
 TUNED_PARAMS = ("tendon_damping_n_s_m", "velocity_filter_s", "tip_lead_s", "dt_s", "reference_preview_s",
-                "tendon_damping_highpass_s", "friction_compensation_n")
-# law_params', choose's, --period's, --preview's, --highpass's and --friction-comp's
+                "tendon_damping_highpass_s", "friction_compensation_n", "friction_adaptation_n_m_s")
+# law_params', choose's, --period's, --preview's, --highpass's, --friction-comp's and --friction-adapt's
 DAMPING_OFFSET_N_S_M = 10.0  # the tendon damping + this is searched in log-coordinates (zero reachable)
 
 
@@ -504,10 +512,16 @@ def installed_entry(robot_name: str, plant: str) -> dict:
     return table[robot_name][plant]
 
 
-def chosen_entry(installed: dict, summary: dict) -> dict:
+def chosen_entry(installed: dict, summary: dict, set_params: dict | None = None) -> dict:
     """``--choose-only``: the installed entry with stage 0's choices in its params and, in its
-    provenance, what chose them (``chosen``: the command and each choice's validation costs)."""
+    provenance, what chose them (``chosen``: the command and each choice's validation costs);
+    ``set_params`` (``--friction-adapt``) are set in its params first (a zero removes one)."""
     params = dict(installed.get("params", {}))
+    for name, value in (set_params or {}).items():
+        if value:
+            params[name] = value
+        else:
+            params.pop(name, None)
     made = {}
     for what, (field_name, unit) in CHOICES.items():
         if what in summary:
@@ -615,10 +629,14 @@ def main(argv=None) -> int:
         fixed_params["tendon_damping_highpass_s"] = args.highpass
     if args.friction_comp:
         fixed_params["friction_compensation_n"] = args.friction_comp
+    if args.friction_adapt:
+        fixed_params["friction_adaptation_n_m_s"] = args.friction_adapt
     params = compliance_params(**fixed_params)
     if args.choose_only:  # the installed law: its period, damping, lead and the rest
         installed_entry(robot.name, args.plant)  # refused here if there is none
         params = make_controller("fixed", robot.name, args.plant, law="compliance")[1]
+        if args.friction_adapt is not None:
+            params = replace(params, friction_adaptation_n_m_s=args.friction_adapt)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -629,7 +647,8 @@ def main(argv=None) -> int:
                 PlantSet(robot, args.plant, args.twins, args.seed + 1, args.family, dt_s=params.dt_s),
                 training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths))
     share(task, args.workers)
-    search = Search(out / f"compliance_{robot.name}_{args.plant}.json", {
+    name = "choice" if args.choose_only else "compliance"  # a choice does not overwrite its search's record
+    search = Search(out / f"{name}_{robot.name}_{args.plant}.json", {
         "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
         "training_paths": [p.name for p in task.train], "validation_paths": [p.name for p in task.val],
         "twins": len(task.plants.twins) if args.plant == "twin" else 0, "seed": args.seed, "family": args.family,
@@ -651,7 +670,8 @@ def main(argv=None) -> int:
             task = replace(task, params=replace(task.params, friction_compensation_n=comp))
     if args.choose_only:
         share(task, 1)
-        entry = chosen_entry(installed_entry(robot.name, args.plant), search.header)
+        entry = chosen_entry(installed_entry(robot.name, args.plant), search.header,
+                             {} if args.friction_adapt is None else {"friction_adaptation_n_m_s": args.friction_adapt})
         print(f"chosen: {entry['params']}", file=sys.stderr)
         if args.install:
             print(f"installed into {install(robot.name, args.plant, entry)}")

@@ -151,6 +151,26 @@ when it is needed (3.8 mm with f = 1 N on the measured rate). The tendon damping
 of the rate: on the rig it acts on servo-derived lengths, one 0.29 degree tick in a 10 ms
 period a rate step of several newtons, whose sign would turn the compensation into a +-f
 dither. The compliance law only.
+
+**Friction adaptation** (``friction_adaptation_n_m_s`` gamma, ``friction_adaptation_error_m``
+e0, ``friction_compensation_max_n``): the friction a robot has is not the one f was chosen for,
+and f is a trade. Too little leaves the limit cycle (``long`` through the rig's cascade on the
+emulator's friction robot, 1.5 N per tendon and 0.6x damping: with f = 0.75 N the tip whirls
+about the hold at 3.4 mm, period about 4.4 s; the cascade's tension loop and the servos' tick
+add to the dead zone, so that 1-1.25 N settle it); too much turns the sign's flips on a noisy
+tip into a +-f dither on tendons with little friction (``long``'s validation family with
+f = 1.5 N: 3 of 24 pre-rolls do not settle within 1 mm, the twins with 0.5 mm tip noise and
+0.04-0.3 N on some tendons; hysteresis on the sign or a longer filter make it worse with
+delay, a relay with hysteresis being a phase lag). With gamma > 0 the compensation's tension
+adapts while the reference stands still (a hold: the pre-roll, a stop): f' = gamma (e_bar -
+e0), e_bar the error's length low-passed with ``FRICTION_ADAPTATION_FILTER_S``, adapting only
+while e_bar < ``FRICTION_ADAPTATION_BAND`` e0 (larger errors are transients, not a friction
+cycle), f kept in [0, friction_compensation_max_n] and frozen along a moving reference. A
+limit cycle holds the error above e0 and raises f until it stops; a dither or a settled hold
+holds it below and lowers f. f starts at ``friction_compensation_n``. Measured (gamma = 0.1 N
+per mm per second, e0 = 2 mm): the cascade hold above settles within 3 mm in 4.2-4.4 s;
+``long``'s validation family 24 of 24 settled as with f fixed at 0.75 N (mean 9.39 against
+9.36 mm).
 """
 
 from __future__ import annotations
@@ -168,6 +188,8 @@ from .slack import SlackHandler
 __all__ = ["LAWS", "Gains", "MTJParams", "MTJController"]
 
 LAWS = ("paper", "compliance")
+FRICTION_ADAPTATION_FILTER_S = 0.5  # e_bar's low-pass [s] (module docstring, "Friction adaptation")
+FRICTION_ADAPTATION_BAND = 3.0  # f adapts while e_bar < this times friction_adaptation_error_m
 
 
 def _is_number(value) -> bool:
@@ -250,7 +272,10 @@ class MTJParams:
     preview"; 0: off); friction_compensation_n, friction_compensation_tau_s: the friction
     compensation's tension [N] (0: off; the compliance law only) and the time constant [s] of the
     low-pass on the command's rate that gives its sign (0: none) (module docstring, "Friction
-    compensation")."""
+    compensation"); friction_adaptation_n_m_s, friction_adaptation_error_m,
+    friction_compensation_max_n: the rate [N per m of error per s] at which that tension adapts
+    at a hold (0: fixed), the error it aims the hold's at [m] and its largest value [N] (module
+    docstring, "Friction adaptation")."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -278,8 +303,25 @@ class MTJParams:
     reference_preview_s: float = 0.0
     friction_compensation_n: float = 0.0
     friction_compensation_tau_s: float = 0.05
+    friction_adaptation_n_m_s: float = 0.0
+    friction_adaptation_error_m: float = 0.002
+    friction_compensation_max_n: float = 2.0
 
     def __post_init__(self):
+        if not (_is_number(self.friction_adaptation_n_m_s) and self.friction_adaptation_n_m_s >= 0):
+            raise ValueError(f"friction_adaptation_n_m_s must be a finite rate >= 0 [N/(m s)], got "
+                             f"{self.friction_adaptation_n_m_s!r}")
+        if not (_is_number(self.friction_adaptation_error_m) and self.friction_adaptation_error_m > 0):
+            raise ValueError(f"friction_adaptation_error_m must be a finite length > 0 [m], got "
+                             f"{self.friction_adaptation_error_m!r}")
+        if not (_is_number(self.friction_compensation_max_n) and self.friction_compensation_max_n >= 0):
+            raise ValueError(f"friction_compensation_max_n must be a finite tension >= 0 [N], got "
+                             f"{self.friction_compensation_max_n!r}")
+        if self.friction_compensation_n > self.friction_compensation_max_n:
+            raise ValueError(f"friction_compensation_n ({self.friction_compensation_n} N) exceeds "
+                             f"friction_compensation_max_n ({self.friction_compensation_max_n} N)")
+        if self.friction_adaptation_n_m_s > 0 and self.law != "compliance":
+            raise ValueError("friction_adaptation_n_m_s applies to the compliance law only")
         if not (_is_number(self.friction_compensation_n) and self.friction_compensation_n >= 0):
             raise ValueError(f"friction_compensation_n must be a finite tension >= 0 [N], got "
                              f"{self.friction_compensation_n!r}")
@@ -369,6 +411,9 @@ class MTJController:
         self._command_prev = None  # the last raw tensions [N] (friction_compensation_n)
         self.command_rate = np.zeros(self.robot.n_tendons)  # their low-passed rate [N/s]
         self.friction_sign = np.zeros(self.robot.n_tendons)  # sigma, the compensation's sign per tendon
+        self.friction_n = self.params.friction_compensation_n  # f now [N] (adapted: friction_adaptation_n_m_s)
+        self._error_mean = None  # e_bar [m] (friction_adaptation_n_m_s)
+        self._holding = False  # the reference stands still (friction_adaptation_n_m_s)
         self.saturated = False
         self.governing = False  # the reference governor is engaged (error_limit_m)
 
@@ -423,6 +468,7 @@ class MTJController:
             tip = self.predicted_tip(tip, tendon_lengths_m, tip_age_s)
         ref = np.asarray(reference_m, dtype=float)
         ref_vel = np.asarray(reference_velocity_m_s, dtype=float)
+        self._holding = not ref_vel.any()
         if tip.shape != (3,) or ref.shape != (3,) or ref_vel.shape != (3,) or \
                 not np.isfinite(tip.sum() + ref.sum() + ref_vel.sum()):
             for name, v in (("tip_m", tip), ("reference_m", ref), ("reference_velocity_m_s", ref_vel)):
@@ -497,6 +543,17 @@ class MTJController:
         self._command_prev = np.array(command_n, dtype=float)
         return self.friction_sign
 
+    def _adapt_friction(self, e) -> None:
+        """f' = gamma (e_bar - e0) at a hold (module docstring, "Friction adaptation")."""
+        p = self.params
+        size = float(np.sqrt(e @ e))
+        if self._error_mean is None:
+            self._error_mean = size
+        self._error_mean += (1.0 - np.exp(-p.dt_s / FRICTION_ADAPTATION_FILTER_S)) * (size - self._error_mean)
+        if self._holding and self._error_mean < FRICTION_ADAPTATION_BAND * p.friction_adaptation_error_m:
+            f = self.friction_n + p.friction_adaptation_n_m_s * (self._error_mean - p.friction_adaptation_error_m) * p.dt_s
+            self.friction_n = float(min(max(f, 0.0), p.friction_compensation_max_n))
+
     def _compliance_step(self, J, lengths_m, e, edot, gains: Gains) -> np.ndarray:
         """``law="compliance"`` (module docstring): T = T_P + T_I, then the slack handling."""
         p = self.params
@@ -518,11 +575,13 @@ class MTJController:
         raw_T = command
         if p.tendon_damping_n_s_m > 0:
             raw_T = raw_T + self._tendon_damping(lengths_m)
-        if p.friction_compensation_n > 0:
-            raw_T = raw_T + p.friction_compensation_n * self._friction_sign(command)
+        if p.friction_adaptation_n_m_s > 0:
+            self._adapt_friction(e)
+        if p.friction_compensation_n > 0 or p.friction_adaptation_n_m_s > 0:
+            raw_T = raw_T + self.friction_n * self._friction_sign(command)
         T = self.slack.apply(raw_T, J)
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
-                     "command_n": command, "compliance_max_m_n": lam_max, "governing": self.governing}
+                     "command_n": command, "friction_n": self.friction_n, "compliance_max_m_n": lam_max, "governing": self.governing}
         return T

@@ -248,3 +248,34 @@ def test_choose_only_writes_the_installed_entry_back_with_the_validation_family_
     off = tc.chosen_entry(entry, {"command": "c", "validation_paths": [],
                                   "friction_compensation": {"choices_n": [0.0], "validation_m": [0.1], "chosen_n": 0.0}})
     assert "friction_compensation_n" not in off["params"]
+
+
+def test_friction_adapt_is_set_on_the_installed_law_before_the_choice_and_carried_by_the_entry(tmp_path, monkeypatch):
+    """--friction-adapt with --choose-only: every validation run of stage 0 has that adaptation,
+    the entry written back carries it beside the choice; a zero removes it; a bad rate is refused."""
+    table = {"long": {"twin": {"fixed": [1.0] * 9, "params": {"dt_s": 0.01, "friction_compensation_n": 0.5},
+                               "provenance": {"command": "the search"}}}}
+    file = tmp_path / "compliance_baselines.json"
+    file.write_text(json.dumps(table))
+    monkeypatch.setattr(tc, "COMPLIANCE_FILE", file)
+    seen = []
+
+    def fake_outcome(robot, params, make_tuner, plants, paths):
+        seen.append(params.friction_adaptation_n_m_s)
+        return abs(params.friction_compensation_n - 0.75) + 0.01, 0
+
+    monkeypatch.setattr(tc, "set_outcome", fake_outcome)
+    monkeypatch.setattr(tc, "share", lambda task, workers: None)
+    argv = ["--robot", "long", "--plant", "twin", "--family", "robust", "--start-installed", "--twins", "1",
+            "--paths", "1", "--val-paths", "1", "--friction-comps", "0.5,0.75", "--friction-adapt", "100",
+            "--choose-only", "--install", "--out", str(tmp_path / "run")]
+    assert tc.main(argv) == 0
+    assert seen == [100.0, 100.0]
+    entry = json.loads(file.read_text())["long"]["twin"]
+    assert entry["params"] == {"dt_s": 0.01, "friction_compensation_n": 0.75, "friction_adaptation_n_m_s": 100.0}
+    summary = {"command": "c", "validation_paths": [],
+               "friction_compensation": {"choices_n": [0.75], "validation_m": [0.1], "chosen_n": 0.75}}
+    assert "friction_adaptation_n_m_s" not in tc.chosen_entry(entry, summary, {"friction_adaptation_n_m_s": 0.0})["params"]
+    for bad in ("-1", "nan", "1e5"):
+        with pytest.raises(SystemExit):
+            tc.parse_args(argv[:-6] + ["--friction-adapt", bad])

@@ -410,7 +410,8 @@ def test_a_faster_loop_with_the_reference_preview_keeps_the_slower_loop_s_aim_on
     path = training_paths(robot, np.random.default_rng(1), 1)[0]  # minimum-jerk moves
 
     def rmse(**kw):
-        tuner, params = make_controller("fixed", "long", "twin", law="compliance", **kw)
+        tuner, params = make_controller("fixed", "long", "twin", law="compliance", friction_compensation_n=0.0,
+                                        friction_adaptation_n_m_s=0.0, **kw)  # the twin has no friction
         res = track(MTJController(robot, params), tuner, TwinPlant(robot, dt_s=params.dt_s), path, duration_s=6.0)
         return res.metrics["rmse_m"]["norm"]
 
@@ -482,7 +483,8 @@ def test_friction_compensation_ends_the_limit_cycle_tendon_friction_keeps_about_
     from tdcr_twin.tasks.trajectories import eq17
 
     robot = preset("long")
-    tuner, params = make_controller("fixed", "long", "twin", friction_compensation_n=compensated)
+    tuner, params = make_controller("fixed", "long", "twin", friction_compensation_n=compensated,
+                                    friction_adaptation_n_m_s=0.0)  # f fixed
     plant = PlantVariant("x", twin_parameters={"damping_scale": 0.6, "tendon_friction_n": friction_n}).make(
         robot, "twin", dt_s=params.dt_s)
     res = track(MTJController(robot, params), tuner, plant, eq17(), duration_s=params.dt_s, from_rest=True,
@@ -491,3 +493,73 @@ def test_friction_compensation_ends_the_limit_cycle_tendon_friction_keeps_about_
     if not settles:
         last = np.linalg.norm(res.reference_m - res.tip_m, axis=1)[-100:]
         assert last.mean() > 2.5e-3
+
+
+def test_friction_adaptation_integrates_the_hold_error_above_its_aim_within_the_band():
+    """At a hold (reference velocity zero) with the tip at a fixed distance d from it, f moves by
+    gamma (d - e0) dt per period (e_bar = d from the first step), clipped to [0, max]; frozen along
+    a moving reference and for d beyond the band; the command carries f sigma with the f of the step."""
+    from tdcr_twin.control.mtj import FRICTION_ADAPTATION_BAND
+
+    robot = preset("long")
+    g = Gains.from_vector([2.0, 2.0, 1.5, 5.0, 5.0, 4.0, 0.0, 0.0, 0.0])
+    base = np.asarray(_rest_lengths(robot))
+    ref = np.array([0.0, 0.0, robot.total_length_m - 0.01])
+    gamma, e0, f0, fmax = 100.0, 0.002, 0.75, 1.2
+    kw = dict(law="compliance", use_h=False, dt_s=0.01, friction_compensation_n=f0, friction_compensation_tau_s=0.0,
+              friction_adaptation_n_m_s=gamma, friction_adaptation_error_m=e0, friction_compensation_max_n=fmax)
+    for d, moving, expect in [(0.003, False, lambda k: min(f0 + gamma * 0.001 * 0.01 * k, fmax)),
+                              (0.001, False, lambda k: max(f0 - gamma * 0.001 * 0.01 * k, 0.0)),
+                              (0.003, True, lambda k: f0),
+                              (1.01 * FRICTION_ADAPTATION_BAND * e0, False, lambda k: f0)]:
+        ctl = MTJController(robot, MTJParams(**kw))
+        plain = MTJController(robot, MTJParams(**{**kw, "friction_adaptation_n_m_s": 0.0}))
+        tip = ref + np.array([d, 0.0, 0.0])
+        vel = np.array([0.0, 1e-3, 0.0]) if moving else np.zeros(3)
+        for k in range(1, 101):
+            ctl.step(tip, base, ref, vel, g)
+            plain.step(tip, base, ref, vel, g)
+            assert ctl.friction_n == pytest.approx(expect(k), abs=1e-12)
+            np.testing.assert_allclose(ctl.last["raw_tensions_n"] - ctl.friction_n * ctl.friction_sign,
+                                       plain.last["raw_tensions_n"] - f0 * plain.friction_sign, atol=1e-9)
+    assert MTJController(robot, MTJParams(**kw)).friction_n == f0  # a new controller starts at f0
+    for name, bad in [("friction_adaptation_n_m_s", -1.0), ("friction_adaptation_n_m_s", float("nan")),
+                      ("friction_adaptation_error_m", 0.0), ("friction_compensation_max_n", -0.1)]:
+        with pytest.raises(ValueError, match=name):
+            MTJParams(**{**kw, name: bad})
+    with pytest.raises(ValueError, match="exceeds friction_compensation_max_n"):
+        MTJParams(**{**kw, "friction_compensation_n": 1.5})
+    with pytest.raises(ValueError, match="compliance law only"):
+        MTJParams(friction_adaptation_n_m_s=100.0)
+
+
+@pytest.mark.parametrize("adapt", [0.0, 100.0])
+def test_friction_adaptation_ends_the_whirl_the_rig_s_cascade_keeps_at_a_hold(adapt):
+    """`long`'s twin baseline (f = 0.75 N) holding eq. 17's start through the rig's cascade on the
+    twin with 1.5 N per tendon and 0.6x damping (the emulator's friction robot), the rig's camera:
+    with f fixed the tip whirls about the hold and never stays within the rig's 3 mm; with the
+    adaptation f rises and the hold settles."""
+    from dataclasses import replace as _replace
+
+    from tdcr_twin.control.baselines import make_controller
+    from tdcr_twin.rig.cascade_plant import TIMESTEP_S, CascadePlant
+    from tdcr_twin.rig.config import RigConfig
+    from tdcr_twin.sim.model import ModelOptions
+    from tdcr_twin.tasks.camera import CameraModel
+    from tdcr_twin.sim.twin import Twin
+    from tdcr_twin.tasks.evaluation import track
+    from tdcr_twin.tasks.trajectories import eq17
+
+    robot = preset("long")
+    rig = RigConfig.load()
+    tuner, params = make_controller("fixed", "long", "twin", limit_n=rig.safety.soft_limit_n)
+    params = _replace(params, friction_compensation_n=0.75, friction_adaptation_n_m_s=adapt)
+    camera = CameraModel(latency_s=0.05, jitter_s=0.01, fps=20.0, noise_m=0.0003)  # the robustness bench's rig camera
+    twin = Twin(robot, ModelOptions(timestep_s=TIMESTEP_S))
+    twin.set_parameters(tendon_friction_n=1.5, damping_scale=0.6)
+    plant = CascadePlant(twin, rig, dt_s=params.dt_s, camera=camera, rng=np.random.default_rng(0))
+    ctl = MTJController(robot, params)
+    res = track(ctl, tuner, plant, eq17(), duration_s=params.dt_s, from_rest=True, preroll_timeout_s=10.0,
+                settle_tol_m=0.003)
+    assert res.preroll_converged is (adapt > 0)
+    assert (ctl.friction_n > 0.9) is (adapt > 0)
