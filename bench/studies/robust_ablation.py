@@ -11,11 +11,13 @@ it could reach):
   the two parts the workspace needed (``bench/studies/law_ablation.py``), for comparison;
 - no tip lead (``tip_lead_s`` 0), on an arm whose baseline has one (`long`);
 - no reference preview (``reference_preview_s`` 0) and the 50 ms period (``dt_s`` 0.05, no
-  preview and no friction compensation, which at 50 ms keeps the holds from settling: on
+  preview and no friction compensation or adaptation, which at 50 ms keeps the holds from settling: on
   `default`'s validation family 2 of 24 pre-rolls settled with 1 N, 19 of 24 without), on an
   arm whose baseline runs faster than 50 ms (`long`, at 10 ms);
-- no friction compensation (``friction_compensation_n`` 0), on an arm whose baseline has one
-  (`long`).
+- no friction compensation (``friction_compensation_n`` 0 and no adaptation), on an arm whose
+  baseline has one (`long`);
+- no friction adaptation (``friction_adaptation_n_m_s`` 0: the compensation fixed at its start
+  value), on an arm whose baseline adapts it (`long`).
 
 The conditions are the robustness bench's (``bench.studies.robustness.conditions``, its seed):
 nominal, the 100 and 150 ms cameras, the USB camera, and the twins inside and outside the
@@ -44,8 +46,10 @@ PARTS = {  # row name -> MTJParams overrides of the installed fixed baseline
     "no reference governor": {"error_limit_m": None},
     "no tip lead": {"tip_lead_s": 0.0},
     "no reference preview": {"reference_preview_s": 0.0},
-    "50 ms period": {"dt_s": 0.05, "reference_preview_s": 0.0, "friction_compensation_n": 0.0},  # 50 ms: off
-    "no friction compensation": {"friction_compensation_n": 0.0},
+    "50 ms period": {"dt_s": 0.05, "reference_preview_s": 0.0, "friction_compensation_n": 0.0,
+                     "friction_adaptation_n_m_s": 0.0},  # 50 ms: off
+    "no friction compensation": {"friction_compensation_n": 0.0, "friction_adaptation_n_m_s": 0.0},
+    "no friction adaptation": {"friction_adaptation_n_m_s": 0.0},
 }
 COLUMNS = ("nominal", "delay 100 ms", "delay 150 ms", "USB camera", "inside", "outside", "cascade",
            "cascade 1.5 N 0.6x")

@@ -168,9 +168,11 @@ while e_bar < ``FRICTION_ADAPTATION_BAND`` e0 (larger errors are transients, not
 cycle), f kept in [0, friction_compensation_max_n] and frozen along a moving reference. A
 limit cycle holds the error above e0 and raises f until it stops; a dither or a settled hold
 holds it below and lowers f. f starts at ``friction_compensation_n``. Measured (gamma = 0.1 N
-per mm per second, e0 = 2 mm): the cascade hold above settles within 3 mm in 4.2-4.4 s;
-``long``'s validation family 24 of 24 settled as with f fixed at 0.75 N (mean 9.39 against
-9.36 mm).
+per mm per second, e0 = 2 mm, from f = 0.75 N): the cascade hold above settles within 3 mm in
+4.2-4.4 s; ``long``'s validation family 24 of 24 settled as with f fixed at 0.75 N (mean 9.39
+against 9.36 mm); from 1 N (``long``'s entry) 24 of 24 too (3 unsettled with 1 N fixed), and
+on the emulator's friction robot ``hardware.run`` ends "done" (eq. 17, 2.2-2.7 mm) where
+with 0.75 N fixed its pre-roll timed out.
 """
 
 from __future__ import annotations
