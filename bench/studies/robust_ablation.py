@@ -99,11 +99,11 @@ def main(argv=None) -> int:
             jobs = [(arm, "fixed", v, over) for over in parts.values() for vs in conds.values() for v in vs]
             runs = iter(run_all(path_job, jobs, args.workers, f"{arm} ablation"))
             results[arm] = {part: {c: summary([next(runs) for _ in vs]) for c, vs in conds.items()} for part in parts}
-        print(f"{'path':<5} {'robot':<8} {'law':<22} {'condition':<18} {'mean':>9} {'worst':>9} {'tracked':>8}")
+        print(f"{'path':<5} {'robot':<8} {'law':<25} {'condition':<18} {'mean':>9} {'worst':>9} {'tracked':>8}")
         for arm in arms:
             for part, rows in results[arm].items():
                 for c, s in rows.items():
-                    print(f"{PATHS[arm]().name:<5} {arm:<8} {part:<22} {c:<18} {s['mean_mm']:>7.1f}mm "
+                    print(f"{PATHS[arm]().name:<5} {arm:<8} {part:<25} {c:<18} {s['mean_mm']:>7.1f}mm "
                           f"{s['worst_mm']:>7.1f}mm {s['tracked']:>3}/{s['n']:<4}")
         bench.keep(table_markdown(results))  # the saved table: the markdown (the printout is not kept)
         bench.footer()
