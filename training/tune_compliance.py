@@ -514,7 +514,8 @@ def installed_entry(robot_name: str, plant: str) -> dict:
 
 def chosen_entry(installed: dict, summary: dict, set_params: dict | None = None) -> dict:
     """``--choose-only``: the installed entry with stage 0's choices in its params and, in its
-    provenance, what chose them (``chosen``: the command and each choice's validation costs);
+    provenance, what chose them (``chosen``: the command, each choice's validation costs, the
+    ``set_params`` under "set" and the entry's earlier choice under "before");
     ``set_params`` (``--friction-adapt``) are set in its params first (a zero removes one)."""
     params = dict(installed.get("params", {}))
     for name, value in (set_params or {}).items():
@@ -534,9 +535,13 @@ def chosen_entry(installed: dict, summary: dict, set_params: dict | None = None)
     if not made:
         raise ValueError("--choose-only needs --leads or --friction-comps (nothing was chosen)")
     entry = {**installed, "params": params}
-    entry["provenance"] = {**installed.get("provenance", {}),
-                           "chosen": {"command": summary["command"], "validation_paths": summary["validation_paths"],
-                                      **made}}
+    chosen = {"command": summary["command"], "validation_paths": summary["validation_paths"], **made}
+    if set_params:
+        chosen["set"] = dict(set_params)
+    before = installed.get("provenance", {}).get("chosen")
+    if before:  # the earlier choice stays on record
+        chosen["before"] = before
+    entry["provenance"] = {**installed.get("provenance", {}), "chosen": chosen}
     return entry
 
 
@@ -658,7 +663,7 @@ def main(argv=None) -> int:
     if start is None and args.start_installed:
         start = compliance_gains(robot.name, args.plant).as_vector()[[0, 2, 3, 5, 6, 8]]
     robust = args.family == "robust" and args.plant == "twin"
-    lead = 0.0
+    lead, comp = 0.0, 0.0
     if (args.leads or args.friction_comps) and robust:
         if args.damping_start is not None and not args.choose_only:
             task = replace(task, params=replace(task.params, tendon_damping_n_s_m=args.damping_start))
@@ -680,8 +685,9 @@ def main(argv=None) -> int:
                                           damping_start=args.damping_start if robust else None,
                                           filter_start=args.filter_start if robust else None)
     task = replace(task, params=params)
-    if lead or fixed_params:
-        search.save(fixed={**search.header["fixed"], **fixed_params, **({"tip_lead_s": lead} if lead else {})})
+    if lead or comp or fixed_params:  # what stage 0 chose goes into the entry's params with the rest
+        search.save(fixed={**search.header["fixed"], **fixed_params, **({"tip_lead_s": lead} if lead else {}),
+                           **({"friction_compensation_n": comp} if comp else {})})
     fuzzy_theta, fuzzy_val = tune_fuzzy(search, task, fixed, args.fuzzy_evals)
     report = {} if args.no_report else report_runs(task, fixed, fuzzy_theta)
     fuzzy = fuzzy_params(fuzzy_from(fuzzy_theta, fixed.as_vector()))

@@ -157,7 +157,7 @@ e0, ``friction_compensation_max_n``): the friction a robot has is not the one f 
 and f is a trade. Too little leaves the limit cycle (``long`` through the rig's cascade on the
 emulator's friction robot, 1.5 N per tendon and 0.6x damping: with f = 0.75 N the tip whirls
 about the hold at 3.4 mm, period about 4.4 s; the cascade's tension loop and the servos' tick
-add to the dead zone, so that 1-1.25 N settle it); too much turns the sign's flips on a noisy
+add to the dead zone, so that 1-1.5 N settle it); too much turns the sign's flips on a noisy
 tip into a +-f dither on tendons with little friction (``long``'s validation family with
 f = 1.5 N: 3 of 24 pre-rolls do not settle within 1 mm, the twins with 0.5 mm tip noise and
 0.04-0.3 N on some tendons; hysteresis on the sign or a longer filter make it worse with
@@ -168,8 +168,8 @@ while e_bar < ``FRICTION_ADAPTATION_BAND`` e0 (larger errors are transients, not
 cycle), f kept in [0, friction_compensation_max_n] and frozen along a moving reference. A
 limit cycle holds the error above e0 and raises f until it stops; a dither or a settled hold
 holds it below and lowers f. f starts at ``friction_compensation_n``. Measured (gamma = 0.1 N
-per mm per second, e0 = 2 mm, from f = 0.75 N): the cascade hold above settles within 3 mm in
-4.2-4.4 s; ``long``'s validation family 24 of 24 settled as with f fixed at 0.75 N (mean 9.39
+per mm per second, e0 = 2 mm): from f = 0.75 N the cascade hold above settles within 3 mm in
+4.2-4.4 s, from 1 N in 2.8-3.2 s; ``long``'s validation family 24 of 24 settled as with f fixed at 0.75 N (mean 9.39
 against 9.36 mm); from 1 N (``long``'s entry) 24 of 24 too (3 unsettled with 1 N fixed), and
 on the emulator's friction robot ``hardware.run`` ends "done" (eq. 17, 2.2-2.7 mm) where
 with 0.75 N fixed its pre-roll timed out.
@@ -272,12 +272,15 @@ class MTJParams:
     and the longest such extrapolation [m] (module docstring, "Lead"); reference_preview_s:
     how far ahead along its velocity the reference is taken [s] (module docstring, "Reference
     preview"; 0: off); friction_compensation_n, friction_compensation_tau_s: the friction
-    compensation's tension [N] (0: off; the compliance law only) and the time constant [s] of the
+    compensation's tension [N] (0 and no adaptation: off; with the adaptation, its start; the
+    compliance law only) and the time constant [s] of the
     low-pass on the command's rate that gives its sign (0: none) (module docstring, "Friction
     compensation"); friction_adaptation_n_m_s, friction_adaptation_error_m,
     friction_compensation_max_n: the rate [N per m of error per s] at which that tension adapts
-    at a hold (0: fixed), the error it aims the hold's at [m] and its largest value [N] (module
-    docstring, "Friction adaptation")."""
+    at a hold (0: fixed), the hold's error above which it rises and below which it falls [m]
+    and its largest value [N] (module docstring, "Friction adaptation"; it adapts on the error the
+    law acts on, after the reference governor's cut, so an ``error_limit_m`` below 3 e0 would let a
+    governed move raise f)."""
 
     dt_s: float = 0.05
     e_max_m: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
@@ -310,20 +313,6 @@ class MTJParams:
     friction_compensation_max_n: float = 2.0
 
     def __post_init__(self):
-        if not (_is_number(self.friction_adaptation_n_m_s) and self.friction_adaptation_n_m_s >= 0):
-            raise ValueError(f"friction_adaptation_n_m_s must be a finite rate >= 0 [N/(m s)], got "
-                             f"{self.friction_adaptation_n_m_s!r}")
-        if not (_is_number(self.friction_adaptation_error_m) and self.friction_adaptation_error_m > 0):
-            raise ValueError(f"friction_adaptation_error_m must be a finite length > 0 [m], got "
-                             f"{self.friction_adaptation_error_m!r}")
-        if not (_is_number(self.friction_compensation_max_n) and self.friction_compensation_max_n >= 0):
-            raise ValueError(f"friction_compensation_max_n must be a finite tension >= 0 [N], got "
-                             f"{self.friction_compensation_max_n!r}")
-        if self.friction_compensation_n > self.friction_compensation_max_n:
-            raise ValueError(f"friction_compensation_n ({self.friction_compensation_n} N) exceeds "
-                             f"friction_compensation_max_n ({self.friction_compensation_max_n} N)")
-        if self.friction_adaptation_n_m_s > 0 and self.law != "compliance":
-            raise ValueError("friction_adaptation_n_m_s applies to the compliance law only")
         if not (_is_number(self.friction_compensation_n) and self.friction_compensation_n >= 0):
             raise ValueError(f"friction_compensation_n must be a finite tension >= 0 [N], got "
                              f"{self.friction_compensation_n!r}")
@@ -332,6 +321,23 @@ class MTJParams:
                              f"{self.friction_compensation_tau_s!r}")
         if self.friction_compensation_n > 0 and self.law != "compliance":
             raise ValueError("friction_compensation_n applies to the compliance law only")
+        if not (_is_number(self.friction_adaptation_n_m_s) and self.friction_adaptation_n_m_s >= 0):
+            raise ValueError(f"friction_adaptation_n_m_s must be a finite rate >= 0 [N/(m s)], got "
+                             f"{self.friction_adaptation_n_m_s!r}")
+        if not (_is_number(self.friction_adaptation_error_m) and 0 < self.friction_adaptation_error_m <= 0.05):
+            raise ValueError(f"friction_adaptation_error_m must be a length in (0, 0.05] m, got "
+                             f"{self.friction_adaptation_error_m!r}")
+        if not (_is_number(self.friction_compensation_max_n) and self.friction_compensation_max_n >= 0):
+            raise ValueError(f"friction_compensation_max_n must be a finite tension >= 0 [N], got "
+                             f"{self.friction_compensation_max_n!r}")
+        if self.friction_adaptation_n_m_s > 0:  # the bounds the adaptation keeps f within
+            if self.law != "compliance":
+                raise ValueError("friction_adaptation_n_m_s applies to the compliance law only")
+            if not self.friction_compensation_max_n > 0:
+                raise ValueError("friction_compensation_max_n must be > 0 N with friction_adaptation_n_m_s > 0")
+            if self.friction_compensation_n > self.friction_compensation_max_n:
+                raise ValueError(f"friction_compensation_n ({self.friction_compensation_n} N, the adaptation's start) "
+                                 f"exceeds friction_compensation_max_n ({self.friction_compensation_max_n} N)")
         if not (_is_number(self.reference_preview_s) and 0 <= self.reference_preview_s <= 1.0):
             raise ValueError(f"reference_preview_s must be a finite time in [0, 1] s, got {self.reference_preview_s!r}")
         if not isinstance(self.predict_tip, (bool, np.bool_)):
@@ -553,8 +559,8 @@ class MTJController:
             self._error_mean = size
         self._error_mean += (1.0 - np.exp(-p.dt_s / FRICTION_ADAPTATION_FILTER_S)) * (size - self._error_mean)
         if self._holding and self._error_mean < FRICTION_ADAPTATION_BAND * p.friction_adaptation_error_m:
-            f = self.friction_n + p.friction_adaptation_n_m_s * (self._error_mean - p.friction_adaptation_error_m) * p.dt_s
-            self.friction_n = float(min(max(f, 0.0), p.friction_compensation_max_n))
+            rate = p.friction_adaptation_n_m_s * (self._error_mean - p.friction_adaptation_error_m)
+            self.friction_n = float(min(max(self.friction_n + rate * p.dt_s, 0.0), p.friction_compensation_max_n))
 
     def _compliance_step(self, J, lengths_m, e, edot, gains: Gains) -> np.ndarray:
         """``law="compliance"`` (module docstring): T = T_P + T_I, then the slack handling."""
@@ -585,5 +591,6 @@ class MTJController:
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
-                     "command_n": command, "friction_n": self.friction_n, "compliance_max_m_n": lam_max, "governing": self.governing}
+                     "command_n": command, "friction_n": self.friction_n, "compliance_max_m_n": lam_max,
+                     "governing": self.governing}
         return T

@@ -273,6 +273,10 @@ def test_friction_adapt_is_set_on_the_installed_law_before_the_choice_and_carrie
     assert seen == [100.0, 100.0]
     entry = json.loads(file.read_text())["long"]["twin"]
     assert entry["params"] == {"dt_s": 0.01, "friction_compensation_n": 0.75, "friction_adaptation_n_m_s": 100.0}
+    assert entry["provenance"]["chosen"]["set"] == {"friction_adaptation_n_m_s": 100.0}
+    again = tc.chosen_entry(entry, {"command": "c2", "validation_paths": [],
+                                    "friction_compensation": {"choices_n": [1.0], "validation_m": [0.1], "chosen_n": 1.0}})
+    assert again["provenance"]["chosen"]["before"]["command"] == entry["provenance"]["chosen"]["command"]
     summary = {"command": "c", "validation_paths": [],
                "friction_compensation": {"choices_n": [0.75], "validation_m": [0.1], "chosen_n": 0.75}}
     assert "friction_adaptation_n_m_s" not in tc.chosen_entry(entry, summary, {"friction_adaptation_n_m_s": 0.0})["params"]

@@ -505,14 +505,15 @@ def test_friction_adaptation_integrates_the_hold_error_above_its_aim_within_the_
     g = Gains.from_vector([2.0, 2.0, 1.5, 5.0, 5.0, 4.0, 0.0, 0.0, 0.0])
     base = np.asarray(_rest_lengths(robot))
     ref = np.array([0.0, 0.0, robot.total_length_m - 0.01])
-    gamma, e0, f0, fmax = 100.0, 0.002, 0.75, 1.2
+    gamma, e0, f0, fmax = 1000.0, 0.002, 0.75, 1.2  # f reaches fmax after 45 periods and 0 after 75
     kw = dict(law="compliance", use_h=False, dt_s=0.01, friction_compensation_n=f0, friction_compensation_tau_s=0.0,
               friction_adaptation_n_m_s=gamma, friction_adaptation_error_m=e0, friction_compensation_max_n=fmax)
-    for d, moving, expect in [(0.003, False, lambda k: min(f0 + gamma * 0.001 * 0.01 * k, fmax)),
-                              (0.001, False, lambda k: max(f0 - gamma * 0.001 * 0.01 * k, 0.0)),
-                              (0.003, True, lambda k: f0),
-                              (1.01 * FRICTION_ADAPTATION_BAND * e0, False, lambda k: f0)]:
-        ctl = MTJController(robot, MTJParams(**kw))
+    for d, moving, start, expect in [(0.003, False, f0, lambda k: min(f0 + gamma * 0.001 * 0.01 * k, fmax)),
+                                     (0.001, False, f0, lambda k: max(f0 - gamma * 0.001 * 0.01 * k, 0.0)),
+                                     (0.003, False, 0.0, lambda k: min(gamma * 0.001 * 0.01 * k, fmax)),  # from 0
+                                     (0.003, True, f0, lambda k: f0),
+                                     (1.01 * FRICTION_ADAPTATION_BAND * e0, False, f0, lambda k: f0)]:
+        ctl = MTJController(robot, MTJParams(**{**kw, "friction_compensation_n": start}))
         plain = MTJController(robot, MTJParams(**{**kw, "friction_adaptation_n_m_s": 0.0}))
         tip = ref + np.array([d, 0.0, 0.0])
         vel = np.array([0.0, 1e-3, 0.0]) if moving else np.zeros(3)
@@ -524,18 +525,20 @@ def test_friction_adaptation_integrates_the_hold_error_above_its_aim_within_the_
                                        plain.last["raw_tensions_n"] - f0 * plain.friction_sign, atol=1e-9)
     assert MTJController(robot, MTJParams(**kw)).friction_n == f0  # a new controller starts at f0
     for name, bad in [("friction_adaptation_n_m_s", -1.0), ("friction_adaptation_n_m_s", float("nan")),
-                      ("friction_adaptation_error_m", 0.0), ("friction_compensation_max_n", -0.1)]:
+                      ("friction_adaptation_error_m", 0.0), ("friction_adaptation_error_m", 2.0),
+                      ("friction_compensation_max_n", -0.1), ("friction_compensation_max_n", 0.0)]:
         with pytest.raises(ValueError, match=name):
             MTJParams(**{**kw, name: bad})
     with pytest.raises(ValueError, match="exceeds friction_compensation_max_n"):
         MTJParams(**{**kw, "friction_compensation_n": 1.5})
+    MTJParams(**{**kw, "friction_compensation_n": 3.0, "friction_adaptation_n_m_s": 0.0})  # no adaptation: no bound
     with pytest.raises(ValueError, match="compliance law only"):
         MTJParams(friction_adaptation_n_m_s=100.0)
 
 
 @pytest.mark.parametrize("adapt", [0.0, 100.0])
 def test_friction_adaptation_ends_the_whirl_the_rig_s_cascade_keeps_at_a_hold(adapt):
-    """`long`'s twin baseline (f = 0.75 N) holding eq. 17's start through the rig's cascade on the
+    """`long`'s twin baseline with f set to 0.75 N holding eq. 17's start through the rig's cascade on the
     twin with 1.5 N per tendon and 0.6x damping (the emulator's friction robot), the rig's camera:
     with f fixed the tip whirls about the hold and never stays within the rig's 3 mm; with the
     adaptation f rises and the hold settles."""
