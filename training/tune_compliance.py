@@ -517,21 +517,11 @@ def chosen_entry(installed: dict, summary: dict, set_params: dict | None = None)
     provenance, what chose them (``chosen``: the command, each choice's validation costs, the
     ``set_params`` under "set" and the entry's earlier choice under "before");
     ``set_params`` (``--friction-adapt``) are set in its params first (a zero removes one)."""
-    params = dict(installed.get("params", {}))
-    for name, value in (set_params or {}).items():
-        if value:
-            params[name] = value
-        else:
-            params.pop(name, None)
-    made = {}
-    for what, (field_name, unit) in CHOICES.items():
-        if what in summary:
-            chosen = summary[what][f"chosen_{unit}"]
-            if chosen:
-                params[field_name] = chosen
-            else:
-                params.pop(field_name, None)
-            made[what] = summary[what]
+    made = {what: summary[what] for what in CHOICES if what in summary}
+    values = {**(set_params or {}),
+              **{CHOICES[what][0]: choice[f"chosen_{CHOICES[what][1]}"] for what, choice in made.items()}}
+    params = {k: v for k, v in installed.get("params", {}).items() if k not in values}
+    params.update({k: v for k, v in values.items() if v})  # a zero leaves the parameter out
     if not made:
         raise ValueError("--choose-only needs --leads or --friction-comps (nothing was chosen)")
     entry = {**installed, "params": params}
