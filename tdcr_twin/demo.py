@@ -118,25 +118,24 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
 
     print()
     traj = eq15()
-    runs, laws = {}, {}
+    runs, laws, periods = {}, {}, {}
     for name in ("fixed", "fuzzy", "drl"):  # each with its default law and the twin's baseline or actor
         tuner, params = make_controller(name, robot.name, "twin")
-        laws[name] = params.law
+        laws[name], periods[name] = params.law, params.dt_s
         runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=f"{name} MTJ, {params.law} law",
                                   params=params, video=video)
-    dt_s = params.dt_s
-    table = ["| controller | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | max error [mm] | "
-             "tensions [N] |", "|---|---|---|---|---|---|---|"]
-    print(f"\nTracking eq. 15 on the MuJoCo twin ({traj.duration_s:.2f} s, control period "
-          f"{dt_s * 1e3:.0f} ms; pre-roll from the straight arm not counted):")
-    print(f"{'controller':<10} {'RMSE x':>8} {'RMSE y':>8} {'RMSE z':>8} {'RMSE':>8} {'max':>8} {'tensions [N]':>14}")
+    table = ["| controller | control period [ms] | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | "
+             "max error [mm] | tensions [N] |", "|---|---|---|---|---|---|---|---|"]
+    print(f"\nTracking eq. 15 on the MuJoCo twin ({traj.duration_s:.2f} s; pre-roll from the straight arm not counted):")
+    print(f"{'controller':<10} {'period':>7} {'RMSE x':>8} {'RMSE y':>8} {'RMSE z':>8} {'RMSE':>8} {'max':>8} "
+          f"{'tensions [N]':>14}")
     for name, run in runs.items():
         m = run["metrics"]
         r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
-        print(f"{name:<10} {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm {r['norm']:>6.1f}mm "
-              f"{m['max_error_m'] * 1e3:>6.1f}mm {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<6.1f}")
-        table.append(f"| {name} ({laws[name]} law) | {r['x']:.2f} | {r['y']:.2f} | {r['z']:.2f} | "
-                     f"{r['norm']:.2f} | "
+        print(f"{name:<10} {periods[name] * 1e3:>5.0f}ms {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm "
+              f"{r['norm']:>6.1f}mm {m['max_error_m'] * 1e3:>6.1f}mm {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<6.1f}")
+        table.append(f"| {name} ({laws[name]} law) | {periods[name] * 1e3:.0f} | {r['x']:.2f} | {r['y']:.2f} | "
+                     f"{r['z']:.2f} | {r['norm']:.2f} | "
                      f"{m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |")
     (out / "results.md").write_text(
         f"# Eq. 15 on the MuJoCo twin of the `{robot.name}` arm\n\n" + "\n".join(table) + "\n\n"

@@ -13,11 +13,11 @@ it could reach):
 - no reference preview (``reference_preview_s`` 0) and the 50 ms period (``dt_s`` 0.05, no
   preview and no friction compensation or adaptation, which at 50 ms keeps the holds from settling: on
   `default`'s validation family 2 of 24 pre-rolls settled with 1 N, 19 of 24 without), on an
-  arm whose baseline runs faster than 50 ms (`long`, at 10 ms);
+  arm whose baseline runs faster than 50 ms (both, at 10 ms);
 - no friction compensation (``friction_compensation_n`` 0 and no adaptation), on an arm whose
-  baseline has one (`long`);
+  baseline has one (both);
 - no friction adaptation (``friction_adaptation_n_m_s`` 0: the compensation fixed at its start
-  value), on an arm whose baseline adapts it (`long`).
+  value), on an arm whose baseline adapts it (both).
 
 The conditions are the robustness bench's (``bench.studies.robustness.conditions``, its seed):
 nominal, the 100 and 150 ms cameras, the USB camera, and the twins inside and outside the

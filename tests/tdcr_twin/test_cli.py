@@ -7,13 +7,15 @@ import sys
 import numpy as np
 import pytest
 
+from tdcr_twin.control.baselines import make_controller
 from tdcr_twin.robot import preset, save_toml
 from tdcr_twin.pcc.statics import PCCStatics
 from tdcr_twin.tasks.trajectories import eq15_path
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "tdcr_twin.cli", *args], capture_output=True, text=True, timeout=120)
+def run(*args, timeout_s: float = 120):
+    return subprocess.run([sys.executable, "-m", "tdcr_twin.cli", *args], capture_output=True, text=True,
+                          timeout=timeout_s)
 
 
 def test_statics_json_matches_the_library():
@@ -74,7 +76,7 @@ def test_bad_input_gives_a_clear_error_and_exit_code_2(args, message):
 
 
 def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
-    out = run("demo", "--out", str(tmp_path))
+    out = run("demo", "--out", str(tmp_path), timeout_s=300)  # three runs with videos, two of them at 10 ms
     assert out.returncode == 0, out.stderr
     png = tmp_path / "shapes.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
@@ -95,6 +97,10 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
     table = (tmp_path / "results.md").read_text()
     assert "| fixed (compliance law) |" in table and "| fuzzy (compliance law) |" in table
     assert "| drl (paper law) |" in table
+    for name in ("fixed", "fuzzy", "drl"):  # each row carries its controller's own period
+        _, params = make_controller(name, "default", "twin")
+        row = next(line for line in table.splitlines() if line.startswith(f"| {name} ("))
+        assert row.split("|")[2].strip() == f"{params.dt_s * 1e3:.0f}", row
     assert (tmp_path / "comparison.png").stat().st_size > 20_000
     assert "Tracking eq. 15 on the MuJoCo twin" in out.stdout
 
