@@ -137,8 +137,9 @@ def cmd_track(args) -> int:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
     gains = Gains.from_vector(args.gains) if args.gains is not None else None
+    period = {} if args.dt is None else {"dt_s": args.dt}  # default: the controller's own period
     tuner, params = make_controller(args.controller, robot.name, args.plant, law=args.law, gains=gains,
-                                    policy=args.policy, dt_s=args.dt, use_h=args.mtj)
+                                    policy=args.policy, use_h=args.mtj, **period)
     law = params.law
     label = f"{args.controller} MTJ, {law} law"
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=label, params=params,
@@ -265,7 +266,8 @@ periods""")
     tr.add_argument("--trajectory", default="eq15", help=f"built-in path ({', '.join(BUILT_IN)}) or FILE.csv (t,x,y,z)")
     tr.add_argument("--duration", type=float, help="path duration [s] (default: one period)")
     tr.add_argument("--from-rest", action="store_true", help="count the approach from the straight arm too")
-    tr.add_argument("--dt", type=float, default=0.05, help="control period [s]")
+    tr.add_argument("--dt", type=float, help="control period [s] (default: the controller's own as installed: "
+                                             "10 ms for the compliance law's twin baselines, else 50 ms)")
     tr.add_argument("--out", required=True, help="output folder")
     tr.add_argument("--no-video", action="store_true", help="on the twin: skip the MP4 of the run")
     tr.add_argument("--camera", default="cam_iso")

@@ -17,9 +17,9 @@ def test_robust_ablation_quick(capsys):
         mm[(part, " ".join(words)[len(part) + 1:])] = float(r[-3].removesuffix("mm"))
     parts = parts_for("default")
     assert {p for p, _ in mm} == set(parts) and len(mm) == len(parts) * 6  # nominal, 100 ms, 150 ms, USB, in, out
-    for part in ("no tip lead", "no reference preview", "50 ms period", "no friction compensation",
-                 "no friction adaptation"):  # `default`: no lead, 50 ms, no compensation
-        assert part not in parts and part in parts_for("long")
+    assert "no tip lead" not in parts and "no tip lead" in parts_for("long")  # `default` runs without a lead
+    for part in ("no reference preview", "50 ms period", "no friction compensation", "no friction adaptation"):
+        assert part in parts  # both arms' twin baselines: 10 ms, a preview, the compensation adapting
     assert set(parts_for("long")) == set(PARTS)
     assert mm[("installed", "delay 100 ms")] < 1.5 * mm[("installed", "nominal")]
     assert mm[("no tip prediction", "delay 100 ms")] > 3 * mm[("installed", "delay 100 ms")]

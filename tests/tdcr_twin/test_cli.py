@@ -166,6 +166,10 @@ def test_track_on_the_twin_writes_a_video(tmp_path):
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.strip().splitlines()[-1])["plant"] == "twin"
     assert (tmp_path / "tracking.mp4").stat().st_size > 10_000
+    # without --dt the controller runs at its own period (the installed baseline's), not a default of the CLI's
+    _, params = make_controller("fuzzy", "default", "twin")
+    t = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)[:, 0]
+    assert np.allclose(np.diff(t), params.dt_s)
 
 
 def test_track_with_the_shipped_drl_policy_and_a_bad_policy_file(tmp_path):
