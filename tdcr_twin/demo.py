@@ -118,10 +118,10 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
 
     print()
     traj = eq15()
-    runs, laws, periods = {}, {}, {}
+    runs, params_of = {}, {}
     for name in ("fixed", "fuzzy", "drl"):  # each with its default law and the twin's baseline or actor
         tuner, params = make_controller(name, robot.name, "twin")
-        laws[name], periods[name] = params.law, params.dt_s
+        params_of[name] = params
         runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=f"{name} MTJ, {params.law} law",
                                   params=params, video=video)
     table = ["| controller | control period [ms] | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | "
@@ -132,9 +132,10 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
     for name, run in runs.items():
         m = run["metrics"]
         r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
-        print(f"{name:<10} {periods[name] * 1e3:>5.0f}ms {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm "
+        p = params_of[name]
+        print(f"{name:<10} {p.dt_s * 1e3:>5.0f}ms {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm "
               f"{r['norm']:>6.1f}mm {m['max_error_m'] * 1e3:>6.1f}mm {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<6.1f}")
-        table.append(f"| {name} ({laws[name]} law) | {periods[name] * 1e3:.0f} | {r['x']:.2f} | {r['y']:.2f} | "
+        table.append(f"| {name} ({p.law} law) | {p.dt_s * 1e3:.0f} | {r['x']:.2f} | {r['y']:.2f} | "
                      f"{r['z']:.2f} | {r['norm']:.2f} | "
                      f"{m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |")
     (out / "results.md").write_text(
