@@ -44,6 +44,22 @@ RESULTS = Path(__file__).resolve().parent / "results"
 QUICK_SLOTS = (("ellipse", "fast", "high"), ("lissajous", "fast", "low"))
 
 
+def split_controller(name: str) -> tuple[str, str | None]:
+    """A bench's controller name -> (``make_controller``'s controller, its law): "fixed-paper" is
+    the fixed controller with the paper's law, "fixed" the default law, "online-jacobian" the
+    model-less peer (its own law)."""
+    return (name[:-len("-paper")], "paper") if name.endswith("-paper") else (name, None)
+
+
+def comma_list(ap: argparse.ArgumentParser, text: str, known, what: str) -> list[str]:
+    """The comma-separated names of ``text``, each one of ``known`` (else ``ap.error``, naming ``what``)."""
+    names = [v for v in text.split(",") if v]
+    for name in names:
+        if name not in known:
+            ap.error(f"unknown {what} {name!r}; available: {', '.join(known)}")
+    return names
+
+
 def parser(doc: str) -> argparse.ArgumentParser:
     """The bench's argument parser: its module docstring as the help, and ``--save [DIR]``."""
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)

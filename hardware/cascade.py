@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tdcr_twin.control import MTJController, MTJParams
+from tdcr_twin.control import MTJParams, OnlineJacobianParams, build_controller
 from tdcr_twin.control.tuners import agent_state
 from tdcr_twin.rig.cascade import outer_every, servo_tendon_lengths, straight_tendon_lengths, tension_pi
 from tdcr_twin.rig.config import RigConfig
@@ -20,20 +20,22 @@ __all__ = ["Cascade"]
 
 
 class Cascade:
-    """Outer MTJ + inner tension PI + safety clamps for one robot on one rig.
+    """Outer MTJ (or the online-Jacobian peer) + inner tension PI + safety clamps for one robot on one rig.
 
     tuner: a gain tuner (fixed, fuzzy or the DRL actor; ``tdcr_twin.control.baselines``).
-    params: MTJ parameters; their period is the outer loop's, a whole number of the rig's inner
-    periods (``outer_every``).
+    params: the outer controller's parameters (MTJParams, or OnlineJacobianParams for the
+    peer: ``control.build_controller``); their period is the outer loop's, a whole number of
+    the rig's inner periods (``outer_every``).
     """
 
-    def __init__(self, robot, rig: RigConfig, tuner, params: MTJParams, safety: SafetyMonitor | None = None):
+    def __init__(self, robot, rig: RigConfig, tuner, params: MTJParams | OnlineJacobianParams,
+                 safety: SafetyMonitor | None = None):
         self.outer_every = outer_every(rig, params.dt_s)
         self.robot, self.rig, self.tuner = robot, rig, tuner
         self.n = robot.n_tendons
         if self.n != len(rig.servos.ids):
             raise ValueError(f"robot {robot.name!r} has {self.n} tendons, the rig {len(rig.servos.ids)} servos")
-        self.mtj = MTJController(robot, params)
+        self.mtj = build_controller(robot, params)
         self.pi = tension_pi(rig, self.n)
         self.safety = safety if safety is not None else SafetyMonitor(rig.safety, self.n)
         self.straight_m = straight_tendon_lengths(robot)

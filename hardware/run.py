@@ -513,7 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cameras", help="two camera sources A,B (index, /dev/videoN or URL): xz view first")
     p.add_argument("--camera-models", help="their calibration files A.json,B.json (python -m hardware.calibrate)")
     p.add_argument("--trajectory", default="eq17", help="eq17, eq15 or FILE.csv (t,x,y,z)")
-    p.add_argument("--controller", default="drl", choices=["drl", "fuzzy", "fixed"])
+    p.add_argument("--controller", default="drl", choices=["drl", "fuzzy", "fixed", "online-jacobian"],
+                   help="drl, fuzzy, fixed: the MTJ laws' gain tuners; online-jacobian: the model-less peer "
+                        "(tdcr_twin/control/online_jacobian.py), its Jacobian estimated on the rig from the tip")
     p.add_argument("--law", choices=["compliance", "paper"],
                    help="MTJ law (default: compliance for fixed and fuzzy, with the twin's tuned baselines; for "
                         "drl the law its actor file names); see tdcr-twin track --help")

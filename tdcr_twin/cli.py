@@ -137,11 +137,15 @@ def cmd_track(args) -> int:
         print(f"checking that {traj.name} is in the workspace of {robot.name} ...", file=sys.stderr)
         check_reachable(traj, PCCStatics(robot), max_tension_n=robot.tendons.working_limit_n, samples=12)
     gains = Gains.from_vector(args.gains) if args.gains is not None else None
-    period = {} if args.dt is None else {"dt_s": args.dt}  # default: the controller's own period
+    overrides = {} if args.dt is None else {"dt_s": args.dt}  # default: the controller's own period
+    if args.mtj:
+        if args.controller == "online-jacobian":
+            raise ValueError("--mtj (the MTJ term h) applies to the MTJ controllers, not to online-jacobian")
+        overrides["use_h"] = True
     tuner, params = make_controller(args.controller, robot.name, args.plant, law=args.law, gains=gains,
-                                    policy=args.policy, use_h=args.mtj, **period)
+                                    policy=args.policy, **overrides)
     law = params.law
-    label = f"{args.controller} MTJ, {law} law"
+    label = "online-Jacobian (model-less)" if law == "online-jacobian" else f"{args.controller} MTJ, {law} law"
     run = run_tracking(robot, tuner, args.plant, traj, args.out, label=label, params=params,
                        duration_s=args.duration, from_rest=args.from_rest,
                        video=args.plant == "twin" and not args.no_video,
@@ -195,6 +199,7 @@ def build_parser(extensions=()) -> argparse.ArgumentParser:
     subparsers) adds commands of a layer above (``sim2real.cli.add_commands``)."""
     from .tasks.evaluation import (DIVERGED_MIN_ERROR_M, DIVERGED_PATH_FRACTION, INACCURATE_MIN_RMSE_M,
                                    INACCURATE_PATH_FRACTION, SATURATED_SHARE)
+    from .control.baselines import CONTROLLERS
     from .tasks.trajectories import BUILT_IN
 
     p = argparse.ArgumentParser(prog="tdcr-twin", description=__doc__.split("\n\n")[0])
@@ -248,7 +253,9 @@ periods""")
     src = tr.add_mutually_exclusive_group()
     src.add_argument("--preset", default="default", choices=sorted(robot_mod.PRESETS), help="built-in robot")
     src.add_argument("--robot", metavar="FILE.toml", help="robot description file")
-    tr.add_argument("--controller", choices=["fixed", "fuzzy", "drl"], default="fixed")
+    tr.add_argument("--controller", choices=list(CONTROLLERS), default="fixed",
+                    help="fixed, fuzzy, drl: the MTJ laws' gain tuners; online-jacobian: the model-less peer "
+                         "(tension-to-tip Jacobian estimated online; tdcr_twin/control/online_jacobian.py)")
     tr.add_argument("--policy", metavar="FILE.npz", help="with --controller drl: the actor file "
                     "(default: the one shipped for the robot, tdcr_twin/policies/drl_mtj_NAME.npz)")
     tr.add_argument("--gains", type=_vector(9, "--gains"), metavar="KPx,...,KDz",

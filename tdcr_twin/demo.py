@@ -106,7 +106,7 @@ def comparison_plot(runs: dict, path: Path, title: str) -> Path:
 
 
 def run_demo(out: Path, *, video: bool = True) -> dict:
-    from .control.baselines import make_controller
+    from .control.baselines import CONTROLLERS, make_controller
     from .tasks.evaluation import run_tracking
 
     robot = preset("default")
@@ -119,23 +119,23 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
     print()
     traj = eq15()
     runs, params_of = {}, {}
-    for name in ("fixed", "fuzzy", "drl"):  # each with its default law and the twin's baseline or actor
+    for name in CONTROLLERS:  # each with its default law and the twin's baseline or actor; and the peer
         tuner, params = make_controller(name, robot.name, "twin")
         params_of[name] = params
-        runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=f"{name} MTJ, {params.law} law",
-                                  params=params, video=video)
+        label = "online-Jacobian (model-less)" if name == "online-jacobian" else f"{name} MTJ, {params.law} law"
+        runs[name] = run_tracking(robot, tuner, "twin", traj, out / name, label=label, params=params, video=video)
     table = ["| controller | control period [ms] | RMSE x [mm] | RMSE y [mm] | RMSE z [mm] | RMSE norm [mm] | "
              "max error [mm] | tensions [N] |", "|---|---|---|---|---|---|---|---|"]
     print(f"\nTracking eq. 15 on the MuJoCo twin ({traj.duration_s:.2f} s; pre-roll from the straight arm not counted):")
-    print(f"{'controller':<10} {'period':>7} {'RMSE x':>8} {'RMSE y':>8} {'RMSE z':>8} {'RMSE':>8} {'max':>8} "
+    print(f"{'controller':<16} {'period':>7} {'RMSE x':>8} {'RMSE y':>8} {'RMSE z':>8} {'RMSE':>8} {'max':>8} "
           f"{'tensions [N]':>14}")
     for name, run in runs.items():
         m = run["metrics"]
         r = {k: v * 1e3 for k, v in m["rmse_m"].items()}
         p = params_of[name]
-        print(f"{name:<10} {p.dt_s * 1e3:>5.0f}ms {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm "
+        print(f"{name:<16} {p.dt_s * 1e3:>5.0f}ms {r['x']:>6.1f}mm {r['y']:>6.1f}mm {r['z']:>6.1f}mm "
               f"{r['norm']:>6.1f}mm {m['max_error_m'] * 1e3:>6.1f}mm {m['tension_min_n']:>5.1f}-{m['tension_max_n']:<6.1f}")
-        table.append(f"| {name} ({p.law} law) | {p.dt_s * 1e3:.0f} | {r['x']:.2f} | {r['y']:.2f} | "
+        table.append(f"| {name if p.law == 'online-jacobian' else f'{name} ({p.law} law)'} | {p.dt_s * 1e3:.0f} | {r['x']:.2f} | {r['y']:.2f} | "
                      f"{r['z']:.2f} | {r['norm']:.2f} | "
                      f"{m['max_error_m'] * 1e3:.2f} | {m['tension_min_n']:.1f} - {m['tension_max_n']:.1f} |")
     (out / "results.md").write_text(
@@ -143,7 +143,10 @@ def run_demo(out: Path, *, video: bool = True) -> dict:
         "Fixed and fuzzy: the compliance law with the twin's baselines (`tdcr_twin/control/compliance_baselines.json`, "
         "tuned by `training/tune_compliance.py` on the training path generator, never on eq. 15); "
         "DRL-MTJ: the paper's law with the shipped actor `tdcr_twin/policies/drl_mtj_default.npz` "
-        "(`tdcr_twin/policies/drl_mtj_default.md`).\n")
+        "(`tdcr_twin/policies/drl_mtj_default.md`); online-jacobian: the model-less peer, its tension-to-tip Jacobian "
+        "estimated online (`tdcr_twin/control/online_jacobian.py`; gains and parameters in "
+        "`tdcr_twin/control/online_jacobian_baselines.json`, tuned by `training/tune_online_jacobian.py` on the same "
+        "training paths).\n")
     (out / "results.json").write_text(json.dumps({k: v["metrics"] for k, v in runs.items()}, indent=2))
     comparison_plot(runs, out / "comparison.png", f"Eq. 15 on the twin of the {robot.name} arm")
     print(f"\nwrote {out / 'results.md'}, {out / 'comparison.png'} and, per controller, "

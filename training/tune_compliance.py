@@ -74,7 +74,7 @@ import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
 from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
-from tdcr_twin.control import FixedGains, Gains, MTJController  # noqa: E402
+from tdcr_twin.control import FixedGains, Gains, build_controller  # noqa: E402
 from tdcr_twin.control.baselines import (COMPLIANCE_FILE, compliance_gains, compliance_params,  # noqa: E402
                                          make_controller)
 from tdcr_twin.tasks.evaluation import track  # noqa: E402
@@ -162,7 +162,7 @@ def run_outcome(robot, params, tuner, plant, traj) -> tuple[float, bool]:
     hunt around the start by several mm and the path's RMSE alone still rewarded them);
     ``FAILURE_COST_M`` for a diverged or saturated run (not settled either)."""
     try:
-        m = track(MTJController(robot, params), tuner, plant, traj).metrics
+        m = track(build_controller(robot, params), tuner, plant, traj).metrics
     except (RuntimeError, ValueError, FloatingPointError):  # a plant failure the run did not catch
         return FAILURE_COST_M, False
     rmse = m["rmse_m"]["norm"]
@@ -315,11 +315,14 @@ def entry_of(summary: dict) -> dict:
                            "report_only": summary.get("report_only", {})}}
 
 
-def install(robot_name: str, plant: str, entry: dict) -> Path:
-    table = json.loads(COMPLIANCE_FILE.read_text()) if COMPLIANCE_FILE.exists() else {}
+def install(robot_name: str, plant: str, entry: dict, file: Path | None = None) -> Path:
+    """Write ``entry`` as ``robot_name``'s on ``plant`` into the baselines file ``file`` (default
+    ``COMPLIANCE_FILE``), the rest kept."""
+    file = COMPLIANCE_FILE if file is None else file
+    table = json.loads(file.read_text()) if file.exists() else {}
     table.setdefault(robot_name, {})[plant] = entry
-    COMPLIANCE_FILE.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
-    return COMPLIANCE_FILE
+    file.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+    return file
 
 
 @dataclass(frozen=True)
@@ -333,6 +336,26 @@ class Task:
     train: list
     val_plants: PlantSet
     val: list
+
+
+def drawn_task(robot, params, args) -> Task:
+    """The task of a search's command line (``--plant``, ``--twins``, ``--seed``, ``--family``,
+    ``--paths``, ``--val-paths``): training paths and plants of the seed, validation ones of the
+    seed + 1, at ``params``' control period."""
+    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
+    return Task(robot, params,
+                PlantSet(robot, args.plant, args.twins, args.seed, args.family, dt_s=params.dt_s),
+                training_paths(robot, np.random.default_rng(args.seed), args.paths),
+                PlantSet(robot, args.plant, args.twins, args.seed + 1, args.family, dt_s=params.dt_s),
+                training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths))
+
+
+def task_header(task: Task, args, command: str) -> dict:
+    """What a search's record says of its task (``drawn_task``) and command."""
+    return {"command": command, "robot": task.robot.name, "plant": args.plant,
+            "training_paths": [p.name for p in task.train], "validation_paths": [p.name for p in task.val],
+            "twins": len(task.plants.twins) if args.plant == "twin" else 0, "seed": args.seed, "family": args.family,
+            "plants": [v.name for v in task.plants.variants]}
 
 
 def _choices(ap, args, name: str, lo: float, hi: float, what: str):
@@ -635,19 +658,11 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python training/tune_compliance.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
-    task = Task(robot, params,
-                PlantSet(robot, args.plant, args.twins, args.seed, args.family, dt_s=params.dt_s),
-                training_paths(robot, np.random.default_rng(args.seed), args.paths),
-                PlantSet(robot, args.plant, args.twins, args.seed + 1, args.family, dt_s=params.dt_s),
-                training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths))
+    task = drawn_task(robot, params, args)
     share(task, args.workers)
     name = "choice" if args.choose_only else "compliance"  # a choice does not overwrite its search's record
-    search = Search(out / f"{name}_{robot.name}_{args.plant}.json", {
-        "command": command, "robot": robot.name, "plant": args.plant, "law": "compliance", "dt_s": params.dt_s,
-        "training_paths": [p.name for p in task.train], "validation_paths": [p.name for p in task.val],
-        "twins": len(task.plants.twins) if args.plant == "twin" else 0, "seed": args.seed, "family": args.family,
-        "plants": [v.name for v in task.plants.variants]})
+    search = Search(out / f"{name}_{robot.name}_{args.plant}.json",
+                    {**task_header(task, args, command), "law": "compliance", "dt_s": params.dt_s})
 
     start = args.start
     if start is None and args.start_installed:

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import os
 
-from bench.common import Bench, parser
+from bench.common import Bench, comma_list, parser
 from bench.studies.robustness import PATHS, RIG_ARM, cell, conditions, path_job, run_all, summary
 from tdcr_twin.robot import preset
 from tdcr_twin.control.baselines import make_controller
@@ -84,10 +84,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.twins, args.arms = 2, "default"
-    arms = [a for a in args.arms.split(",") if a]
-    for arm in arms:
-        if arm not in PATHS:
-            ap.error(f"unknown arm {arm!r}; available: {', '.join(PATHS)}")
+    arms = comma_list(ap, args.arms, PATHS, "arm")
     if args.twins < 1 or args.workers < 1:
         ap.error("--twins and --workers must be >= 1")
     results: dict = {}

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import QUICK_SLOTS, Bench, parser
-from tdcr_twin.control import MTJController
+from bench.common import QUICK_SLOTS, Bench, comma_list, parser, split_controller
+from tdcr_twin.control import build_controller
 from tdcr_twin.control.baselines import make_controller
 from tdcr_twin.rig.cascade_plant import variant_plant
 from tdcr_twin.robot import preset
@@ -49,7 +49,7 @@ from tdcr_twin.tasks.trajectories import eq15, eq17
 ROBUSTNESS_SEED = 0x5EED25  # this bench's twins and cameras: nobody tunes on them
 RIG_ARM = "long"  # configs/rig.toml's robot: the cascade rows run on it
 PATHS = {"default": eq15, "long": eq17}
-CONTROLLERS = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl")
+CONTROLLERS = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl", "online-jacobian")
 USB_CAMERA = CameraModel(latency_s=0.06, jitter_s=0.03, fps=30.0, noise_m=0.0005, drop_rate=0.05)
 DELAYS_MS = (50, 100, 150)
 PAYLOAD_KG = 0.02
@@ -111,8 +111,8 @@ def conditions(n_tendons: int, twins: int, cascade: bool = False) -> dict[str, l
 
 
 def _controller(name: str, arm: str, **overrides):
-    base, _, law = name.partition("-")
-    return make_controller(base, arm, "twin", law=law or None, **overrides)
+    base, law = split_controller(name)
+    return make_controller(base, arm, "twin", law=law, **overrides)
 
 
 def path_job(job) -> dict:
@@ -134,7 +134,7 @@ def path_job(job) -> dict:
         tuner, params = _controller(name, arm, **overrides)
     try:
         plant = variant_plant(variant, robot, dt_s=params.dt_s, rig=rig)
-        res = track(MTJController(robot, params), tuner, plant, PATHS[arm]())
+        res = track(build_controller(robot, params), tuner, plant, PATHS[arm]())
         m = res.metrics
         out = {"rmse_m": m["rmse_m"]["norm"], "tracked": m["tracked"], "problems": sorted(m["problems"]),
                "tension_max_n": m["tension_max_n"]}
@@ -150,8 +150,8 @@ def workspace_job(job) -> dict:
 
     arm, name, variant, kind, payload = job
     robot = preset(arm)
-    base, _, law = name.partition("-")
-    spec = CONTROLLER_SPECS[base if law == "paper" else f"{base}-compliance"]
+    base, law = split_controller(name)
+    spec = CONTROLLER_SPECS[base if law == "paper" or base == "online-jacobian" else f"{base}-compliance"]
     if kind == "hold":
         start, target = payload
         return hold_run(robot, spec, "twin", start, target, variant=variant)
@@ -269,14 +269,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.twins, args.arms, args.controllers = 2, "default", "fixed"
-    arms = [a for a in args.arms.split(",") if a]
-    names = [c for c in args.controllers.split(",") if c]
-    for arm in arms:
-        if arm not in PATHS:
-            ap.error(f"unknown arm {arm!r}; available: {', '.join(PATHS)}")
-    for name in names:
-        if name not in CONTROLLERS:
-            ap.error(f"unknown controller {name!r}; available: {', '.join(CONTROLLERS)}")
+    arms = comma_list(ap, args.arms, PATHS, "arm")
+    names = comma_list(ap, args.controllers, CONTROLLERS, "controller")
     if args.twins < 1 or args.workers < 1:
         ap.error("--twins and --workers must be >= 1")
     out = Path(args.out)

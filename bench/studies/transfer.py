@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.common import Bench, parser
-from tdcr_twin.control import MTJController
+from bench.common import Bench, comma_list, parser, split_controller
+from tdcr_twin.control import build_controller
 from tdcr_twin.control.baselines import make_controller
 from tdcr_twin.robot import preset
 from tdcr_twin.sim.model import ModelOptions
@@ -34,14 +34,14 @@ from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
 from tdcr_twin.tasks.trajectories import eq15, eq17
 
 PATHS = {"default": eq15, "long": eq17}  # the path each arm is measured on
-NAMES = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl")
+NAMES = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl", "online-jacobian")
 
 
 def rmse(robot, controller, plant, traj) -> float:
     """``controller``: (tuner, MTJParams)."""
     tuner, params = controller
     try:
-        m = track(MTJController(robot, params), tuner, plant, traj).metrics
+        m = track(build_controller(robot, params), tuner, plant, traj).metrics
     except Exception as exc:  # a failed run counts, with its reason
         print(f"  run failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return float("inf")
@@ -58,10 +58,7 @@ def main(argv=None) -> int:
     for policy in (args.policy_default, args.policy_long):
         if policy is not None and not Path(policy).exists():
             ap.error(f"no actor file {policy}")
-    arms = [a for a in args.arms.split(",") if a]
-    for arm in arms:
-        if arm not in PATHS:
-            ap.error(f"unknown arm {arm!r}; available: {', '.join(PATHS)}")
+    arms = comma_list(ap, args.arms, PATHS, "arm")
     policies = {"default": args.policy_default, "long": args.policy_long}
     with Bench("transfer", args) as bench, bench.table():
         print(f"{'path':<5} {'robot':<8} {'controller':<12} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
@@ -73,9 +70,9 @@ def main(argv=None) -> int:
             draws = held_out_draws(robot.n_tendons, args.twins)
             results = {}
             for name in NAMES:
-                base, _, law = name.partition("-")
+                base, law = split_controller(name)
                 # one controller per plant: every run starts with the tuner's reset (evaluation.track)
-                on_pcc, on_twin = (make_controller(base, rname, plant, law=law or None,
+                on_pcc, on_twin = (make_controller(base, rname, plant, law=law,
                                                    policy=policy if name == "drl" else None)
                                    for plant in ("pcc", "twin"))
                 laws = f"{on_pcc[1].law} / {on_twin[1].law}"

@@ -5,6 +5,9 @@ fuzzy run the compliance law by default, with the baselines of ``compliance_base
 (per arm and plant, tuned by ``training/tune_compliance.py`` on the training path generator;
 ``compliance_gains``, ``compliance_fuzzy``); ``law="paper"`` gives the paper law's baselines
 below (``BASELINES``, ``make_tuner``), and DRL-MTJ runs the law its actor file names (``shipped_policy``).
+``"online-jacobian"`` is the model-less peer (``online_jacobian.OnlineJacobianController``), with
+the gains and parameters of ``online_jacobian_baselines.json`` (per arm and plant, tuned by
+``training/tune_online_jacobian.py`` on the same training paths and plants; ``online_jacobian_entry``).
 
 The paper law's baselines: each was tuned by ``python training/tune_baselines.py --robot NAME`` (seed 0) on a training
 path that is neither eq. 15 nor eq. 17: eight seeded minimum-jerk moves between random
@@ -28,11 +31,12 @@ from pathlib import Path
 
 from .fuzzy import FuzzyGainTuner
 from .mtj import LAWS, Gains, MTJParams
+from .online_jacobian import OnlineJacobianParams
 from .tuners import FixedGains
 
 __all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS", "DEFAULT_POLICY",
-           "IDENTIFIED_SUFFIX", "LAWS", "baseline_arm", "baseline_params", "compliance_fuzzy", "compliance_gains",
-           "compliance_params", "default_law", "identified_from", "make_controller", "make_tuner", "shipped_policy"]
+           "IDENTIFIED_SUFFIX", "LAWS", "MTJ_CONTROLLERS", "ONLINE_JACOBIAN_FILE", "baseline_arm", "baseline_params", "compliance_fuzzy", "compliance_gains",
+           "compliance_params", "default_law", "identified_from", "make_controller", "make_tuner", "online_jacobian_entry", "shipped_policy"]
 
 # The paper law's baselines, per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z;
 # K_D x, y, z), and the fuzzy tuner's per-axis [low, high] of each gain and its input scales;
@@ -40,7 +44,8 @@ __all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS"
 PAPER_FILE = Path(__file__).with_name("paper_baselines.json")
 BASELINES = json.loads(PAPER_FILE.read_text())
 
-CONTROLLERS = ("fixed", "fuzzy", "drl")
+MTJ_CONTROLLERS = ("fixed", "fuzzy", "drl")  # the MTJ laws' gain tuners
+CONTROLLERS = MTJ_CONTROLLERS + ("online-jacobian",)  # and the model-less peer
 
 # The compliance-normalized law's baselines (MTJParams(law="compliance"); gains in eq. 14
 # order and that law's units: K_P [-], K_I [1/s], K_D [s]), per robot and plant: fixed gains
@@ -186,8 +191,8 @@ def _tuned(robot_name: str) -> dict:
 def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = None, policy=None):
     """``"fixed"`` (the tuned gains of ``robot_name``, or ``gains``), ``"fuzzy"`` (its tuned
     Fuzzy-MTJ) or ``"drl"`` (the actor file ``policy``, default: the one shipped for the robot)."""
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; available: {list(CONTROLLERS)}")
+    if name not in MTJ_CONTROLLERS:
+        raise ValueError(f"unknown MTJ controller {name!r}; available: {list(MTJ_CONTROLLERS)}")
     if policy is not None and name != "drl":
         raise ValueError(f"a policy file applies to the drl controller only, not to {name!r}")
     if name == "drl":
@@ -210,11 +215,37 @@ def make_tuner(name: str, robot_name: str = "default", *, gains: Gains | None = 
 
 
 
+# The online-Jacobian peer's gains and parameters, per robot and plant (training/tune_online_jacobian.py).
+ONLINE_JACOBIAN_FILE = Path(__file__).with_name("online_jacobian_baselines.json")
+
+
+def online_jacobian_entry(robot_name: str, plant: str) -> dict:
+    """The online-Jacobian controller's entry for ``robot_name`` on ``plant``: {"gains": 9 in
+    eq. 14's order, "params": OnlineJacobianParams fields, "provenance": ...}; the default
+    arm's, with a note, for a robot without one (``baseline_arm`` for identified robots)."""
+    if plant not in ("pcc", "twin"):
+        raise ValueError(f"plant must be 'pcc' or 'twin', got {plant!r}")
+    table = json.loads(ONLINE_JACOBIAN_FILE.read_text()) if ONLINE_JACOBIAN_FILE.exists() else {}
+    tuned = {name: e[plant] for name, e in table.items() if plant in e}
+    entry = _lookup(robot_name, tuned, f"online-Jacobian controller on the {plant} plant")
+    if entry is None:
+        if "default" not in tuned:
+            raise ValueError(f"no online-Jacobian controller tuned for the {plant} plant ({ONLINE_JACOBIAN_FILE}): "
+                             f"training/tune_online_jacobian.py --robot default --plant {plant} --install")
+        print(f"note: no online-Jacobian controller tuned for robot {robot_name!r} on the {plant} plant; using the "
+              f"default arm's (tune yours with training/tune_online_jacobian.py --robot FILE.toml --plant {plant} "
+              "--install)", file=sys.stderr)
+        entry = tuned["default"]
+    return entry
+
+
 def default_law(controller: str) -> str:
     """The law a controller runs with unless told otherwise: the compliance law for the fixed
     and fuzzy baselines (tuned per plant on the training path generator); for the DRL actors
     the law in the actor's file ("paper" for the first ones: ``make_controller`` reads it, and
     the MTJParams it returns say it)."""
+    if controller == "online-jacobian":
+        return "online-jacobian"
     return "paper" if controller == "drl" else "compliance"
 
 
@@ -232,6 +263,14 @@ def make_controller(controller: str, robot_name: str, plant: str, *, law: str | 
         raise ValueError(f"law must be one of {list(LAWS)}, got {law!r}")
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; available: {list(CONTROLLERS)}")
+    if controller == "online-jacobian":  # its own law: gains in the compliance law's units
+        if law is not None:
+            raise ValueError(f"the online-jacobian controller has its own law; --law {law} applies to the MTJ controllers")
+        if policy is not None:
+            raise ValueError("a policy file applies to the drl controller only, not to 'online-jacobian'")
+        entry = online_jacobian_entry(robot_name, plant)
+        tuner = FixedGains(gains if gains is not None else Gains.from_vector(entry["gains"]))
+        return tuner, OnlineJacobianParams(**{**entry.get("params", {}), **param_overrides})
     if controller == "drl":  # the actor's file says which law its gains are for
         tuner = make_tuner("drl", robot_name, gains=gains, policy=shipped_policy(robot_name, plant) if policy is None
                            else policy)

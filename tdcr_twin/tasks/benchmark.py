@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..control.baselines import baseline_params, compliance_params, make_controller, make_tuner
-from ..control.mtj import MTJController
+from ..control import build_controller
 from ..pcc.inverse import tensions_for_bending
 from ..pcc.statics import PCCStatics, StaticsConvergenceError
 from ..robot import Robot
@@ -329,7 +329,8 @@ def _drl_compliance() -> ControllerSpec:
 # law's baselines and the shipped actors; named "fixed" and "fuzzy" here, as in the
 # benchmark's first results, where `tdcr-twin track` calls them --law paper), and the
 # compliance-normalized law with its fixed and fuzzy baselines per plant and the DRL actor
-# shipped for the plant (issue 16). Add entries to compare more.
+# shipped for the plant (issue 16); and the model-less peer with its Jacobian estimated online
+# (control/online_jacobian.py, issue 26). Add entries to compare more.
 CONTROLLER_SPECS: dict[str, ControllerSpec] = {
     "fixed": _paper("fixed"),
     "fuzzy": _paper("fuzzy"),
@@ -337,6 +338,9 @@ CONTROLLER_SPECS: dict[str, ControllerSpec] = {
     "fixed-compliance": _compliance("fixed"),
     "fuzzy-compliance": _compliance("fuzzy"),
     "drl-compliance": _drl_compliance(),
+    "online-jacobian": ControllerSpec(
+        "online-jacobian", lambda robot, plant_name: make_controller("online-jacobian", robot.name, plant_name)[0],
+        lambda robot, plant_name: make_controller("online-jacobian", robot.name, plant_name)[1]),
 }
 
 
@@ -356,7 +360,7 @@ def _run(robot: Robot, spec: ControllerSpec, plant_name: str, preroll_timeout_s:
     plant = _plant(robot, plant_name, params.dt_s, variant)
     straight = plant.reset().tip_m
     return straight, plant, params, lambda trajectory: track(
-        MTJController(robot, params), spec.tuner_factory(robot, plant_name), plant, trajectory,
+        build_controller(robot, params), spec.tuner_factory(robot, plant_name), plant, trajectory,
         preroll_timeout_s=preroll_timeout_s)
 
 

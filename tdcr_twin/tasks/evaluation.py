@@ -36,7 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control.baselines import baseline_params
+from ..control import build_controller
 from ..control.mtj import MTJController
+from ..control.online_jacobian import OnlineJacobianController
 from ..control.tuners import agent_state
 from ..pcc.statics import StaticsConvergenceError
 from .plants import PCCPlant, TwinPlant
@@ -159,7 +161,7 @@ class TrackingResult:
 VIDEO_FRAME_S = 0.05  # the rollout video's frame period [s] (a frame every whole number of control periods)
 
 
-def track(controller: MTJController, tuner, plant, trajectory: Trajectory, *, duration_s: float | None = None,
+def track(controller: MTJController | OnlineJacobianController, tuner, plant, trajectory: Trajectory, *, duration_s: float | None = None,
           settle_tol_m: float = 1e-3, settle_hold_s: float = 0.5, preroll_timeout_s: float = 20.0,
           from_rest: bool = False, progress: bool = False, on_step=None) -> TrackingResult:
     """Run ``controller`` with gains from ``tuner`` on ``plant`` along ``trajectory``.
@@ -333,7 +335,7 @@ def run_tracking(robot, tuner, plant_name: str, trajectory: Trajectory, out_dir,
     if progress:
         print(f"tracking {trajectory.name} with {label} on the {plant_name} plant ...", file=sys.stderr)
     try:
-        res = track(MTJController(robot, params), tuner, plant, trajectory, duration_s=duration_s,
+        res = track(build_controller(robot, params), tuner, plant, trajectory, duration_s=duration_s,
                     from_rest=from_rest, progress=progress, on_step=on_step)
     finally:
         if recorder is not None:

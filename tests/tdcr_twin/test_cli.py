@@ -88,7 +88,7 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
                      (3 * np.pi / 4, "eq. 15 at t = 3pi/4 (0.141, -0.1, 0.347)")):
         assert np.linalg.norm(tips[label] - eq15_path([t])[0]) < 1e-3
     metrics = json.loads((tmp_path / "results.json").read_text())
-    assert set(metrics) == {"fixed", "fuzzy", "drl"}
+    assert set(metrics) == {"fixed", "fuzzy", "drl", "online-jacobian"}
     for name, m in metrics.items():
         assert m["tensions_within_limits"] and m["preroll_converged"] and m["tracked"], m["problems"]
         assert m["rmse_m"]["norm"] < 0.05, name  # eq. 15 on the twin: centimetres, not decimetres
@@ -96,10 +96,10 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
         assert (tmp_path / name / "tracking.png").stat().st_size > 20_000
     table = (tmp_path / "results.md").read_text()
     assert "| fixed (compliance law) |" in table and "| fuzzy (compliance law) |" in table
-    assert "| drl (paper law) |" in table
-    for name in ("fixed", "fuzzy", "drl"):  # each row carries its controller's own period
+    assert "| drl (paper law) |" in table and "| online-jacobian |" in table
+    for name in ("fixed", "fuzzy", "drl", "online-jacobian"):  # each row carries its controller's own period
         _, params = make_controller(name, "default", "twin")
-        row = next(line for line in table.splitlines() if line.startswith(f"| {name} ("))
+        row = next(line for line in table.splitlines() if line.startswith(f"| {name} "))
         assert row.split("|")[2].strip() == f"{params.dt_s * 1e3:.0f}", row
     assert (tmp_path / "comparison.png").stat().st_size > 20_000
     assert "Tracking eq. 15 on the MuJoCo twin" in out.stdout
@@ -170,6 +170,24 @@ def test_track_on_the_twin_writes_a_video(tmp_path):
     _, params = make_controller("fuzzy", "default", "twin")
     t = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)[:, 0]
     assert np.allclose(np.diff(t), params.dt_s)
+
+
+def test_track_with_the_online_jacobian_peer_and_its_refusals(tmp_path):
+    """The model-less peer on the twin: its law named, its period, tensions within the limits;
+    the MTJ's options refused with a clear message."""
+    out = run("track", "--plant", "twin", "--controller", "online-jacobian", "--duration", "1", "--out",
+              str(tmp_path), "--json", "--no-check", "--no-video")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    assert data["law"] == "online-jacobian" and data["tensions_within_limits"] and data["preroll_converged"]
+    _, params = make_controller("online-jacobian", "default", "twin")
+    t = np.loadtxt(tmp_path / "timeseries.csv", delimiter=",", skiprows=1)[:, 0]
+    assert np.allclose(np.diff(t), params.dt_s)
+    assert "online-Jacobian (model-less)" in (tmp_path / "results.md").read_text()
+    for extra, message in ((["--law", "paper"], "has its own law"), (["--mtj"], "--mtj (the MTJ term h) applies")):
+        fail = run("track", "--plant", "twin", "--controller", "online-jacobian", "--duration", "1", "--out",
+                   str(tmp_path), "--no-check", "--no-video", *extra)
+        assert fail.returncode == 2 and message in fail.stderr, fail.stderr
 
 
 def test_track_with_the_shipped_drl_policy_and_a_bad_policy_file(tmp_path):
