@@ -1,16 +1,17 @@
 """``make demo``: the default arm, its statics and twin, and the three controllers of the
-paper, fixed-gain MTJ, Fuzzy-MTJ and DRL-MTJ (the shipped DDPG actor), tracking the paper's
-eq. 15 path on the MuJoCo twin.
+paper, fixed-gain MTJ, Fuzzy-MTJ and DRL-MTJ (the shipped DDPG actor), with the model-less
+peer (the online-Jacobian controller) beside them, tracking the paper's eq. 15 path on the
+MuJoCo twin.
 
 Everything goes under one output folder (``runs/demo``):
 
 - ``shapes.png`` / ``shapes.json``: PCC equilibrium shapes under a few tension sets, and the
   settled twin's tips against them;
 - ``results.md`` / ``results.json``: the tracking table (eq. 16 RMSE per axis and norm, max
-  error, tension range) of the three controllers, and ``comparison.png`` (error over time,
+  error, tension range) of the four controllers, and ``comparison.png`` (error over time,
   top view);
-- ``fixed/``, ``fuzzy/`` and ``drl/``: each run's plots (paper Figures 9 and 13), time series
-  and MP4.
+- ``fixed/``, ``fuzzy/``, ``drl/`` and ``online-jacobian/``: each run's plots (paper Figures 9
+  and 13), time series and MP4.
 """
 
 from __future__ import annotations

@@ -9,12 +9,14 @@ The same sets as ``tune_compliance.py`` (its ``PlantSet``, ``robust_family``, co
 ``benchmark.training_paths`` of ``--seed`` on the family of ``--seed`` to search on, those of
 ``--seed + 1`` to select on; never eq. 15, eq. 17 or a benchmark path.
 
-0. The initialization (``OnlineJacobianParams.init``, ``--inits``): the validation family picks
-   among them at the start gains (the fewest pre-rolls not settled, then the lowest cost).
+0. The start: the arm's installed compliance-law fixed gains (the same units; tuned on the same
+   paths) times the one of ``--start-scales`` the validation family picks (the fewest pre-rolls
+   not settled, then the lowest cost; that law's gains lean on its tendon damping, which this
+   controller does not have: `long`'s 481 N s/m); then, at it, the initialization
+   (``OnlineJacobianParams.init``, ``--inits``), picked the same way.
 1. Nelder-Mead on eight log-coordinates: the six gains (x and y sharing theirs; K_D +
    ``tune_baselines.KD_OFFSET_S``), the regressor's lag (``regressor_filter_s``) and the
-   prior's weight (``prior_n``), from the arm's installed compliance-law fixed gains (the same
-   units; tuned on the same paths) with a 90 ms lag (the twin's step response: two lags of
+   prior's weight (``prior_n``), from the start with a 90 ms lag (the twin's step response: two lags of
    about 90 ms) and a 10 N prior, a simplex of a factor 2 per coordinate, ``--evals``.
 2. The validation family picks among the search's best, its runner-up and the start.
 
@@ -67,18 +69,18 @@ def _tuner(g: Gains):
     return lambda k: FixedGains(g.scaled(k))
 
 
-def choose_init(search: Search, task: Task, start: Gains, inits) -> str:
-    """Stage 0: the init the validation family settles most pre-rolls with, then the cheapest."""
+def choose(search: Search, task: Task, what: str, choices: dict) -> str:
+    """Stage 0: the choice (label -> (gains, params)) the validation family settles most
+    pre-rolls with, then the cheapest; saved under ``what``."""
     rows = []
-    for init in inits:
-        cost, unsettled = set_outcome(task.robot, replace(task.params, init=init), _tuner(start), task.val_plants,
-                                      task.val)
-        rows.append((unsettled, cost, init))
-        print(f"init {init}: validation {cost * 1e3:.2f} mm, {unsettled} pre-rolls not settled", file=sys.stderr,
+    for label, (g, params) in choices.items():
+        cost, unsettled = set_outcome(task.robot, params, _tuner(g), task.val_plants, task.val)
+        rows.append((unsettled, cost, label))
+        print(f"{what} {label}: validation {cost * 1e3:.2f} mm, {unsettled} pre-rolls not settled", file=sys.stderr,
               flush=True)
     best = min(rows)[2]
-    search.save(init={"choices": list(inits), "validation_m": [r[1] for r in rows], "unsettled": [r[0] for r in rows],
-                      "chosen": best})
+    search.save(**{what: {"choices": list(choices), "validation_m": [r[1] for r in rows],
+                          "unsettled": [r[0] for r in rows], "chosen": best}})
     return best
 
 
@@ -126,11 +128,12 @@ def entry_of(summary: dict) -> dict:
         return 0.0 if abs(v) < 1e-9 else float(f"{v:.4g}")
 
     params = {**summary["fixed_params"], "init": summary["init"]["chosen"], **{k: r4(c[k]) for k in SEARCHED}}
+    stage0 = {k: summary[k] for k in ("start_scale", "init") if k in summary}
     return {"gains": [r4(v) for v in c["gains"]], "params": params,
             "provenance": {"command": summary["command"], "training_paths": summary["training_paths"],
                            "validation_paths": summary["validation_paths"], "family": summary["family"],
                            "twins": summary["twins"], "validation_m": c["validation_m"],
-                           "validation_unsettled": c["unsettled"], "init": summary["init"],
+                           "validation_unsettled": c["unsettled"], **stage0,
                            "report_only": summary.get("report_only", {})}}
 
 
@@ -147,6 +150,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                          "the training ranges' corners, mean and worst in the cost")
     ap.add_argument("--inits", default=",".join(INITS),
                     help=f"comma-separated, of {', '.join(INITS)}: the initializations stage 0 chooses among")
+    ap.add_argument("--start-scales", default="1,0.5,0.25",
+                    help="comma-separated factors on the installed compliance-law gains: stage 0 picks the start")
     ap.add_argument("--evals", type=int, default=40, help="Nelder-Mead evaluations")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                     help="processes the runs of a candidate are shared out to")
@@ -167,6 +172,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.inits = [v.strip() for v in args.inits.split(",") if v.strip()]
     if not args.inits or any(v not in INITS for v in args.inits):
         ap.error(f"--inits takes {', '.join(INITS)}, comma-separated; got {','.join(args.inits)!r}")
+    try:
+        args.start_scales = [float(v) for v in args.start_scales.split(",") if v.strip()]
+    except ValueError:
+        args.start_scales = []
+    if not args.start_scales or not all(np.isfinite(k) and k > 0 for k in args.start_scales):
+        ap.error("--start-scales takes factors > 0, comma-separated")
     for name in ("paths", "val_paths", "evals", "workers"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
@@ -190,10 +201,13 @@ def main(argv=None) -> int:
     share(task, args.workers)
     search = Search(out / f"online_jacobian_{robot.name}_{args.plant}.json",
                     {**task_header(task, args, command), "fixed_params": FIXED_PARAMS})
-    start = compliance_gains(robot.name, args.plant)
-    start_params = params_of(np.concatenate([np.zeros(6), np.log([START_LAG_S, START_PRIOR_N])]), params)
-    task = replace(task, params=replace(start_params, init=choose_init(search, replace(task, params=start_params),
-                                                                        start, args.inits)))
+    installed = compliance_gains(robot.name, args.plant)
+    params = params_of(np.concatenate([np.zeros(6), np.log([START_LAG_S, START_PRIOR_N])]), params)
+    scale = float(choose(search, task, "start_scale", {f"{k:g}": (installed.scaled(k), params)
+                                                         for k in args.start_scales}))
+    start = installed.scaled(scale)
+    init = choose(search, task, "init", {i: (start, replace(params, init=i)) for i in args.inits})
+    task = replace(task, params=replace(params, init=init))
     gains, params, val, unsettled = tune(search, task, start, args.evals)
     report = {} if args.no_report else report_runs(task, gains, params)
     share(task, 1)

@@ -34,7 +34,7 @@ from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
 from tdcr_twin.tasks.trajectories import eq15, eq17
 
 PATHS = {"default": eq15, "long": eq17}  # the path each arm is measured on
-NAMES = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl", "online-jacobian")
+NAMES = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl")  # the peer is tuned for the twin only: no PCC column
 
 
 def rmse(robot, controller, plant, traj) -> float:

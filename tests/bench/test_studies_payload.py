@@ -9,7 +9,7 @@ from tests.bench.bench_output import rows_after, run_bench
 
 def test_recovery_is_the_first_lasting_return_within_the_band():
     t = np.arange(0, 10, 0.01)
-    d = np.where(t < 2.0, 0.0, 5e-3 * np.exp(-(t - 2.0) / 0.5))  # a 5 mm sag at 2 s, decaying in 0.5 s
+    d = np.where(t < 2.0, 0.0, 5e-3 * np.exp(-(t - 2.0) / 0.5))  # 5 mm more error at 2 s, decaying in 0.5 s
     expected = 0.5 * np.log(5e-3 / RECOVER_M)  # below the band from then on
     assert abs(recovery_s(t, d, 2.0) - expected) < 0.011
     # out of the band again before the hold was long enough: it counts from after that
@@ -25,8 +25,8 @@ def test_payload_quick(capsys):
     for grams in (20, 80):
         lines = run_bench(main, ["--arms", "default", "--controllers", "fixed", "--workers", 1, "--mass-g", grams],
                           capsys)
-        (row,) = rows_after(lines, "path  robot")
-        assert row[:3] == ["eq15", "default", "fixed"]
-        peaks[grams] = float(row[5].removesuffix("mm"))
-        assert float(row[3].removesuffix("mm")) > 0
+        path, hold = rows_after(lines, "run   robot")
+        assert path[:3] == ["eq15", "default", "fixed"] and hold[:3] == ["hold", "default", "fixed"]
+        peaks[grams] = float(hold[5].removesuffix("mm"))
+        assert float(path[3].removesuffix("mm")) > 0 and float(hold[3].removesuffix("mm")) < 1.0  # a hold is held
     assert 0 < peaks[20] < peaks[80]  # a heavier load sags the tip further

@@ -125,6 +125,17 @@ def test_the_default_controller_acts_every_inner_period_on_the_newest_frame(emul
     assert np.mean(changed[~new[1:]]) > 0.8  # the MTJ ran on the cycles between frames
 
 
+def test_the_online_jacobian_peer_runs_the_rig_from_the_camera_tip(emulator, tmp_path):
+    """The model-less peer through the cascade: its own law in the summary, the pre-roll
+    converged on the camera's tip alone, done with the torque off."""
+    code, summary, stderr, emu = run_controller(emulator, tmp_path / "run", "--trajectory", "eq17", "--controller",
+                                                "online-jacobian", "--duration", "2", "--preroll-s", "30")
+    assert code == 0, stderr[-3000:]
+    assert summary["status"] == "done" and summary["law"] == "online-jacobian"
+    assert summary["preroll_converged"] is True and summary["torque_off_confirmed"] is True
+    assert not any(torque_enabled(emu))
+
+
 def wait_for_phase(proc: subprocess.Popen, log_path: Path, phase: str, timeout_s: float = 120.0) -> None:
     """Until the run's log reaches ``phase``; NotReached if the run ended first. ``timeout_s`` of
     wall time only bounds a hung run, no judgment of speed: the phases waited for start within

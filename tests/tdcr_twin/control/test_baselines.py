@@ -74,7 +74,7 @@ def test_make_tuner_builds_the_tuned_baselines_and_refuses_the_rest():
     assert make_tuner("fixed", gains=own).gains(np.zeros(12), np.zeros(3)) is own
     with pytest.raises(ValueError, match="explicit gains apply to the fixed controller only"):
         make_tuner("fuzzy", gains=own)
-    with pytest.raises(ValueError, match=r"unknown controller 'pid'; available: \['fixed', 'fuzzy', 'drl'\]"):
+    with pytest.raises(ValueError, match=r"unknown MTJ controller 'pid'; available: \['fixed', 'fuzzy', 'drl'\]"):
         make_tuner("pid")
     assert baseline_params().use_h is False and baseline_params(use_h=True).use_h is True
 
