@@ -191,7 +191,6 @@ class OnlineJacobianController:
         self._moments = np.zeros((3, n))  # S
         self.velocity = np.zeros(3)
         self._tip_prev = None
-        self._error_prev = None
         self._k = 0
         self.saturated = False
         self.updates = self.refused = 0  # estimate updates made and refused by the guard
