@@ -54,8 +54,11 @@ from training.tune_compliance import (PlantSet, Search, Task, candidate_cost, dr
 
 # What the searched entry runs with besides its searched coordinates: the rig's 10 ms inner
 # period; a rate limit well above what the training paths ask (the twin's eq. 15-like moves
-# need 2-3 N per period); probing of two rounds of 0.4 s per tendon (init "probe").
-FIXED_PARAMS = {"dt_s": 0.01, "rate_limit_n_s": 500.0, "probe_s": 4.8, "probe_bit_s": 0.2, "probe_n": 1.0}
+# need 2-3 N per period); probing of two rounds of 0.4 s per tendon (init "probe"); with init
+# "compliance" the prior refreshed from the PCC map at the lengths every 0.1 s (init "probe":
+# no model, the first estimate stays the prior).
+FIXED_PARAMS = {"dt_s": 0.01, "rate_limit_n_s": 500.0, "probe_s": 4.8, "probe_bit_s": 0.2, "probe_n": 1.0,
+                "prior_refresh_s": 0.1}
 START_LAG_S, START_PRIOR_N = 0.09, 10.0
 SEARCHED = ("regressor_filter_s", "prior_n")  # beyond the six log-gains, in this order
 
@@ -63,6 +66,11 @@ SEARCHED = ("regressor_filter_s", "prior_n")  # beyond the six log-gains, in thi
 def params_of(theta, base: OnlineJacobianParams) -> OnlineJacobianParams:
     """``base`` with the searched parameters of the 8-coordinate ``theta``."""
     return replace(base, **{k: float(np.exp(theta[6 + i])) for i, k in enumerate(SEARCHED)})
+
+
+def with_init(params: OnlineJacobianParams, init: str) -> OnlineJacobianParams:
+    """``params`` with ``init``; the probing init has no model to refresh the prior from."""
+    return replace(params, init=init, **({"prior_refresh_s": 0.0} if init == "probe" else {}))
 
 
 def _tuner(g: Gains):
@@ -127,7 +135,9 @@ def entry_of(summary: dict) -> dict:
     def r4(v):
         return 0.0 if abs(v) < 1e-9 else float(f"{v:.4g}")
 
-    params = {**summary["fixed_params"], "init": summary["init"]["chosen"], **{k: r4(c[k]) for k in SEARCHED}}
+    init = summary["init"]["chosen"]
+    params = {**summary["fixed_params"], "init": init, **{k: r4(c[k]) for k in SEARCHED},
+              **({"prior_refresh_s": 0.0} if init == "probe" and "prior_refresh_s" in summary["fixed_params"] else {})}
     stage0 = {k: summary[k] for k in ("start_scale", "init") if k in summary}
     return {"gains": [r4(v) for v in c["gains"]], "params": params,
             "provenance": {"command": summary["command"], "training_paths": summary["training_paths"],
@@ -206,8 +216,8 @@ def main(argv=None) -> int:
     scale = float(choose(search, task, "start_scale", {f"{k:g}": (installed.scaled(k), params)
                                                          for k in args.start_scales}))
     start = installed.scaled(scale)
-    init = choose(search, task, "init", {i: (start, replace(params, init=i)) for i in args.inits})
-    task = replace(task, params=replace(params, init=init))
+    init = choose(search, task, "init", {i: (start, with_init(params, i)) for i in args.inits})
+    task = replace(task, params=with_init(params, init))
     gains, params, val, unsettled = tune(search, task, start, args.evals)
     report = {} if args.no_report else report_runs(task, gains, params)
     share(task, 1)

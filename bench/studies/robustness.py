@@ -13,7 +13,7 @@ workspace benchmark's holds and paths (tdcr_twin.tasks.benchmark) on the nominal
 the 100 ms camera and on the inside twins (hold i and path i on twin i).
 
     OMP_NUM_THREADS=1 .venv/bin/python -m bench.studies.robustness [--twins 20] [--arms default,long]
-        [--controllers fixed,fuzzy,fixed-paper] [--workspace] [--workers 2] [--out runs/robustness] [--save]
+        [--controllers fixed,fuzzy,fixed-paper,online-jacobian] [--workspace] [--workers 2] [--out runs/robustness] [--save]
     OMP_NUM_THREADS=1 .venv/bin/python -m bench.studies.robustness --quick     # a smoke test: 2 twins, `default`
 
 Per arm, controller and condition: mean and worst RMSE of the tip-error norm (eq. 16) and the
@@ -260,7 +260,7 @@ def main(argv=None) -> int:
     ap = parser(__doc__)
     ap.add_argument("--twins", type=int, default=20, help="twins inside and outside the training ranges (each)")
     ap.add_argument("--arms", default="default,long", help="eq. 15 on `default`, eq. 17 on `long` (comma-separated)")
-    ap.add_argument("--controllers", default="fixed,fuzzy,fixed-paper",
+    ap.add_argument("--controllers", default="fixed,fuzzy,fixed-paper,online-jacobian",
                     help=f"comma-separated, of {', '.join(CONTROLLERS)} (-paper: the paper's law)")
     ap.add_argument("--workspace", action="store_true", help="add the workspace benchmark's holds and paths")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default 2)")

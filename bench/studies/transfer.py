@@ -6,7 +6,10 @@ the paper's law (``-paper``, its baselines); DRL-MTJ with the actor shipped for 
 column's plant (``control.baselines.shipped_policy``: the PCC column takes
 ``drl_mtj_ROBOT_pcc.npz`` where there is one, the twin columns the arm's twin actor), each
 with the law its file names (the ``drl`` row's ``law`` column says which, PCC / twin).
-``--policy-default`` / ``--policy-long`` run one file on every column instead.
+``--policy-default`` / ``--policy-long`` run one file on every column instead. The
+online-Jacobian peer needs no model and has one entry per arm, tuned on the twin: it runs that
+entry on every column (its law column says "twin entry"), so its PCC column is the twin-tuned
+peer on the PCC plant.
 
     OMP_NUM_THREADS=1 .venv/bin/python -m bench.studies.transfer [--twins 20] [--policy-default FILE]
         [--policy-long FILE] [--arms default,long] [--save]
@@ -34,7 +37,7 @@ from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
 from tdcr_twin.tasks.trajectories import eq15, eq17
 
 PATHS = {"default": eq15, "long": eq17}  # the path each arm is measured on
-NAMES = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl")  # the peer is tuned for the twin only: no PCC column
+NAMES = ("fixed", "fuzzy", "fixed-paper", "fuzzy-paper", "drl", "online-jacobian")
 
 
 def rmse(robot, controller, plant, traj) -> float:
@@ -72,10 +75,11 @@ def main(argv=None) -> int:
             for name in NAMES:
                 base, law = split_controller(name)
                 # one controller per plant: every run starts with the tuner's reset (evaluation.track)
-                on_pcc, on_twin = (make_controller(base, rname, plant, law=law,
-                                                   policy=policy if name == "drl" else None)
+                # (the peer has twin entries only: the twin's on both columns)
+                on_pcc, on_twin = (make_controller(base, rname, "twin" if name == "online-jacobian" else plant,
+                                                   law=law, policy=policy if name == "drl" else None)
                                    for plant in ("pcc", "twin"))
-                laws = f"{on_pcc[1].law} / {on_twin[1].law}"
+                laws = "twin entry" if name == "online-jacobian" else f"{on_pcc[1].law} / {on_twin[1].law}"
                 pcc = rmse(robot, on_pcc, PCCPlant(robot), traj)
                 dt = on_twin[1].dt_s
                 twin = twins.setdefault(dt, Twin(robot, ModelOptions().for_period(dt)))

@@ -38,7 +38,15 @@ tendons are pulled one at a time, ``probe_n`` above the floor for ``probe_bit_s`
 for as long, in turn, while the estimate learns from zero; tracking starts after it.
 ``"compliance"`` is the model-assisted variant: ``J_hat`` starts as the PCC compliance map
 at the first lengths measured (``compliance.TaskCompliance.tension_map``: the tip moves by
-``-A dT``), no probing.
+``-A dT``), no probing. With ``prior_refresh_s`` > 0 (model-assisted only) the prior J_0 that
+the regularization pulls towards is that map at the lengths measured now, re-evaluated every
+``prior_refresh_s``: the estimate is the model's map corrected by what the motion shows. With
+the first map as the prior (``prior_refresh_s`` 0) a far hold fails: on ``default``, eq. 15's
+arm moving to a target 390 mm out and low, the map changes with the bend, the estimate keeps
+the straight arm's (0.8-0.9 from the map at the lengths, relative), the step drives a tendon
+to the limit and the arm stalls 80 mm short with nothing moving that would teach it (16 of the
+workspace benchmark's 24 holds from the straight arm held, against 24 of 24 with a refresh
+every 0.1 s).
 
 **Step.** With ``e = r - x_hat`` (``x_hat`` the tip; ``predict_tip`` adds ``J_hat (T_f(now) -
 T_f(t - a))``, a Smith predictor on the estimated map) and ``r`` the reference
@@ -102,7 +110,9 @@ class OnlineJacobianParams:
     scale_band (> 1); min_singular_ratio [0, 1); probe_n [N],
     probe_bit_s [s], probe_s [s] (init "probe"); step_damping mu; null_relax_s [s] (0: no
     pull); rate_limit_n_s [N/s]; floor_n, limit_n: the tension bounds [N] (limit None: the
-    robot's working limit); predict_tip; velocity_filter_s [s] (the tip velocity's filter)."""
+    robot's working limit); predict_tip; velocity_filter_s [s] (the tip velocity's filter);
+    reference_preview_s [s]; prior_refresh_s [s] (0: the first map stays the prior; init
+    "compliance" only)."""
 
     dt_s: float = 0.01
     init: str = "compliance"
@@ -124,6 +134,7 @@ class OnlineJacobianParams:
     predict_tip: bool = True
     velocity_filter_s: float = 0.05
     reference_preview_s: float = 0.0
+    prior_refresh_s: float = 0.0
 
     @property
     def law(self) -> str:
@@ -138,7 +149,8 @@ class OnlineJacobianParams:
             v = getattr(self, name)
             if not (_is_number(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("probe_s", "null_relax_s", "floor_n", "velocity_filter_s", "reference_preview_s"):
+        for name in ("probe_s", "null_relax_s", "floor_n", "velocity_filter_s", "reference_preview_s",
+                     "prior_refresh_s"):
             v = getattr(self, name)
             if not (_is_number(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -150,13 +162,17 @@ class OnlineJacobianParams:
             raise ValueError(f"min_singular_ratio must be in [0, 1), got {self.min_singular_ratio!r}")
         if self.limit_n is not None and not (_is_number(self.limit_n) and self.limit_n > self.floor_n):
             raise ValueError(f"limit_n must be a tension above floor_n ({self.floor_n} N), got {self.limit_n!r}")
+        if self.prior_refresh_s > 0 and self.init != "compliance":
+            raise ValueError(f"prior_refresh_s ({self.prior_refresh_s} s) needs init 'compliance' (the PCC map it "
+                             f"refreshes the prior from), got init {self.init!r}")
         if self.window_s < self.dt_s - 1e-12:
             raise ValueError(f"window_s ({self.window_s} s) must be at least one period ({self.dt_s} s)")
 
 
 class OnlineJacobianController:
     """The module docstring's controller for ``robot``: ``step(...)`` as ``MTJController.step``
-    (the lengths are read only by ``init="compliance"``, once)."""
+    (the lengths are read only by ``init="compliance"``: once, and every ``prior_refresh_s``
+    with a refreshed prior)."""
 
     def __init__(self, robot: Robot, params: OnlineJacobianParams = OnlineJacobianParams()):
         self.robot = robot
@@ -173,6 +189,9 @@ class OnlineJacobianController:
         self._max_step = params.rate_limit_n_s * params.dt_s
         self._probe_steps = int(round(params.probe_s / params.dt_s)) if params.init == "probe" else 0
         self._probe_bit = max(1, int(round(params.probe_bit_s / params.dt_s)))
+        self._refresh = int(round(params.prior_refresh_s / params.dt_s)) if params.prior_refresh_s > 0 else 0
+        if params.prior_refresh_s > 0:
+            self._refresh = max(1, self._refresh)
         self.n = n
         self.reset()
 
@@ -201,7 +220,8 @@ class OnlineJacobianController:
         if self.params.init == "compliance":
             from .compliance import TaskCompliance
 
-            self.jacobian = -TaskCompliance(self.robot).tension_map(np.asarray(lengths_m, dtype=float))
+            self._compliance = TaskCompliance(self.robot)
+            self.jacobian = -self._compliance.tension_map(self._lengths(lengths_m))
             self._prior = self.jacobian.copy()
             self._information = self.params.prior_n ** 2 * np.eye(self.n)
             self._moments = self._prior * self.params.prior_n ** 2
@@ -210,6 +230,13 @@ class OnlineJacobianController:
                 raise ValueError(f"the compliance map at lengths {lengths_m} is zero")
         else:
             self.jacobian = np.zeros((3, self.n))
+
+    def _lengths(self, lengths_m) -> np.ndarray:
+        L = np.asarray(lengths_m, dtype=float)
+        if L.shape != (self.n,) or not np.all(np.isfinite(L)):
+            raise ValueError(f"tendon_lengths_m must be {self.n} finite lengths [m] (the model-assisted init and "
+                             f"prior read them), got {lengths_m!r}")
+        return L
 
     def _filtered_at(self, age_s: float) -> np.ndarray:
         """T_f as it was ``age_s`` ago (fractional periods interpolated; older than kept: the oldest)."""
@@ -301,6 +328,8 @@ class OnlineJacobianController:
             ref = ref + p.reference_preview_s * ref_vel
         if self.jacobian is None:
             self._start_estimate(tendon_lengths_m)
+        elif self._refresh and self._k % self._refresh == 0:  # the prior follows the arm (module docstring)
+            self._prior = -self._compliance.tension_map(self._lengths(tendon_lengths_m))
         self._update(tip, float(tip_age_s))
         x_hat = tip + self.jacobian @ (self.filtered - self._filtered_at(tip_age_s)) if p.predict_tip else tip
         if self._tip_prev is not None:

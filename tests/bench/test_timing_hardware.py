@@ -49,7 +49,9 @@ def test_hardware_quick(capsys, tmp_path):
     cameras = [ln for ln in lines if ln.startswith(("  640x480", "  1280x960"))]
     assert len(cameras) == 2 and all(ln.endswith("refused 0") for ln in cameras)
     assert all(float(ln.split("RMS ")[1].split()[0]) < 1.0 for ln in cameras)  # mm; README: 0.38 and 0.31
-    assert any(ln.startswith(f"eq. 17 on the emulator (time scale {scale:g};") for ln in lines)
+    assert any(ln.startswith("eq. 17 on the emulator (emulator.toml: damping 1.8x, friction 0.3 N; 1 run(s)")
+               for ln in lines)
+    assert float(run[-3]) == scale  # the time scale asked for is the one the run had
     # It ran to the end (half a second of eq. 17 on a busy machine may report late cycles: "problems").
     assert run[0] == "fixed" and run[-1] in ("done", "problems") and int(run[3]) > 0, "\n".join(lines)
     assert float(run[1].removesuffix("mm")) < 20.0  # RMSE; README: 2.3-2.7 mm over the whole circle

@@ -144,16 +144,58 @@ def test_probing_a_tip_that_never_moves_is_a_clear_error():
             c.step(tip, LENGTHS, tip, np.zeros(3), ZERO)
 
 
+# a second shape, bent the other way: the map there differs from the one at LENGTHS
+LENGTHS_2 = Kinematics(ROBOT).lengths_from_config(np.array([[s.length_m, 0.6, 2.0] for s in ROBOT.segments]))
+
+
+def test_a_refreshed_prior_is_the_pcc_map_at_the_lengths_measured_now():
+    """Model-assisted: the prior follows the lengths every prior_refresh_s; without it the
+    first map stays."""
+    maps = [-TaskCompliance(ROBOT).tension_map(L) for L in (LENGTHS, LENGTHS_2)]
+    assert np.linalg.norm(maps[1] - maps[0]) > 0.2 * np.linalg.norm(maps[0])
+    tip = np.array([0.0, 0.0, 0.4])
+    for refresh, expected in ((0.05, maps[1]), (0.0, maps[0])):
+        c = OnlineJacobianController(ROBOT, OnlineJacobianParams(prior_refresh_s=refresh))
+        c.step(tip, LENGTHS, tip, np.zeros(3), ZERO)
+        for _ in range(5):  # the fifth period after the start refreshes it
+            c.step(tip, LENGTHS_2, tip, np.zeros(3), ZERO)
+        np.testing.assert_allclose(c._prior, expected, rtol=1e-12)
+
+
+def test_a_refreshed_prior_brings_the_estimate_to_a_map_that_moved():
+    """The arm bends to where the map is the one at LENGTHS_2 (the plant's) while the estimate
+    starts from the map at LENGTHS: moving along a small circle, the estimate with the
+    refreshed prior ends nearer the plant's map than with the first map as its prior."""
+    J = -TaskCompliance(ROBOT).tension_map(LENGTHS_2)
+    errors = []
+    for refresh in (0.1, 0.0):
+        c = OnlineJacobianController(ROBOT, OnlineJacobianParams(prior_refresh_s=refresh, prior_n=10.0))
+        plant = LinearPlant(J)
+        tip, gains = plant.tips[0], Gains.from_vector([0.5] * 3 + [5] * 3 + [0] * 3)
+        c.step(tip, LENGTHS, tip, np.zeros(3), gains)
+        centre = tip.copy()
+        for k in range(300):
+            w = 2 * np.pi * k * 0.01
+            ref = centre + 0.005 * np.array([np.cos(w) - 1, np.sin(w), 0.0])
+            tip = plant.apply(c.step(tip, LENGTHS_2, ref, 0.005 * 2 * np.pi * np.array([-np.sin(w), np.cos(w), 0]),
+                                     gains))
+        errors.append(np.linalg.norm(c.jacobian - J) / np.linalg.norm(J))
+    assert errors[0] < 0.5 * errors[1], errors
+
+
 def test_bad_input_is_refused():
     c = OnlineJacobianController(ROBOT, OnlineJacobianParams())
     with pytest.raises(ValueError, match="tip_m must be 3 finite numbers"):
         c.step([np.nan, 0, 0.4], LENGTHS, [0, 0, 0.4], np.zeros(3), ZERO)
     with pytest.raises(ValueError, match="tip_age_s"):
         c.step([0, 0, 0.4], LENGTHS, [0, 0, 0.4], np.zeros(3), ZERO, -0.1)
+    with pytest.raises(ValueError, match="tendon_lengths_m must be 6 finite lengths"):  # read by the compliance init
+        c.step([0, 0, 0.4], np.full(6, np.nan), [0, 0, 0.4], np.zeros(3), ZERO)
     for bad, match in (({"init": "guess"}, "init must be one of"), ({"forgetting": 0.0}, "forgetting"),
                        ({"window_s": 0.005}, "at least one period"), ({"scale_band": 1.0}, "scale_band"),
                        ({"limit_n": 0.5}, "limit_n"), ({"rate_limit_n_s": -1.0}, "rate_limit_n_s"),
-                       ({"prior_n": float("nan")}, "prior_n")):
+                       ({"prior_n": float("nan")}, "prior_n"), ({"prior_refresh_s": -0.1}, "prior_refresh_s"),
+                       ({"init": "probe", "prior_refresh_s": 0.1}, "needs init 'compliance'")):
         with pytest.raises(ValueError, match=match):
             OnlineJacobianParams(**bad)
 
