@@ -1,0 +1,217 @@
+"""The room a plant-aware gain tuner has (issue 27, deliverable 1): fixed gains searched for each
+plant alone against the one robust set, on validation plants and paths.
+
+    OMP_NUM_THREADS=1 .venv/bin/python training/gain_room.py --robot default [--evals 24] [--outside 2]
+        [--workers 2] [--out training/results/room]
+    .venv/bin/python training/gain_room.py --summary training/results/room/room_default.json
+
+A tuner that knew the plant it runs on could do at best what gains searched for that plant do.
+For every plant of the compliance baselines' validation family (``tune_compliance.robust_family``
+of seed ``--seed + 1``: the nominal twin, a USB camera, a 150 ms camera, ``--twins`` twins of
+the training ranges with cameras 0-120 ms late, the ranges' two hardest corners) and
+``--outside`` twins outside the training ranges (``evaluation.held_out_draws`` of a seed of
+their own, cameras 0-120 ms late): Nelder-Mead on the six log-gains of the compliance law's
+fixed gains (``tune_baselines.to_gains``), from the arm's installed robust set, on that plant
+alone, scored by the mean run cost (``tune_compliance.run_outcome``: the RMSE, a pre-roll that
+did not settle adds its distance, a failed run 200 mm) over the ``--paths`` training paths of
+``--seed`` (no gain margin: the bound of what knowing the plant buys). Both sets are then
+run along the ``--val-paths`` validation paths of ``--seed + 1`` on that plant: the room is
+how much lower the plant's own gains' mean cost is than the robust set's. Nothing here sees
+eq. 15, eq. 17 or a benchmark path.
+
+Every plant's result is appended to ``--out``/room_ROBOT.json as it finishes (a rerun skips
+the plants already there); ``--summary`` prints the table of a file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from training.threads import one_thread_by_default
+
+if __name__ == "__main__":  # run as a script (not imported): before NumPy loads
+    one_thread_by_default()
+
+import numpy as np  # noqa: E402
+from scipy.optimize import minimize  # noqa: E402
+
+from tdcr_twin.control import FixedGains  # noqa: E402
+from tdcr_twin.control.baselines import make_controller  # noqa: E402
+from tdcr_twin.robot import load  # noqa: E402
+from tdcr_twin.sim.model import ModelOptions  # noqa: E402
+from tdcr_twin.sim.twin import Twin  # noqa: E402
+from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
+from tdcr_twin.tasks.camera import CameraModel  # noqa: E402
+from tdcr_twin.tasks.evaluation import held_out_draws  # noqa: E402
+from tdcr_twin.tasks.plants import PlantVariant  # noqa: E402
+from training.tune_baselines import to_gains, to_theta  # noqa: E402
+from training.tune_compliance import run_outcome, robust_family  # noqa: E402
+
+OUTSIDE_SEED = 2027  # the outside twins' draws: not the transfer table's nor the robustness bench's
+SIMPLEX_STEP = np.log(2.0)  # the first simplex: each log-gain a factor 2 from the start
+
+
+def plants(robot, args) -> list[PlantVariant]:
+    """The validation family (seed + 1) and the ``--outside`` twins."""
+    family = robust_family(robot, args.twins, args.seed + 1)
+    rng = np.random.default_rng([OUTSIDE_SEED, 1])
+    for k, drawn in enumerate(held_out_draws(robot.n_tendons, args.outside, seed=OUTSIDE_SEED)):
+        latency = float(rng.uniform(0.0, 0.12))
+        family.append(PlantVariant(f"outside {k}", camera=CameraModel(latency_s=latency, jitter_s=0.01, fps=30.0,
+                                                                       noise_m=0.0005), twin_parameters=drawn,
+                                   seed=OUTSIDE_SEED + k))
+    return family
+
+
+def mean_cost(robot, params, gains, variant: PlantVariant, twin: Twin, paths) -> tuple[float, int, list]:
+    """Mean run cost [m] of ``gains`` over ``paths`` on a fresh ``variant`` plant for each, the
+    pre-rolls that did not settle, and the run costs."""
+    runs = [run_outcome(robot, params, FixedGains(gains), variant.make(robot, "twin", dt_s=params.dt_s, twin=twin), p)
+            for p in paths]
+    costs = [c for c, _ in runs]
+    return float(np.mean(costs)), sum(not ok for _, ok in runs), costs
+
+
+_JOB: dict = {}  # what the forked workers inherit (paths are closures, twins MuJoCo objects: neither pickles)
+
+
+def search_plant(i: int) -> dict:
+    """The search on plant ``i`` and both sets on its validation paths."""
+    robot, params, start, variants, train, val, evals = (_JOB[k] for k in
+                                                         ("robot", "params", "start", "variants", "train", "val",
+                                                          "evals"))
+    variant, t0 = variants[i], time.perf_counter()
+    twin = Twin(robot, ModelOptions().for_period(params.dt_s))
+    log = []
+
+    def f(theta):
+        cost = mean_cost(robot, params, to_gains(theta), variant, twin, train)[0]
+        log.append((cost, theta.tolist()))
+        return cost
+
+    theta0 = to_theta(start.as_vector()[[0, 2, 3, 5, 6, 8]])
+    simplex = np.vstack([theta0] + [theta0 + SIMPLEX_STEP * np.eye(6)[k] for k in range(6)])
+    minimize(f, theta0, method="Nelder-Mead", options={"maxfev": evals, "initial_simplex": simplex, "xatol": 0.02,
+                                                       "fatol": 1e-6})
+    best_cost, best_theta = min(log)
+    own = to_gains(np.array(best_theta))
+    robust_val, robust_unsettled, robust_runs = mean_cost(robot, params, start, variant, twin, val)
+    own_val, own_unsettled, own_runs = mean_cost(robot, params, own, variant, twin, val)
+    return {"plant": variant.name, "index": i, "train_robust_m": log[0][0], "train_own_m": best_cost,
+            "robust_m": robust_val, "own_m": own_val, "robust_unsettled": robust_unsettled,
+            "own_unsettled": own_unsettled, "robust_runs_m": robust_runs, "own_runs_m": own_runs,
+            "robust_gains": start.as_vector().tolist(), "own_gains": own.as_vector().tolist(), "evals": len(log),
+            "wall_s": time.perf_counter() - t0}
+
+
+def table(record: dict) -> str:
+    """The room table of a record (``--summary``)."""
+    rows = sorted(record["plants"], key=lambda r: r["index"])
+    lines = [f"the room on `{record['robot']}`: fixed gains searched per plant ({record['evals']} evaluations on "
+             f"{len(record['training_paths'])} training paths) against the robust set, mean cost over "
+             f"{len(record['validation_paths'])} validation paths [mm]",
+             f"{'plant':<28} {'robust':>8} {'own':>8} {'room':>6}  {'not settled':>11}  largest gain ratio"]
+    for r in rows:
+        ratio = np.asarray(r["own_gains"]) / np.maximum(np.asarray(r["robust_gains"]), 1e-12)
+        big = float(np.max(np.maximum(ratio, 1 / np.maximum(ratio, 1e-12))[np.asarray(r["robust_gains"]) > 0]))
+        lines.append(f"{r['plant']:<28} {r['robust_m'] * 1e3:8.2f} {r['own_m'] * 1e3:8.2f} "
+                     f"{100 * (1 - r['own_m'] / r['robust_m']):5.0f}%  {r['robust_unsettled']:>5} / {r['own_unsettled']:<4} "
+                     f" {big:.1f}x")
+    if rows:
+        robust, own = np.mean([r["robust_m"] for r in rows]), np.mean([r["own_m"] for r in rows])
+        better = sum(r["own_m"] < 0.8 * r["robust_m"] for r in rows)
+        lines.append(f"{'mean':<28} {robust * 1e3:8.2f} {own * 1e3:8.2f} {100 * (1 - own / robust):5.0f}%  "
+                     f"({better} of {len(rows)} plants at least 20 % lower with their own gains)")
+    return "\n".join(lines)
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
+    ap.add_argument("--seed", type=int, default=0, help="the training paths' seed (validation: seed + 1)")
+    ap.add_argument("--paths", type=int, default=4, help="training paths each plant's search runs")
+    ap.add_argument("--val-paths", type=int, default=3, help="validation paths")
+    ap.add_argument("--twins", type=int, default=3, help="twins of the training ranges in the validation family")
+    ap.add_argument("--outside", type=int, default=2, help="twins outside the training ranges besides them")
+    ap.add_argument("--evals", type=int, default=24, help="Nelder-Mead evaluations per plant")
+    ap.add_argument("--plants", help="only these plant indices (comma-separated; default: all)")
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="plants searched at once")
+    ap.add_argument("--out", default="training/results/room", help="output folder")
+    ap.add_argument("--summary", metavar="JSON", help="print the table of a finished (or partial) record")
+    args = ap.parse_args(argv)
+    if args.summary:
+        return args
+    for name in ("paths", "val_paths", "evals", "workers"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    if args.twins < 0 or args.outside < 0:
+        ap.error("--twins and --outside must be >= 0")
+    if args.plants is not None:
+        try:
+            args.plants = sorted({int(v) for v in args.plants.split(",") if v.strip()})
+        except ValueError:
+            ap.error(f"--plants takes plant indices, comma-separated; got {args.plants!r}")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.summary:
+        try:
+            print(table(json.loads(Path(args.summary).read_text())))
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"error: {args.summary}: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    robot = load(args.robot)
+    tuner, params = make_controller("fixed", robot.name, "twin")
+    start = tuner.gains(None, None)
+    variants = plants(robot, args)
+    wanted = args.plants if args.plants is not None else list(range(len(variants)))
+    if any(i >= len(variants) for i in wanted):
+        print(f"error: --plants: there are {len(variants)} plants (0-{len(variants) - 1})", file=sys.stderr)
+        return 2
+    print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
+    train = training_paths(robot, np.random.default_rng(args.seed), args.paths)
+    val = training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"room_{robot.name}.json"
+    header = {"robot": robot.name, "seed": args.seed, "evals": args.evals, "training_paths": [p.name for p in train],
+              "validation_paths": [p.name for p in val], "plant_names": [v.name for v in variants]}
+    record = json.loads(path.read_text()) if path.exists() else {**header, "plants": []}
+    if {k: record.get(k) for k in header} != header:
+        print(f"error: {path} holds a search with other options; move it or give another --out", file=sys.stderr)
+        return 2
+    todo = [i for i in wanted if i not in {r["index"] for r in record["plants"]}]
+    _JOB.update(robot=robot, params=params, start=start, variants=variants, train=train, val=val, evals=args.evals)
+    t0 = time.perf_counter()
+    if args.workers > 1 and len(todo) > 1:
+        import multiprocessing
+
+        pool = multiprocessing.get_context("fork").Pool(min(args.workers, len(todo)))
+        results = pool.imap_unordered(search_plant, todo)
+    else:
+        pool, results = None, map(search_plant, todo)
+    try:
+        for r in results:
+            record["plants"].append(r)
+            path.write_text(json.dumps(record, indent=1))
+            print(f"{r['plant']}: robust {r['robust_m'] * 1e3:.2f} mm, own {r['own_m'] * 1e3:.2f} mm on validation "
+                  f"({len(record['plants'])} of {len(variants)} plants, {time.perf_counter() - t0:.0f} s)",
+                  file=sys.stderr, flush=True)
+    finally:
+        if pool is not None:
+            pool.terminate()
+    print(table(record))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
