@@ -80,7 +80,7 @@ def main(argv=None) -> int:
                                                    law=law, policy=policy if name == "drl" else None)
                                    for plant in ("pcc", "twin"))
                 laws = "twin entry" if name == "online-jacobian" else f"{on_pcc[1].law} / {on_twin[1].law}"
-                pcc = rmse(robot, on_pcc, PCCPlant(robot), traj)
+                pcc = rmse(robot, on_pcc, PCCPlant(robot, dt_s=on_pcc[1].dt_s), traj)
                 dt = on_twin[1].dt_s
                 twin = twins.setdefault(dt, Twin(robot, ModelOptions().for_period(dt)))
                 twin.nominal()
