@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     arms = comma_list(ap, args.arms, PATHS, "arm")
     policies = {"default": args.policy_default, "long": args.policy_long}
     with Bench("transfer", args) as bench, bench.table():
-        print(f"{'path':<5} {'robot':<8} {'controller':<12} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
+        print(f"{'path':<5} {'robot':<8} {'controller':<15} {'PCC':>8} {'twin':>8} {'held-out mean':>14} "
               f"{'held-out worst':>15} {'DRL < fuzzy':>12}  {'law (PCC / twin)'}")
         for rname in arms:
             traj, policy = PATHS[rname](), policies[rname]
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
                 wins = ""
                 if name == "drl":
                     wins = f"{int(np.sum(held < results['fuzzy'][2]))} of {len(held)}"
-                print(f"{traj.name:<5} {rname:<8} {name:<12} {pcc:>6.1f}mm {nominal:>6.1f}mm {held.mean():>12.1f}mm "
+                print(f"{traj.name:<5} {rname:<8} {name:<15} {pcc:>6.1f}mm {nominal:>6.1f}mm {held.mean():>12.1f}mm "
                       f"{held.max():>13.1f}mm {wins:>12}  {laws}")
         bench.footer()
     return 0
