@@ -4,6 +4,7 @@ plant alone against the one robust set, on validation plants and paths.
     OMP_NUM_THREADS=1 .venv/bin/python training/gain_room.py --robot default [--evals 24] [--outside 2]
         [--workers 2] [--out training/results/room]
     .venv/bin/python training/gain_room.py --summary training/results/room/room_default.json
+    OMP_NUM_THREADS=1 .venv/bin/python training/gain_room.py --cross training/results/room/room_default.json
 
 A tuner that knew the plant it runs on could do at best what gains searched for that plant do.
 For every plant of the compliance baselines' validation family (``tune_compliance.robust_family``
@@ -21,6 +22,13 @@ eq. 15, eq. 17 or a benchmark path.
 
 Every plant's result is appended to ``--out``/room_ROBOT.json as it finishes (a rerun skips
 the plants already there); ``--summary`` prints the table of a file.
+
+A plant's own gains may simply be better gains for every plant (the robust set keeps a 1.5x
+gain margin the per-plant searches do not): ``--cross`` runs every plant's own gains on every
+other plant's validation paths and adds the matrix to the record. Its table separates the two:
+the best one set for all plants (the searched set with the lowest mean over the plants, chosen
+on validation: generous to one set) against each plant's own, i.e. what knowing the plant buys
+beyond retuning.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ if __name__ == "__main__":  # run as a script (not imported): before NumPy loads
 import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
-from tdcr_twin.control import FixedGains  # noqa: E402
+from tdcr_twin.control import FixedGains, Gains  # noqa: E402
 from tdcr_twin.control.baselines import make_controller  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
 from tdcr_twin.sim.model import ModelOptions  # noqa: E402
@@ -109,6 +117,36 @@ def search_plant(i: int) -> dict:
             "wall_s": time.perf_counter() - t0}
 
 
+def cross_row(i: int) -> list:
+    """Validation costs on plant ``i`` of every plant's own gains (its own: from the record)."""
+    robot, params, variants, val, record = (_JOB[k] for k in ("robot", "params", "variants", "val", "record"))
+    rows = sorted(record["plants"], key=lambda r: r["index"])
+    twin = Twin(robot, ModelOptions().for_period(params.dt_s))
+    variant = variants[rows[i]["index"]]
+    return [rows[i]["own_m"] if j == i else
+            mean_cost(robot, params, Gains.from_vector(np.asarray(r["own_gains"], dtype=float)), variant, twin, val)[0]
+            for j, r in enumerate(rows)]
+
+
+def cross_table(record: dict) -> str:
+    """Plant-aware against one set for all (``--cross``): per plant the robust set, the best one
+    set of the searched ones, and its own gains."""
+    rows = sorted(record["plants"], key=lambda r: r["index"])
+    C = np.asarray(record["cross_m"]) * 1e3  # C[i, j]: plant j's gains on plant i
+    j_best = int(np.argmin(C.mean(axis=0)))
+    lines = [f"plant-aware against one set on `{record['robot']}`: validation cost [mm]; one set = plant "
+             f"{rows[j_best]['plant']!r}'s gains on every plant (the searched set with the lowest mean)",
+             f"{'plant':<28} {'robust':>8} {'one set':>8} {'own':>8}  {'own vs one set':>14}"]
+    for i, r in enumerate(rows):
+        lines.append(f"{r['plant']:<28} {r['robust_m'] * 1e3:8.2f} {C[i, j_best]:8.2f} {C[i, i]:8.2f}  "
+                     f"{100 * (1 - C[i, i] / C[i, j_best]):13.0f}%")
+    robust, one, own = np.mean([r["robust_m"] for r in rows]) * 1e3, C[:, j_best].mean(), np.trace(C) / len(rows)
+    lines.append(f"{'mean':<28} {robust:8.2f} {one:8.2f} {own:8.2f}  {100 * (1 - own / one):13.0f}%   "
+                 f"(one set vs robust {100 * (1 - one / robust):.0f} %; the best of the {len(rows)} sets per plant: "
+                 f"{C.min(axis=1).mean():.2f} mm)")
+    return "\n".join(lines)
+
+
 def table(record: dict) -> str:
     """The room table of a record (``--summary``)."""
     rows = sorted(record["plants"], key=lambda r: r["index"])
@@ -143,8 +181,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="plants searched at once")
     ap.add_argument("--out", default="training/results/room", help="output folder")
     ap.add_argument("--summary", metavar="JSON", help="print the table of a finished (or partial) record")
+    ap.add_argument("--cross", metavar="JSON", help="run every plant's own gains on every plant of a finished record")
     args = ap.parse_args(argv)
-    if args.summary:
+    if args.summary or args.cross:
+        if args.workers < 1:
+            ap.error("--workers must be >= 1")
         return args
     for name in ("paths", "val_paths", "evals", "workers"):
         if getattr(args, name) < 1:
@@ -163,11 +204,16 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if args.summary:
         try:
-            print(table(json.loads(Path(args.summary).read_text())))
+            record = json.loads(Path(args.summary).read_text())
+            print(table(record))
+            if "cross_m" in record:
+                print(cross_table(record))
         except (OSError, ValueError, KeyError) as exc:
             print(f"error: {args.summary}: {exc}", file=sys.stderr)
             return 2
         return 0
+    if args.cross:
+        return cross(args)
     robot = load(args.robot)
     tuner, params = make_controller("fixed", robot.name, "twin")
     start = tuner.gains(None, None)
@@ -210,6 +256,48 @@ def main(argv=None) -> int:
             pool.terminate()
     print(table(record))
     print(f"wrote {path}")
+    return 0
+
+
+def cross(args) -> int:
+    """``--cross``: the matrix of every plant's own gains on every plant, into the record."""
+    path = Path(args.cross)
+    try:
+        record = json.loads(path.read_text())
+        robot = load(record["robot"])
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"error: {path}: {exc}", file=sys.stderr)
+        return 2
+    if len(record["plants"]) != len(record["plant_names"]):
+        print(f"error: {path} is not finished ({len(record['plants'])} of {len(record['plant_names'])} plants)",
+              file=sys.stderr)
+        return 2
+    _, params = make_controller("fixed", robot.name, "twin")
+    args.seed = record["seed"]
+    variants = plants(robot, args)
+    if [v.name for v in variants] != record["plant_names"]:
+        print(f"error: {path} was searched on other plants (give the same --twins and --outside)", file=sys.stderr)
+        return 2
+    val = training_paths(robot, np.random.default_rng(record["seed"] + 1), len(record["validation_paths"]))
+    if [p.name for p in val] != record["validation_paths"]:
+        print(f"error: {path}: the validation paths differ from the record's", file=sys.stderr)
+        return 2
+    _JOB.update(robot=robot, params=params, variants=variants, val=val, record=record)
+    n, t0 = len(record["plants"]), time.perf_counter()
+    if args.workers > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(min(args.workers, n)) as pool:
+            rows = pool.map(cross_row, range(n))
+    else:
+        rows = []
+        for i in range(n):
+            rows.append(cross_row(i))
+            print(f"cross: {i + 1} of {n} plants, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    record["cross_m"] = rows
+    path.write_text(json.dumps(record, indent=1))
+    print(cross_table(record))
+    print(f"wrote the matrix into {path} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 

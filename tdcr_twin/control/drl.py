@@ -13,7 +13,11 @@ gain within (low, high), ``gains_from_levels``) and ``"log_residual"`` (a factor
 above or below it). The config's ``law`` ("paper" unless it says otherwise) is the MTJ law
 the gains are for, ``inputs`` ("state", or "state+error_rate") what the actor reads; with a
 ``max_level_step`` the applied levels follow the actor's output at that rate and are its last
-nine inputs (the tuner keeps them; ``reset`` sets them to 0). An ``envelope`` (tension and
+nine inputs (the tuner keeps them; ``reset`` sets them to 0). With a ``history`` ({"steps": H,
+"stride": s}) the actor also reads what identifies the plant it runs on: ``StateHistory``'s H
+samples, s periods apart, of the error, the tip's motion and the tension change over each
+stride (after the error rate, before the levels; the tuner keeps them, one ``gains`` call a
+period). An ``envelope`` (tension and
 error bounds of the states it trained in) makes the tuner set the action 0 (for a residual
 map: the baseline gains) outside it: a learned schedule extrapolates to states it never saw
 (a shipped actor drove two target-to-target moves of the workspace benchmark, which start
@@ -29,7 +33,8 @@ import numpy as np
 
 from .mtj import Gains
 
-__all__ = ["ACTION_MAPS", "DRLGainTuner", "FORMAT", "INPUTS", "gains_from_levels", "gains_from_residual", "save_actor"]
+__all__ = ["ACTION_MAPS", "DRLGainTuner", "FORMAT", "INPUTS", "StateHistory", "gains_from_levels", "gains_from_residual",
+           "save_actor"]
 
 FORMAT = "tdcr-twin-actor-1"
 ACTION_MAPS = ("levels", "log_residual")
@@ -69,6 +74,46 @@ def save_actor(path, weights: list[tuple[np.ndarray, np.ndarray]], config: dict)
     return path
 
 
+class StateHistory:
+    """What identifies the plant, from the agent states (eq. 13) of past periods: a delay, friction
+    or compliance shows in how the tip moved for the tension changes that moved it.
+
+    ``push(state)`` once a control period; it returns (``steps`` * (6 + n),): for k = 1..steps,
+    oldest last, the error e [m] of the state k ``stride`` periods back, the tip's motion [m] and
+    the tension change [N] over the stride that ended there (k - 1 strides back). Before a whole
+    window has been pushed the first state stands in for the missing ones (motion 0), as after
+    ``reset``."""
+
+    def __init__(self, steps: int, stride: int, n_tendons: int = 6):
+        for name, v in (("steps", steps), ("stride", stride), ("n_tendons", n_tendons)):
+            if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"history {name} must be an integer >= 1, got {v!r}")
+        self.steps, self.stride, self.n = int(steps), int(stride), int(n_tendons)
+        self.size = self.steps * (6 + self.n)
+        self.reset()
+
+    def reset(self) -> None:
+        self._buf: list[np.ndarray] = []
+
+    def push(self, state) -> np.ndarray:
+        s = np.asarray(state, dtype=float).reshape(-1)
+        if s.shape != (6 + self.n,):
+            raise ValueError(f"agent state must have {6 + self.n} entries, got shape {np.shape(state)}")
+        keep = self.steps * self.stride + 1
+        self._buf = (self._buf or [s] * keep)[-(keep - 1):] + [s]
+        out = []
+        for k in range(1, self.steps + 1):
+            old, new = self._buf[-1 - k * self.stride], self._buf[-1 - (k - 1) * self.stride]
+            out.append(np.concatenate([old[3:6], new[0:3] - old[0:3], new[6:] - old[6:]]))
+        return np.concatenate(out)
+
+    def scale(self, error_unit_m: float, tension_unit_n: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observation scale and clip (low, high) of ``push``'s output: errors and tip motions
+        / ``error_unit_m``, tension changes / ``tension_unit_n``, each clipped to [-10, 10]."""
+        one = np.r_[np.full(6, 1 / error_unit_m), np.full(self.n, 1 / tension_unit_n)]
+        return np.tile(one, self.steps), np.full(self.size, -10.0), np.full(self.size, 10.0)
+
+
 class DRLGainTuner:
     """Gains from the exported actor: obs = clip(inputs * obs_scale), a = tanh(MLP(obs)),
     gains from a by the config's action map (``gains_from_levels`` or ``gains_from_residual``)."""
@@ -97,8 +142,14 @@ class DRLGainTuner:
         if self.max_level_step is not None and self.action_map != "log_residual":
             raise ValueError("actor file: max_level_step needs action_map 'log_residual'")
         self.level = np.zeros(9)
+        h = config.get("history")
+        try:
+            self.history = None if h is None else StateHistory(h["steps"], h["stride"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"actor file: bad history {h!r}: {exc}") from exc
         n_in = self.weights[0][0].shape[1]
-        n_state = n_in - (3 if self.inputs == "state+error_rate" else 0) - (9 if self.max_level_step is not None else 0)
+        n_state = (n_in - (3 if self.inputs == "state+error_rate" else 0) - (9 if self.max_level_step is not None else 0)
+                   - (0 if self.history is None else self.history.size))
         if self.obs_scale.shape != (n_in,) or n_gains != (9,) or self.weights[-1][0].shape[0] != 9 or n_state != 12:
             raise ValueError(f"actor file does not fit: {n_in} inputs ({self.inputs}), obs_scale "
                              f"{self.obs_scale.shape}, {self.weights[-1][0].shape[0]} outputs")
@@ -120,6 +171,8 @@ class DRLGainTuner:
     def reset(self) -> None:
         self.level = np.zeros(9)
         self.outside = 0
+        if self.history is not None:
+            self.history.reset()
 
     def in_envelope(self, state) -> bool:
         """Whether an agent state (eq. 13) lies in the envelope the actor was trained in (no
@@ -139,6 +192,8 @@ class DRLGainTuner:
             if error_rate_m_s is None:
                 raise ValueError("this actor reads the error rate too: pass error_rate_m_s")
             x = np.concatenate([x, np.asarray(error_rate_m_s, float)])
+        if self.history is not None:  # one call a period: the history advances
+            x = np.concatenate([x, self.history.push(state)])
         if self.max_level_step is not None:
             x = np.concatenate([x, self.level])
         x = x * self.obs_scale

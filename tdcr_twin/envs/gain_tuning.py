@@ -7,7 +7,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..control.baselines import BASELINES, baseline_params, compliance_gains, compliance_params
-from ..control.drl import gains_from_levels, gains_from_residual
+from ..control.drl import StateHistory, gains_from_levels, gains_from_residual
 from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
 from ..robot import Robot, load
@@ -20,7 +20,7 @@ __all__ = ["MTJGainTuningEnv", "OBSERVATIONS", "REFERENCES", "default_gain_range
            "training_pool"]
 
 GAIN_KINDS = ("kp", "ki", "kd")
-OBSERVATIONS = ("paper", "scaled", "scaled+error_rate")
+OBSERVATIONS = ("paper", "scaled", "scaled+error_rate", "scaled+history")
 REFERENCES = ("moves", "training")
 _POOLS: dict = {}
 
@@ -97,7 +97,12 @@ class MTJGainTuningEnv(gym.Env):
     ``observation="scaled"`` divides them by ``tension_unit_n`` (10 N) instead, clipped to
     [0, limit / unit]; ``"scaled+error_rate"`` appends the error rate (3,) (reference velocity
     minus the controller's tip velocity estimate, the fuzzy tuner's second input) /
-    ``error_rate_unit_m_s`` (0.1 m/s), clipped to [-10, 10]: (15,).
+    ``error_rate_unit_m_s`` (0.1 m/s), clipped to [-10, 10]: (15,). ``"scaled+history"`` appends
+    what identifies the plant (``control.drl.StateHistory``): ``history_steps`` samples,
+    ``history_stride`` periods apart, of the error, the tip's motion and the tension change over
+    each stride (errors and motions / ``error_unit_m``, tension changes / ``tension_unit_n``,
+    clipped to [-10, 10]): (12 + ``history_steps`` * 12,), 60 at the default 4 samples 5 periods
+    apart (0.2 s at 10 ms: the camera delays of the family, 0-150 ms, fit in it).
 
     **Reward** (eq. 12): r = -(SSE / error_unit_m^2 + ``order_weight`` * f_G), SSE the squared
     tip error [m^2] after the period (``reward="abs"``: the error norm / error_unit_m instead of
@@ -172,7 +177,8 @@ class MTJGainTuningEnv(gym.Env):
                  observation: str = "paper", tension_unit_n: float = 10.0, error_rate_unit_m_s: float = 0.1,
                  reference: str = "moves", n_paths: int = 16, paths_seed: int = 0, episode_s: float | None = None,
                  preroll_s: float = 10.0, max_level_step: float | None = None, reward: str = "sse",
-                 gain_scale: tuple[float, float] = (1.0, 1.0), render_mode: str | None = None):
+                 gain_scale: tuple[float, float] = (1.0, 1.0), history_steps: int = 4, history_stride: int = 5,
+                 render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
         choices = (("law", law, ("paper", "compliance")), ("action_map", action_map, ("levels", "log_residual")),
                    ("observation", observation, OBSERVATIONS), ("reference", reference, REFERENCES),
@@ -207,6 +213,8 @@ class MTJGainTuningEnv(gym.Env):
         self.law, self.action_map, self.gain_decades = law, action_map, float(gain_decades)
         self.reward_kind = reward
         self.observation_kind, self.reference_kind = observation, reference
+        self.history = (StateHistory(history_steps, history_stride, self.robot.n_tendons)
+                        if observation == "scaled+history" else None)
         self.n_paths, self.paths_seed, self.episode_s, self.preroll_s = n_paths, paths_seed, episode_s, float(preroll_s)
         if plant not in ("twin", "pcc", "mixed"):
             raise ValueError(f"plant must be 'twin', 'pcc' or 'mixed', got {plant!r}")
@@ -274,6 +282,10 @@ class MTJGainTuningEnv(gym.Env):
         if observation == "scaled+error_rate":
             self._obs_scale = np.r_[self._obs_scale, np.full(3, 1 / float(error_rate_unit_m_s))]
             self._obs_clip = (np.r_[self._obs_clip[0], np.full(3, -10.0)], np.r_[self._obs_clip[1], np.full(3, 10.0)])
+        if self.history is not None:
+            h_scale, h_low, h_high = self.history.scale(self.error_unit_m, float(tension_unit_n))
+            self._obs_scale = np.r_[self._obs_scale, h_scale]
+            self._obs_clip = (np.r_[self._obs_clip[0], h_low], np.r_[self._obs_clip[1], h_high])
         if self.max_level_step is not None:  # the applied levels are part of the state
             self._obs_scale = np.r_[self._obs_scale, np.ones(9)]
             self._obs_clip = (np.r_[self._obs_clip[0], -np.ones(9)], np.r_[self._obs_clip[1], np.ones(9)])
@@ -321,6 +333,8 @@ class MTJGainTuningEnv(gym.Env):
                "robot": self.robot.name, "dt_s": self.params.dt_s, "law": self.law, "action_map": self.action_map,
                "inputs": "state+error_rate" if self.observation_kind == "scaled+error_rate" else "state",
                "plant": self.plant_name}
+        if self.history is not None:
+            cfg["history"] = {"steps": self.history.steps, "stride": self.history.stride}
         if self.reference_kind == "training":  # the states it trains in: the paths' tensions, errors within the bound
             from ..tasks.benchmark import MAX_PATH_TENSION_N
 
@@ -338,6 +352,8 @@ class MTJGainTuningEnv(gym.Env):
         if self.observation_kind == "scaled+error_rate":
             ref_vel = self.traj.sample([self._time(min(self.k + 1, self.n_steps))])[1][0]
             obs = np.r_[obs, ref_vel - self.controller.velocity]
+        if self.history is not None:  # one call a period (reset, then each step): the history advances
+            obs = np.r_[obs, self.history.push(agent_state(m.tip_m, error, m.tensions_n))]
         if self.max_level_step is not None:
             obs = np.r_[obs, self.level]
         return np.clip(obs * self._obs_scale, *self._obs_clip).astype(np.float32)
@@ -407,6 +423,8 @@ class MTJGainTuningEnv(gym.Env):
             self.n_steps = int(round(self.traj.duration_s / dt))
         self.k, self.saturated_for, self.m = 0, 0, m
         self.level = np.zeros(9)
+        if self.history is not None:
+            self.history.reset()
         lo, hi = self.gain_scale_range  # the episode's plant compliance relative to the one the map is built on
         self.gain_scale = float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) if hi > lo else lo
         self.reference = self.traj.position([self.t0])[0]

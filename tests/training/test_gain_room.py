@@ -56,3 +56,36 @@ def test_bad_arguments_are_refused(capsys):
         assert message in capsys.readouterr().err
     assert gain_room.main(["--plants", "99", "--out", "/nonexistent/x"]) == 2
     assert "there are" in capsys.readouterr().err
+
+
+def test_cross_runs_every_plants_gains_on_every_plant_row_by_plant(tmp_path, capsys):
+    """--cross: row i is plant i, column j plant j's own gains; the diagonal is the record's."""
+    robot = preset("default")
+    a = args(twins=0, outside=0)
+    variants = gain_room.plants(robot, a)
+    tuner, params = gain_room.make_controller("fixed", "default", "twin")
+    robust = tuner.gains(None, None)
+    val = gain_room.training_paths(robot, np.random.default_rng(1), 1)
+    twin = gain_room.Twin(robot, gain_room.ModelOptions().for_period(params.dt_s))
+    robust_m = [gain_room.mean_cost(robot, params, robust, v, twin, val)[0] for v in variants]
+    gentle = robust.scaled(0.5).as_vector().tolist()
+    plants = [{"plant": v.name, "index": i, "robust_m": robust_m[i], "own_m": 0.123 if i == 1 else robust_m[i],
+               "robust_unsettled": 0, "own_unsettled": 0, "robust_gains": robust.as_vector().tolist(),
+               "own_gains": gentle if i == 1 else robust.as_vector().tolist()} for i, v in enumerate(variants)]
+    record = {"robot": "default", "seed": 0, "evals": 1, "training_paths": ["x"], "validation_paths": [val[0].name],
+              "plant_names": [v.name for v in variants], "plants": plants[::-1]}  # any order in the file
+    path = tmp_path / "room_default.json"
+    path.write_text(json.dumps({**record, "plants": plants[:2]}))
+    assert gain_room.main(["--cross", str(path), "--twins", "0", "--outside", "0", "--workers", "1"]) == 2
+    assert "not finished" in capsys.readouterr().err
+    path.write_text(json.dumps(record))
+    assert gain_room.main(["--cross", str(path), "--twins", "1", "--outside", "0", "--workers", "1"]) == 2
+    assert "other plants" in capsys.readouterr().err
+    assert gain_room.main(["--cross", str(path), "--twins", "0", "--outside", "0", "--workers", "1"]) == 0
+    C = np.asarray(json.loads(path.read_text())["cross_m"])
+    assert C.shape == (5, 5)
+    np.testing.assert_allclose(C[:, 0], robust_m, rtol=1e-9)  # the robust set's column: the same runs again
+    assert C[1, 1] == 0.123  # the diagonal is the record's own cost, not rerun
+    assert not np.allclose(C[[0, 2, 3, 4], 1], np.asarray(robust_m)[[0, 2, 3, 4]])  # the gentle set differs
+    out = capsys.readouterr().out
+    assert "plant-aware against one set" in out and "mean" in out

@@ -226,19 +226,34 @@ def test_level_rate_bound_and_the_exported_tuner_give_the_envs_gains(residual_en
     tuner = DRLGainTuner(weights, residual_env.actor_config())
     tuner.reset()
     obs, _ = residual_env.reset(seed=5)
-    env = residual_env
-    previous = np.zeros(9)
-    for _ in range(15):
+    env, previous = residual_env, [np.zeros(9)]
+
+    def level_rate_bounded(obs):
+        assert np.max(np.abs(env.level - previous[0])) <= 0.1 + 1e-12
+        previous[0] = env.level.copy()
+
+    follow(env, tuner, weights, obs, 15, level_rate_bounded)
+
+
+def mlp(weights, x):
+    """The two-layer test actor: tanh(W1 relu(W0 x + b0) + b1)."""
+    return np.tanh(weights[1][0] @ np.maximum(weights[0][0] @ x + weights[0][1], 0) + weights[1][1])
+
+
+def follow(env, tuner, weights, obs, steps: int, check=None):
+    """Step ``env`` with the actor on its observation for up to ``steps`` periods; every period
+    the tuner, given the raw agent state, must set the gains the environment applied. Returns
+    the last observation; ``check(obs)`` runs after every step."""
+    for _ in range(steps):
         state = agent_state(env.m.tip_m, env._next_reference() - env.m.tip_m, env.m.tensions_n)
         g_tuner = tuner.gains(state).as_vector()
-        x = obs.astype(float)
-        a = np.tanh(weights[1][0] @ np.maximum(weights[0][0] @ x + weights[0][1], 0) + weights[1][1])
-        obs, _, term, trunc, info = env.step(a)
+        obs, _, term, trunc, info = env.step(mlp(weights, obs.astype(float)))
         assert np.allclose(info["gains"], g_tuner, rtol=1e-5)
-        assert np.max(np.abs(env.level - previous)) <= 0.1 + 1e-12
-        previous = env.level.copy()
+        if check is not None:
+            check(obs)
         if term or trunc:
             break
+    return obs
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -299,3 +314,34 @@ def test_gain_scale_multiplies_the_applied_gains_by_a_seeded_draw_inside_its_ran
     for bad in ((1.5, 1.0), 1.5, ("a", "b"), (0.0, 1.0), (1.0, float("inf"))):
         with pytest.raises(ValueError, match="gain_scale"):
             MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", gain_scale=bad)
+
+
+def test_history_observation_is_what_the_exported_tuner_reads_step_by_step():
+    """With observation="scaled+history" the environment and DRLGainTuner (from actor_config)
+    must build the same inputs from the same states: the same gains every period, a history that
+    moves (the tip and tensions change), and an actor that reads it (the gains differ from the
+    same weights with the history zeroed)."""
+    env = MTJGainTuningEnv("default", "pcc", law="compliance", action_map="log_residual", observation="scaled+history",
+                           reference="training", n_paths=2, episode_s=1.0, history_steps=3, history_stride=2)
+    assert env.observation_space.shape == (12 + 3 * 12,)
+    cfg = env.actor_config()
+    assert cfg["history"] == {"steps": 3, "stride": 2}
+    rng = np.random.default_rng(3)
+    weights = [(rng.normal(size=(16, 48)) * 0.3, rng.normal(size=16) * 0.1), (rng.normal(size=(9, 16)), rng.normal(size=9))]
+    tuner = DRLGainTuner(weights, {k: v for k, v in cfg.items() if k != "envelope"})  # random weights leave it
+    tuner.reset()
+    obs, _ = env.reset(seed=4)
+    first = obs[12:].reshape(3, 12)  # the stand-in states: the first state's error, no motion yet
+    assert np.allclose(first[:, :3], obs[3:6]) and np.all(first[:, 3:] == 0)
+    moved = []
+    obs = follow(env, tuner, weights, obs, 12, lambda o: moved.append(np.any(np.abs(o[12 + 3:12 + 12]) > 1e-3)))
+    assert any(moved)
+    blind = obs.astype(float).copy()
+    blind[12:] = 0
+    assert not np.allclose(mlp(weights, obs.astype(float)), mlp(weights, blind))
+    with pytest.raises(ValueError, match="history steps"):
+        MTJGainTuningEnv("default", "pcc", observation="scaled+history", history_steps=0)
+    with pytest.raises(ValueError, match="bad history"):
+        DRLGainTuner(weights, {**cfg, "history": {"steps": 3}})
+    with pytest.raises(ValueError, match="does not fit"):
+        DRLGainTuner(weights, {**cfg, "history": {"steps": 2, "stride": 2}})
