@@ -28,7 +28,7 @@ gain margin the per-plant searches do not): ``--cross`` runs every plant's own g
 other plant's validation paths and adds the matrix to the record. Its table separates the two:
 the best one set for all plants (the searched set with the lowest mean over the plants, chosen
 on validation: generous to one set) against each plant's own, i.e. what knowing the plant buys
-beyond retuning.
+beyond retuning; room_ROBOT.png beside the record draws the three per plant.
 """
 
 from __future__ import annotations
@@ -147,6 +147,29 @@ def cross_table(record: dict) -> str:
     return "\n".join(lines)
 
 
+def plot(record: dict, path) -> None:
+    """Per plant the validation cost of the robust set, the best one set and the plant's own
+    gains (bars), from a record with its ``--cross`` matrix."""
+    from tdcr_twin.plots import subplots
+
+    rows = sorted(record["plants"], key=lambda r: r["index"])
+    C = np.asarray(record["cross_m"]) * 1e3
+    j_best = int(np.argmin(C.mean(axis=0)))
+    bars = (("robust set (installed)", [r["robust_m"] * 1e3 for r in rows]),
+            (f"one set for all ({rows[j_best]['plant']}'s)", C[:, j_best]), ("the plant's own", np.diag(C)))
+    fig, ax = subplots(figsize=(9, 4), constrained_layout=True)
+    x = np.arange(len(rows))
+    for k, (label, v) in enumerate(bars):
+        ax.bar(x + (k - 1) * 0.27, v, width=0.27, label=label)
+    ax.set_xticks(x, [r["plant"] for r in rows], rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("validation cost [mm]")
+    ax.set_title(f"`{record['robot']}`: fixed gains searched per plant ({record['evals']} evaluations) "
+                 f"on validation paths", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.savefig(path, dpi=110)
+
+
 def table(record: dict) -> str:
     """The room table of a record (``--summary``)."""
     rows = sorted(record["plants"], key=lambda r: r["index"])
@@ -180,7 +203,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--plants", help="only these plant indices (comma-separated; default: all)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="plants searched at once")
     ap.add_argument("--out", default="training/results/room", help="output folder")
-    ap.add_argument("--summary", metavar="JSON", help="print the table of a finished (or partial) record")
+    ap.add_argument("--summary", metavar="JSON", help="print the table of a finished (or partial) record (and redraw its picture, with --cross done)")
     ap.add_argument("--cross", metavar="JSON", help="run every plant's own gains on every plant of a finished record")
     args = ap.parse_args(argv)
     if args.summary or args.cross:
@@ -208,6 +231,7 @@ def main(argv=None) -> int:
             print(table(record))
             if "cross_m" in record:
                 print(cross_table(record))
+                plot(record, Path(args.summary).with_suffix(".png"))
         except (OSError, ValueError, KeyError) as exc:
             print(f"error: {args.summary}: {exc}", file=sys.stderr)
             return 2
@@ -297,7 +321,9 @@ def cross(args) -> int:
     record["cross_m"] = rows
     path.write_text(json.dumps(record, indent=1))
     print(cross_table(record))
-    print(f"wrote the matrix into {path} ({time.perf_counter() - t0:.0f} s)")
+    png = path.with_suffix(".png")
+    plot(record, png)
+    print(f"wrote the matrix into {path} and {png} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 

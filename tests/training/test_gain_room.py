@@ -89,3 +89,4 @@ def test_cross_runs_every_plants_gains_on_every_plant_row_by_plant(tmp_path, cap
     assert not np.allclose(C[[0, 2, 3, 4], 1], np.asarray(robust_m)[[0, 2, 3, 4]])  # the gentle set differs
     out = capsys.readouterr().out
     assert "plant-aware against one set" in out and "mean" in out
+    assert (tmp_path / "room_default.png").stat().st_size > 10_000
