@@ -178,11 +178,15 @@ def table(record: dict) -> str:
              f"{len(record['validation_paths'])} validation paths [mm]",
              f"{'plant':<28} {'robust':>8} {'own':>8} {'room':>6}  {'not settled':>11}  largest gain ratio"]
     for r in rows:
-        ratio = np.asarray(r["own_gains"]) / np.maximum(np.asarray(r["robust_gains"]), 1e-12)
-        big = float(np.max(np.maximum(ratio, 1 / np.maximum(ratio, 1e-12))[np.asarray(r["robust_gains"]) > 0]))
+        own, rob = np.asarray(r["own_gains"]), np.asarray(r["robust_gains"])
+        both = (own > 0) & (rob > 0)
+        ratio = own[both] / rob[both]
+        big = f"{float(np.max(np.maximum(ratio, 1 / ratio))):.1f}x" if ratio.size else "-"
+        zeroed = int(np.sum((own == 0) & (rob > 0)))
+        big += f", {zeroed} set to 0" if zeroed else ""
         lines.append(f"{r['plant']:<28} {r['robust_m'] * 1e3:8.2f} {r['own_m'] * 1e3:8.2f} "
                      f"{100 * (1 - r['own_m'] / r['robust_m']):5.0f}%  {r['robust_unsettled']:>5} / {r['own_unsettled']:<4} "
-                     f" {big:.1f}x")
+                     f" {big}")
     if rows:
         robust, own = np.mean([r["robust_m"] for r in rows]), np.mean([r["own_m"] for r in rows])
         better = sum(r["own_m"] < 0.8 * r["robust_m"] for r in rows)
