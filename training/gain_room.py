@@ -128,12 +128,17 @@ def cross_row(i: int) -> list:
             for j, r in enumerate(rows)]
 
 
+def cross_matrix(record: dict) -> tuple[list, np.ndarray, int]:
+    """A ``--cross`` record's plants in index order, its matrix C [mm] (C[i, j]: plant j's gains
+    on plant i) and the column of the best one set (the lowest mean over the plants)."""
+    C = np.asarray(record["cross_m"]) * 1e3
+    return sorted(record["plants"], key=lambda r: r["index"]), C, int(np.argmin(C.mean(axis=0)))
+
+
 def cross_table(record: dict) -> str:
     """Plant-aware against one set for all (``--cross``): per plant the robust set, the best one
     set of the searched ones, and its own gains."""
-    rows = sorted(record["plants"], key=lambda r: r["index"])
-    C = np.asarray(record["cross_m"]) * 1e3  # C[i, j]: plant j's gains on plant i
-    j_best = int(np.argmin(C.mean(axis=0)))
+    rows, C, j_best = cross_matrix(record)
     lines = [f"plant-aware against one set on `{record['robot']}`: validation cost [mm]; one set = plant "
              f"{rows[j_best]['plant']!r}'s gains on every plant (the searched set with the lowest mean)",
              f"{'plant':<28} {'robust':>8} {'one set':>8} {'own':>8}  {'own vs one set':>14}"]
@@ -152,9 +157,7 @@ def plot(record: dict, path) -> None:
     gains (bars), from a record with its ``--cross`` matrix."""
     from tdcr_twin.plots import subplots
 
-    rows = sorted(record["plants"], key=lambda r: r["index"])
-    C = np.asarray(record["cross_m"]) * 1e3
-    j_best = int(np.argmin(C.mean(axis=0)))
+    rows, C, j_best = cross_matrix(record)
     bars = (("robust set (installed)", [r["robust_m"] * 1e3 for r in rows]),
             (f"one set for all ({rows[j_best]['plant']}'s)", C[:, j_best]), ("the plant's own", np.diag(C)))
     fig, ax = subplots(figsize=(9, 4), constrained_layout=True)

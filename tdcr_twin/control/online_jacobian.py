@@ -189,9 +189,7 @@ class OnlineJacobianController:
         self._max_step = params.rate_limit_n_s * params.dt_s
         self._probe_steps = int(round(params.probe_s / params.dt_s)) if params.init == "probe" else 0
         self._probe_bit = max(1, int(round(params.probe_bit_s / params.dt_s)))
-        self._refresh = int(round(params.prior_refresh_s / params.dt_s)) if params.prior_refresh_s > 0 else 0
-        if params.prior_refresh_s > 0:
-            self._refresh = max(1, self._refresh)
+        self._refresh = max(1, int(round(params.prior_refresh_s / params.dt_s))) if params.prior_refresh_s > 0 else 0
         self.n = n
         self.reset()
 

@@ -348,12 +348,12 @@ class MTJGainTuningEnv(gym.Env):
 
     # --- episode ----------------------------------------------------------------------------
     def _observation(self, m, error) -> np.ndarray:
-        obs = agent_state(m.tip_m, error, m.tensions_n)
+        state = obs = agent_state(m.tip_m, error, m.tensions_n)
         if self.observation_kind == "scaled+error_rate":
             ref_vel = self.traj.sample([self._time(min(self.k + 1, self.n_steps))])[1][0]
             obs = np.r_[obs, ref_vel - self.controller.velocity]
         if self.history is not None:  # one call a period (reset, then each step): the history advances
-            obs = np.r_[obs, self.history.push(agent_state(m.tip_m, error, m.tensions_n))]
+            obs = np.r_[obs, self.history.push(state)]
         if self.max_level_step is not None:
             obs = np.r_[obs, self.level]
         return np.clip(obs * self._obs_scale, *self._obs_clip).astype(np.float32)
