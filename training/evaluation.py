@@ -54,16 +54,9 @@ def export_actor(actor, env_config: dict, path: Path, provenance: dict) -> Path:
     return save_actor(path, weights, {**env_config, **provenance})
 
 
-def actor_params(tuner):
-    """The MTJ parameters an exported actor's gains are for: its config's law as the baselines
-    run it."""
-    from tdcr_twin.control.baselines import baseline_params, compliance_params
-
-    return compliance_params() if tuner.law == "compliance" else baseline_params()
-
-
 def actor_plant(tuner, robot):
     """The nominal plant of an exported actor: the PCC plant for one trained on it, else the twin."""
+    from tdcr_twin.control.baselines import actor_params
     from tdcr_twin.tasks.plants import PCCPlant, TwinPlant
 
     dt = actor_params(tuner).dt_s
@@ -75,6 +68,7 @@ def evaluate_path(actor_file: Path, robot_name: str, duration_s=None, trajectory
     exported actor (the NumPy path that the demo and the hardware run), on the nominal twin, or
     on the PCC plant for an actor trained there."""
     from tdcr_twin.control import MTJController
+    from tdcr_twin.control.baselines import actor_params
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.tasks.evaluation import track
     from tdcr_twin.robot import load
@@ -102,6 +96,7 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     and the first two paths with every gain x1.5), ``nominal_m`` the mean RMSE. ``note``: a
     line when the paths are drawn, then one per run (``timed``)."""
     from tdcr_twin.control import ScaledGains
+    from tdcr_twin.control.baselines import actor_params
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.envs.gain_tuning import training_pool
     from tdcr_twin.robot import load

@@ -38,6 +38,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from training.threads import one_thread_by_default
@@ -58,10 +59,29 @@ from tdcr_twin.tasks.camera import CameraModel  # noqa: E402
 from tdcr_twin.tasks.evaluation import held_out_draws  # noqa: E402
 from tdcr_twin.tasks.plants import PlantVariant  # noqa: E402
 from training.tune_baselines import to_gains, to_theta  # noqa: E402
-from training.tune_compliance import run_outcome, robust_family  # noqa: E402
+from training.tune_compliance import DAMPING_OFFSET_N_S_M, run_outcome, robust_family  # noqa: E402
 
 OUTSIDE_SEED = 2027  # the outside twins' draws: not the transfer table's nor the robustness bench's
 SIMPLEX_STEP = np.log(2.0)  # the first simplex: each log-gain a factor 2 from the start
+KNOBS = ("gains", "gains+tension")
+TENSION_KEYS = ("tendon_damping_n_s_m", "friction_compensation_max_n")  # "gains+tension"'s two terms
+
+
+def tension_theta(params) -> np.ndarray:
+    """The log-coordinates of the two tension terms ``--knobs gains+tension`` searches: the
+    tendon damping (+ ``tune_compliance.DAMPING_OFFSET_N_S_M``, so that 0 is reachable) and the
+    friction compensation's ceiling (the adaptation's upper bound: how much Coulomb friction a
+    tendon is compensated for)."""
+    return np.log([params.tendon_damping_n_s_m + DAMPING_OFFSET_N_S_M, params.friction_compensation_max_n])
+
+
+def with_tension(params, theta2):
+    """``params`` with the tension terms of ``tension_theta``'s coordinates (the friction
+    compensation's start kept at most its ceiling)."""
+    c = float(max(np.exp(theta2[0]) - DAMPING_OFFSET_N_S_M, 0.0))
+    f_max = float(np.exp(theta2[1]))
+    return replace(params, tendon_damping_n_s_m=c, friction_compensation_max_n=f_max,
+                   friction_compensation_n=min(params.friction_compensation_n, f_max))
 
 
 def plants(robot, args) -> list[PlantVariant]:
@@ -90,31 +110,50 @@ _JOB: dict = {}  # what the forked workers inherit (paths are closures, twins Mu
 
 def search_plant(i: int) -> dict:
     """The search on plant ``i`` and both sets on its validation paths."""
-    robot, params, start, variants, train, val, evals = (_JOB[k] for k in
-                                                         ("robot", "params", "start", "variants", "train", "val",
-                                                          "evals"))
+    robot, params, start, variants, train, val, evals, knobs = (_JOB[k] for k in (
+        "robot", "params", "start", "variants", "train", "val", "evals", "knobs"))
     variant, t0 = variants[i], time.perf_counter()
     twin = Twin(robot, ModelOptions().for_period(params.dt_s))
     log = []
 
+    def decode(theta):  # (gains, law parameters) of a point of the search
+        return to_gains(theta[:6]), (with_tension(params, theta[6:]) if knobs == "gains+tension" else params)
+
     def f(theta):
-        cost = mean_cost(robot, params, to_gains(theta), variant, twin, train)[0]
+        gains, p = decode(theta)
+        cost = mean_cost(robot, p, gains, variant, twin, train)[0]
         log.append((cost, theta.tolist()))
         return cost
 
     theta0 = to_theta(start.as_vector()[[0, 2, 3, 5, 6, 8]])
-    simplex = np.vstack([theta0] + [theta0 + SIMPLEX_STEP * np.eye(6)[k] for k in range(6)])
+    if knobs == "gains+tension":
+        theta0 = np.r_[theta0, tension_theta(params)]
+    n = len(theta0)
+    simplex = np.vstack([theta0] + [theta0 + SIMPLEX_STEP * np.eye(n)[k] for k in range(n)])
     minimize(f, theta0, method="Nelder-Mead", options={"maxfev": evals, "initial_simplex": simplex, "xatol": 0.02,
                                                        "fatol": 1e-6})
     best_cost, best_theta = min(log)
-    own = to_gains(np.array(best_theta))
+    own, own_params = decode(np.array(best_theta))
     robust_val, robust_unsettled, robust_runs = mean_cost(robot, params, start, variant, twin, val)
-    own_val, own_unsettled, own_runs = mean_cost(robot, params, own, variant, twin, val)
-    return {"plant": variant.name, "index": i, "train_robust_m": log[0][0], "train_own_m": best_cost,
-            "robust_m": robust_val, "own_m": own_val, "robust_unsettled": robust_unsettled,
-            "own_unsettled": own_unsettled, "robust_runs_m": robust_runs, "own_runs_m": own_runs,
-            "robust_gains": start.as_vector().tolist(), "own_gains": own.as_vector().tolist(), "evals": len(log),
-            "wall_s": time.perf_counter() - t0}
+    own_val, own_unsettled, own_runs = mean_cost(robot, own_params, own, variant, twin, val)
+    out = {"plant": variant.name, "index": i, "train_robust_m": log[0][0], "train_own_m": best_cost,
+           "robust_m": robust_val, "own_m": own_val, "robust_unsettled": robust_unsettled,
+           "own_unsettled": own_unsettled, "robust_runs_m": robust_runs, "own_runs_m": own_runs,
+           "robust_gains": start.as_vector().tolist(), "own_gains": own.as_vector().tolist(), "evals": len(log),
+           "wall_s": time.perf_counter() - t0}
+    if knobs == "gains+tension":
+        out["robust_params"] = {k: getattr(params, k) for k in TENSION_KEYS}
+        out["own_params"] = {k: getattr(own_params, k) for k in TENSION_KEYS}
+    return out
+
+
+def own_law(params, row: dict):
+    """A record row's own law parameters: ``params`` with its searched tension terms, if any."""
+    if "own_params" not in row:
+        return params
+    return replace(params, **row["own_params"],
+                   friction_compensation_n=min(params.friction_compensation_n,
+                                               row["own_params"]["friction_compensation_max_n"]))
 
 
 def cross_row(i: int) -> list:
@@ -124,7 +163,8 @@ def cross_row(i: int) -> list:
     twin = Twin(robot, ModelOptions().for_period(params.dt_s))
     variant = variants[rows[i]["index"]]
     return [rows[i]["own_m"] if j == i else
-            mean_cost(robot, params, Gains.from_vector(np.asarray(r["own_gains"], dtype=float)), variant, twin, val)[0]
+            mean_cost(robot, own_law(params, r), Gains.from_vector(np.asarray(r["own_gains"], dtype=float)), variant,
+                      twin, val)[0]
             for j, r in enumerate(rows)]
 
 
@@ -176,7 +216,8 @@ def plot(record: dict, path) -> None:
 def table(record: dict) -> str:
     """The room table of a record (``--summary``)."""
     rows = sorted(record["plants"], key=lambda r: r["index"])
-    lines = [f"the room on `{record['robot']}`: fixed gains searched per plant ({record['evals']} evaluations on "
+    what = "fixed gains and tension terms" if record.get("knobs") == "gains+tension" else "fixed gains"
+    lines = [f"the room on `{record['robot']}`: {what} searched per plant ({record['evals']} evaluations on "
              f"{len(record['training_paths'])} training paths) against the robust set, mean cost over "
              f"{len(record['validation_paths'])} validation paths [mm]",
              f"{'plant':<28} {'robust':>8} {'own':>8} {'room':>6}  {'not settled':>11}  largest gain ratio"]
@@ -187,6 +228,10 @@ def table(record: dict) -> str:
         big = f"{float(np.max(np.maximum(ratio, 1 / ratio))):.1f}x" if ratio.size else "-"
         zeroed = int(np.sum((own == 0) & (rob > 0)))
         big += f", {zeroed} set to 0" if zeroed else ""
+        if "own_params" in r:  # the searched tension terms
+            rp, op = r["robust_params"], r["own_params"]
+            big += (f"; damping {rp['tendon_damping_n_s_m']:.0f} -> {op['tendon_damping_n_s_m']:.0f} N s/m, friction "
+                    f"ceiling {rp['friction_compensation_max_n']:.2f} -> {op['friction_compensation_max_n']:.2f} N")
         lines.append(f"{r['plant']:<28} {r['robust_m'] * 1e3:8.2f} {r['own_m'] * 1e3:8.2f} "
                      f"{100 * (1 - r['own_m'] / r['robust_m']):5.0f}%  {r['robust_unsettled']:>5} / {r['own_unsettled']:<4} "
                      f" {big}")
@@ -207,6 +252,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--twins", type=int, default=3, help="twins of the training ranges in the validation family")
     ap.add_argument("--outside", type=int, default=2, help="twins outside the training ranges besides them")
     ap.add_argument("--evals", type=int, default=24, help="Nelder-Mead evaluations per plant")
+    ap.add_argument("--knobs", choices=KNOBS, default="gains",
+                    help="what each plant's search sets: the six gains, or also the two tension terms "
+                         "(tendon damping, friction compensation ceiling)")
     ap.add_argument("--plants", help="only these plant indices (comma-separated; default: all)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="plants searched at once")
     ap.add_argument("--out", default="training/results/room", help="output folder")
@@ -259,14 +307,16 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"room_{robot.name}.json"
-    header = {"robot": robot.name, "seed": args.seed, "evals": args.evals, "training_paths": [p.name for p in train],
+    header = {"robot": robot.name, "seed": args.seed, "evals": args.evals, "knobs": args.knobs,
+              "training_paths": [p.name for p in train],
               "validation_paths": [p.name for p in val], "plant_names": [v.name for v in variants]}
     record = json.loads(path.read_text()) if path.exists() else {**header, "plants": []}
-    if {k: record.get(k) for k in header} != header:
+    if {k: record.get(k, "gains" if k == "knobs" else None) for k in header} != header:
         print(f"error: {path} holds a search with other options; move it or give another --out", file=sys.stderr)
         return 2
     todo = [i for i in wanted if i not in {r["index"] for r in record["plants"]}]
-    _JOB.update(robot=robot, params=params, start=start, variants=variants, train=train, val=val, evals=args.evals)
+    _JOB.update(robot=robot, params=params, start=start, variants=variants, train=train, val=val, evals=args.evals,
+                knobs=args.knobs)
     t0 = time.perf_counter()
     if args.workers > 1 and len(todo) > 1:
         import multiprocessing

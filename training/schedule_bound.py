@@ -2,6 +2,8 @@
 actor network's weights, scored as the fixed baselines were tuned (issue 16, deliverable 3).
 
     .venv/bin/python training/schedule_bound.py --robot default --plant pcc [--evals 300] [--resume]
+    OMP_NUM_THREADS=1 .venv/bin/python training/schedule_bound.py --robot default --plant twin --family robust \
+        --observation scaled+history --paths 4 --val-paths 3 --evals 120   # issue 27's bound
     .venv/bin/python training/schedule_bound.py --summary [training/results/bound]   # the results' table
 
 A diagnostic, not the product: it says how much better than the fixed baseline a schedule
@@ -18,7 +20,10 @@ the PyTorch default initialization of the hidden layers (seeded) and a zero outp
 step ``--sigma``, ``--popsize`` candidates a generation. Cost of a candidate: the mean RMSE
 over the training paths (``benchmark.training_paths`` with ``--seed``: the baselines'
 training paths, cut to their first ``--window-s`` seconds) and plants (``tune_compliance.PlantSet``:
-the PCC plant, or the nominal twin and one randomized twin), a failed run costing
+the PCC plant, or the nominal twin and ``--twins`` randomized ones (1), or with ``--family robust``
+the robust family, ``tune_compliance.robust_family``: cameras late and noisy, ``--twins`` twins
+of the training ranges (3) and the ranges' hardest corners, the plants a tuner that adapts to the
+plant is for), a failed run costing
 ``tune_compliance.FAILURE_COST_M``. Validation, never searched on: ``--val-paths`` whole paths
 of seed ``seed + 1`` on the plants of that seed (the baselines' validation set), for the
 baseline and for the best candidate of every ``--val-every`` generations; the candidate with
@@ -32,7 +37,11 @@ the mean over the first two paths on the first plant with every gain x1.5 (``Sca
 so a schedule must keep the baselines' gain margin; the record then holds the nominal
 validation cost beside it.
 
-Writes ``--out``/bound_ROBOT_PLANT[_fixed|_from_fixed][_margin][_OBSERVATION].json (every
+The loop is the installed fixed baseline's (``--law-params installed``: its period, tendon
+damping and friction compensation, which the actor file then carries as ``mtj_params``), or
+the law's defaults (``generic``, the records before that option).
+
+Writes ``--out``/bound_ROBOT_PLANT[_fixed|_from_fixed][_margin][_OBSERVATION][_robust][_installed].json (every
 generation: costs, sigma, validation; resumable from its ``.pkl`` with ``--resume``, which
 refuses a search saved with other options) and the ``.npz`` of the same name (the best actor,
 a ``DRLGainTuner`` file), and prints a table with wall time and peak memory. With
@@ -59,7 +68,7 @@ import numpy as np  # noqa: E402
 
 from tdcr_twin.tasks.benchmark import training_paths  # noqa: E402
 from tdcr_twin.control import FixedGains, ScaledGains  # noqa: E402
-from tdcr_twin.control.baselines import compliance_gains, compliance_params  # noqa: E402
+from tdcr_twin.control.baselines import compliance_gains  # noqa: E402
 from tdcr_twin.control.drl import DRLGainTuner, save_actor  # noqa: E402
 from tdcr_twin.envs.gain_tuning import OBSERVATIONS, MTJGainTuningEnv  # noqa: E402
 from tdcr_twin.robot import load  # noqa: E402
@@ -151,6 +160,10 @@ def summary(folder: Path) -> list[str]:
             kind = "schedule (whole actor)"
         if r.get("observation", "scaled") != "scaled":
             kind += f", {r['observation']} observation"
+        if r.get("family", "nominal") != "nominal":
+            kind += f", {r['family']} family"
+        if r.get("law_params", "generic") != "generic":
+            kind += f", {r['law_params']} law parameters"
         if r.get("margin"):
             kind += ", with gain margin"
             base_nom = b["validation_nominal_m"]
@@ -176,6 +189,9 @@ def main(argv=None) -> int:
     ap.add_argument("--robot", default="default", help="preset name or robot TOML file")
     ap.add_argument("--plant", choices=("pcc", "twin"), required=True)
     ap.add_argument("--observation", choices=OBSERVATIONS, default="scaled", help="the environment's observation")
+    ap.add_argument("--law-params", choices=("installed", "generic"), default="installed",
+                    help="the compliance law's parameters: the installed fixed baseline's (its period, tendon damping "
+                         "and friction compensation) or the law's defaults (the records before this option)")
     ap.add_argument("--max-level-step", type=float, help="the environment's max_level_step (default: none)")
     ap.add_argument("--start-from", metavar="NPZ",
                     help="start with the output biases of this search result (e.g. a --fixed-only one)")
@@ -183,6 +199,10 @@ def main(argv=None) -> int:
                     help="search the output layer's 9 biases only: the best fixed gains of the same cost and map")
     ap.add_argument("--margin", action="store_true",
                     help="score with the baselines' gain margin (the worse of nominal and every gain x1.5)")
+    ap.add_argument("--family", choices=("nominal", "robust"), default="nominal",
+                    help="the twin plants: the nominal twin and --twins randomized ones, or the robust family "
+                         "(tune_compliance.robust_family: cameras late and noisy, --twins twins, the ranges' corners)")
+    ap.add_argument("--twins", type=int, help="randomized twins of the family (default: 1 nominal, 3 robust)")
     ap.add_argument("--seed", type=int, default=0, help="training paths, twins and initialization (validation: seed + 1)")
     ap.add_argument("--paths", type=int, default=6, help="training paths")
     ap.add_argument("--window-s", type=float, default=10.0, help="training paths cut to this length [s] (0: whole)")
@@ -199,11 +219,15 @@ def main(argv=None) -> int:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
     if not (args.sigma > 0 and args.window_s >= 0):
         ap.error("--sigma must be > 0 and --window-s >= 0")
+    if args.twins is None:
+        args.twins = 3 if args.family == "robust" else 1
+    if args.twins < 0 or (args.family == "robust" and args.plant != "twin"):
+        ap.error("--twins must be >= 0, and --family robust needs --plant twin")
     t_start = time.perf_counter()
     robot = load(args.robot)
-    params = compliance_params()
-    env = MTJGainTuningEnv(robot, "pcc", law="compliance", action_map="log_residual", observation=args.observation,
-                           max_level_step=args.max_level_step)
+    env = MTJGainTuningEnv(robot, args.plant, randomize=False, law="compliance", action_map="log_residual",
+                           observation=args.observation, max_level_step=args.max_level_step, law_params=args.law_params)
+    params = env.params  # the loop the baseline's gains run in: its period, damping and friction terms
     actor_config = {**env.actor_config(), "plant": args.plant,
                     "gain_base": compliance_gains(robot.name, args.plant).as_vector().tolist()}
     shape = ActorShape(len(actor_config["obs_scale"]))
@@ -212,11 +236,16 @@ def main(argv=None) -> int:
     suffix = ("_fixed" if args.fixed_only else ("_from_fixed" if args.start_from else "")) + ("_margin" if args.margin else "")
     if args.observation != "scaled":
         suffix += "_" + args.observation.replace("+", "_")
+    if args.family != "nominal":
+        suffix += "_" + args.family
+    if args.law_params != "generic":
+        suffix += "_" + args.law_params
     stem = out / f"bound_{robot.name}_{args.plant}{suffix}"
     print(f"drawing {args.paths} training and {args.val_paths} validation paths ...", file=sys.stderr, flush=True)
     train = [window(p, args.window_s or None) for p in training_paths(robot, np.random.default_rng(args.seed), args.paths)]
     val = training_paths(robot, np.random.default_rng(args.seed + 1), args.val_paths)
-    plants, val_plants = PlantSet(robot, args.plant, 1, args.seed), PlantSet(robot, args.plant, 1, args.seed + 1)
+    plants, val_plants = (PlantSet(robot, args.plant, args.twins, seed, args.family, dt_s=params.dt_s)
+                          for seed in (args.seed, args.seed + 1))
 
     x0 = shape.initial(np.random.default_rng(args.seed))
     if args.start_from:  # the constant action of an earlier result: a schedule around the best fixed gains
@@ -250,6 +279,7 @@ def main(argv=None) -> int:
         state = pickle.loads(stem.with_suffix(".pkl").read_bytes())
         es, record = state["es"], state["record"]
         differ = [k for k, v in (("start_from", args.start_from), ("observation", args.observation),
+                                 ("family", args.family), ("twins", args.twins), ("law_params", args.law_params),
                                  ("margin", args.margin), ("fixed_only", args.fixed_only)) if record.get(k) != v]
         if differ:
             ap.error(f"--resume: the search saved in {stem.with_suffix('.pkl')} was run with other "
@@ -267,6 +297,7 @@ def main(argv=None) -> int:
             margin = {"validation_nominal_m": base_nom, "start_validation_nominal_m": zero_nom}
         record = {"command": "python training/schedule_bound.py " + " ".join(argv),
                   "robot": robot.name, "plant": args.plant, "observation": args.observation,
+                  "family": args.family, "twins": args.twins, "law_params": args.law_params,
                   "parameters": 9 if args.fixed_only else shape.size, "fixed_only": args.fixed_only,
                   "start_from": args.start_from, "margin": args.margin,
                   "training_paths": [p.name for p in train], "validation_paths": [p.name for p in val],

@@ -29,6 +29,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .fuzzy import FuzzyGainTuner
 from .mtj import LAWS, Gains, MTJParams
 from .online_jacobian import OnlineJacobianParams
@@ -36,7 +38,7 @@ from .tuners import FixedGains
 
 __all__ = ["BASELINES", "COMPLIANCE_BASELINES", "COMPLIANCE_FILE", "CONTROLLERS", "DEFAULT_POLICY",
            "IDENTIFIED_SUFFIX", "LAWS", "MTJ_CONTROLLERS", "ONLINE_JACOBIAN_FILE", "baseline_arm", "baseline_params", "compliance_fuzzy", "compliance_gains",
-           "compliance_params", "default_law", "identified_from", "make_controller", "make_tuner", "online_jacobian_entry", "shipped_policy"]
+           "actor_params", "compliance_params", "default_law", "law_overrides", "identified_from", "make_controller", "make_tuner", "online_jacobian_entry", "shipped_policy"]
 
 # The paper law's baselines, per robot: fixed gains in eq. 14 order (K_P x, y, z; K_I x, y, z;
 # K_D x, y, z), and the fuzzy tuner's per-axis [low, high] of each gain and its input scales;
@@ -137,6 +139,29 @@ def compliance_params(**overrides) -> MTJParams:
     """MTJ parameters of the compliance-normalized law as its baselines run it (h off, 50 ms
     period, ``COMPLIANCE_LAW``)."""
     return MTJParams(**{"use_h": False, "law": "compliance", **COMPLIANCE_LAW, **overrides})
+
+
+def law_overrides(params: MTJParams) -> dict:
+    """The fields of ``params`` that differ from its law's parameters as the baselines run it
+    (``compliance_params()`` or ``baseline_params()``), JSON-able: what an actor file carries
+    (config ``mtj_params``) so that it runs the loop it was trained in."""
+    from dataclasses import fields
+
+    ref = compliance_params() if params.law == "compliance" else baseline_params()
+    out = {}
+    for f in fields(MTJParams):
+        v, r = getattr(params, f.name), getattr(ref, f.name)
+        if not np.array_equal(np.asarray(v, dtype=object), np.asarray(r, dtype=object)):
+            out[f.name] = np.asarray(v).tolist() if isinstance(v, np.ndarray) else v
+    return out
+
+
+def actor_params(tuner, **overrides) -> MTJParams:
+    """The MTJ parameters an exported actor's gains are for: its config's law as the baselines
+    run it, with the config's ``mtj_params`` (the loop it was trained in; actor files from
+    before that key run the law's defaults) and then ``overrides``."""
+    base = compliance_params if tuner.law == "compliance" else baseline_params
+    return base(**{**tuner.config.get("mtj_params", {}), **overrides})
 
 
 def _compliance_entry(robot_name: str, plant: str) -> dict | None:
@@ -276,7 +301,7 @@ def make_controller(controller: str, robot_name: str, plant: str, *, law: str | 
                            else policy)
         if law is not None and law != tuner.law:
             raise ValueError(f"the DRL actor sets the {tuner.law} law's gains; it cannot run the {law} law")
-        return tuner, (baseline_params if tuner.law == "paper" else compliance_params)(**param_overrides)
+        return tuner, actor_params(tuner, **param_overrides)
     law = default_law(controller) if law is None else law
     if law == "paper":
         return make_tuner(controller, robot_name, gains=gains, policy=policy), baseline_params(**param_overrides)

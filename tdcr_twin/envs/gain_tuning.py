@@ -6,7 +6,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..control.baselines import BASELINES, baseline_params, compliance_gains, compliance_params
+from ..control.baselines import (BASELINES, baseline_params, compliance_gains, compliance_params,
+                                 compliance_tuned_params, law_overrides)
 from ..control.drl import StateHistory, gains_from_levels, gains_from_residual
 from ..control.mtj import Gains, MTJController, MTJParams
 from ..control.tuners import agent_state
@@ -160,7 +161,11 @@ class MTJGainTuningEnv(gym.Env):
     baselines' of ``law``), ``law`` "paper" | "compliance", ``action_map`` "levels" |
     "log_residual" (the compliance law needs the latter), ``gain_decades`` (2), ``kd_offset_s``
     (0.01), ``observation``, ``tension_unit_n``, ``error_rate_unit_m_s``, ``reference``,
-    ``n_paths`` (16), ``paths_seed`` (0), ``episode_s``, ``preroll_s`` (10), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
+    ``n_paths`` (16), ``paths_seed`` (0), ``episode_s``, ``preroll_s`` (10), ``law_params`` "generic"
+    (the law as the baselines run it, ``compliance_params()``) | "installed" (the compliance law
+    with the arm's installed fixed baseline's tuned parameters for the plant: its period, tendon
+    damping, friction compensation; the loop the residual's baseline gains were tuned in; the
+    actor file carries them as ``mtj_params``), ``render_mode`` None | "rgb_array" (twin only; ``cam_iso``, 480x360).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -178,11 +183,11 @@ class MTJGainTuningEnv(gym.Env):
                  reference: str = "moves", n_paths: int = 16, paths_seed: int = 0, episode_s: float | None = None,
                  preroll_s: float = 10.0, max_level_step: float | None = None, reward: str = "sse",
                  gain_scale: tuple[float, float] = (1.0, 1.0), history_steps: int = 4, history_stride: int = 5,
-                 render_mode: str | None = None):
+                 law_params: str = "generic", render_mode: str | None = None):
         self.robot = robot if isinstance(robot, Robot) else load(robot)
         choices = (("law", law, ("paper", "compliance")), ("action_map", action_map, ("levels", "log_residual")),
                    ("observation", observation, OBSERVATIONS), ("reference", reference, REFERENCES),
-                   ("reward", reward, ("sse", "abs")))
+                   ("reward", reward, ("sse", "abs")), ("law_params", law_params, ("generic", "installed")))
         for name, value, allowed in choices:
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
@@ -252,7 +257,11 @@ class MTJGainTuningEnv(gym.Env):
         self.saturation_steps, self.n_moves, self.move_s = saturation_steps, n_moves, tuple(move_s)
         self.initial_tension_max_n = float(initial_tension_max_n)
         self.noise_range_m, self.delay_range_steps = tuple(noise_range_m), tuple(delay_range_steps)
-        if mtj_params is None:
+        if law_params == "installed" and (law != "compliance" or mtj_params is not None):
+            raise ValueError("law_params='installed' needs law='compliance' and no mtj_params")
+        if mtj_params is None and law_params == "installed":  # the loop the fixed baseline runs
+            mtj_params = compliance_params(**compliance_tuned_params(self.robot.name, "pcc" if plant == "pcc" else "twin"))
+        elif mtj_params is None:
             mtj_params = baseline_params() if law == "paper" else compliance_params()
         if mtj_params.law != law:
             raise ValueError(f"mtj_params run the {mtj_params.law!r} law, the environment's law is {law!r}")
@@ -331,6 +340,7 @@ class MTJGainTuningEnv(gym.Env):
         environment's observation and an action into gains."""
         cfg = {"obs_scale": self._obs_scale.tolist(), "obs_clip": np.column_stack(self._obs_clip).tolist(),
                "robot": self.robot.name, "dt_s": self.params.dt_s, "law": self.law, "action_map": self.action_map,
+               "mtj_params": law_overrides(self.params),
                "inputs": "state+error_rate" if self.observation_kind == "scaled+error_rate" else "state",
                "plant": self.plant_name}
         if self.history is not None:

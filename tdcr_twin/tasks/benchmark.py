@@ -322,7 +322,7 @@ def _drl_compliance() -> ControllerSpec:
                              "(training/ship_policy.py --name drl_mtj_ROBOT_PLANT)")
         return tuner
 
-    return ControllerSpec("drl-compliance", factory, lambda robot, plant_name: compliance_params())
+    return ControllerSpec("drl-compliance", factory, lambda robot, plant_name: make_controller("drl", robot.name, plant_name)[1])
 
 
 # The built-in controllers: the paper's law with its fixed, fuzzy and DRL tuners (the paper

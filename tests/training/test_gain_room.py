@@ -90,3 +90,24 @@ def test_cross_runs_every_plants_gains_on_every_plant_row_by_plant(tmp_path, cap
     out = capsys.readouterr().out
     assert "plant-aware against one set" in out and "mean" in out
     assert (tmp_path / "room_default.png").stat().st_size > 10_000
+
+
+def test_the_tension_terms_round_trip_and_a_short_search_records_them(tmp_path, capsys):
+    from tdcr_twin.control.baselines import make_controller
+
+    _, params = make_controller("fixed", "default", "twin")
+    back = gain_room.with_tension(params, gain_room.tension_theta(params))
+    assert back.tendon_damping_n_s_m == pytest.approx(params.tendon_damping_n_s_m)
+    assert back.friction_compensation_max_n == pytest.approx(params.friction_compensation_max_n)
+    low = gain_room.with_tension(params, np.log([5.0, 0.5]))  # below the offset: no damping; the start capped
+    assert low.tendon_damping_n_s_m == 0.0 and low.friction_compensation_n == 0.5
+    argv = ["--robot", "default", "--evals", "3", "--paths", "1", "--val-paths", "1", "--twins", "0",
+            "--outside", "0", "--plants", "0", "--workers", "1", "--knobs", "gains+tension", "--out", str(tmp_path)]
+    assert gain_room.main(argv) == 0
+    (r,) = json.loads((tmp_path / "room_default.json").read_text())["plants"]
+    assert r["robust_params"]["tendon_damping_n_s_m"] == params.tendon_damping_n_s_m
+    assert set(r["own_params"]) == set(gain_room.TENSION_KEYS)
+    assert gain_room.own_law(params, r).tendon_damping_n_s_m == pytest.approx(r["own_params"]["tendon_damping_n_s_m"])
+    assert gain_room.own_law(params, {"own_gains": []}) is params  # a gains-only row runs the robust law
+    assert "friction ceiling" in capsys.readouterr().out
+    assert gain_room.main(argv[:-4] + ["--out", str(tmp_path)]) == 2  # a gains-only search is not this record

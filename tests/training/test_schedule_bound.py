@@ -37,14 +37,15 @@ def test_the_search_starts_at_the_plants_baseline_gains():
 def test_tiny_search_writes_its_record_and_actor(tmp_path, capsys):
     assert main(["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--evals", "4", "--popsize", "4",
                  "--window-s", "2", "--val-every", "1", "--fixed-only", "--out", str(tmp_path)]) == 0
-    rec = json.loads((tmp_path / "bound_default_pcc_fixed.json").read_text())
+    rec = json.loads((tmp_path / "bound_default_pcc_fixed_installed.json").read_text())
     assert rec["evals"] == 4 and len(rec["generations"]) == 1
     assert rec["baseline"]["start_validation_m"] == pytest.approx(rec["baseline"]["validation_m"])
     assert rec["baseline"]["start_training_m"] == pytest.approx(rec["baseline"]["training_m"])
     # the result is the better of the start and the validated candidates: never worse than the baseline
     assert rec["best"]["validation_m"] == min(rec["baseline"]["validation_m"], rec["generations"][0]["validation_m"])
-    tuner = DRLGainTuner.load(tmp_path / "bound_default_pcc_fixed.npz")
+    tuner = DRLGainTuner.load(tmp_path / "bound_default_pcc_fixed_installed.npz")
     assert tuner.law == "compliance" and tuner.config["plant"] == "pcc"
+    assert rec["family"] == "nominal" and rec["law_params"] == "installed" and "mtj_params" in tuner.config
     assert "val gain" in capsys.readouterr().out
 
 
@@ -64,7 +65,7 @@ def test_margin_search_selects_on_the_baselines_margin_cost_and_keeps_the_nomina
 
     assert main(["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--evals", "2", "--popsize", "2",
                  "--window-s", "2", "--val-every", "1", "--fixed-only", "--margin", "--out", str(tmp_path)]) == 0
-    rec = json.loads((tmp_path / "bound_default_pcc_fixed_margin.json").read_text())
+    rec = json.loads((tmp_path / "bound_default_pcc_fixed_margin_installed.json").read_text())
     b = rec["baseline"]
     assert rec["margin"] and b["start_validation_m"] == pytest.approx(b["validation_m"])
     # the search's cost is the baselines' own: tune_compliance.candidate_cost of the baseline gains
@@ -91,10 +92,17 @@ def test_resume_refuses_a_search_saved_with_other_options(tmp_path, capsys):
     tiny = ["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--popsize", "2", "--window-s", "1",
             "--val-every", "1", "--out", str(tmp_path)]
     assert main(tiny + ["--fixed-only", "--evals", "2"]) == 0
-    first, other = tmp_path / "bound_default_pcc_fixed.npz", tmp_path / "other.npz"
+    first, other = tmp_path / "bound_default_pcc_fixed_installed.npz", tmp_path / "other.npz"
     shutil.copy(first, other)
     assert main(tiny + ["--start-from", str(first), "--evals", "2"]) == 0  # bound_default_pcc_from_fixed.*
     capsys.readouterr()
     with pytest.raises(SystemExit):  # the same file name, another start: not the search that was saved
         main(tiny + ["--start-from", str(other), "--evals", "4", "--resume"])
     assert "was run with other start_from" in capsys.readouterr().err
+
+
+def test_the_robust_family_needs_the_twin(capsys):
+    for argv in (["--plant", "pcc", "--family", "robust"], ["--plant", "twin", "--twins", "-1"]):
+        with pytest.raises(SystemExit):
+            main(argv)
+        assert "--family robust needs --plant twin" in capsys.readouterr().err

@@ -210,3 +210,37 @@ def test_the_paper_law_baselines_are_the_tuning_results_as_written_by_write_base
     from training.write_baselines import table
 
     assert table() == BASELINES
+
+
+def test_an_actor_trained_in_the_installed_loop_runs_that_loop():
+    """An actor file carries the law parameters it was trained with (``mtj_params``): the drl
+    controller then runs the fixed baseline's loop (its period, tendon damping and friction
+    terms), not the law's defaults; a file without them runs the defaults, as before."""
+    from dataclasses import replace
+
+    from tdcr_twin.control import baselines
+    from tdcr_twin.control.drl import DRLGainTuner
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    def same(a, b):  # MTJParams holds arrays: compare field by field (what law_overrides does)
+        return a.law == b.law and baselines.law_overrides(a) == baselines.law_overrides(b)
+
+    _, fixed = make_controller("fixed", "long", "twin")
+    assert fixed.tendon_damping_n_s_m > 0 and fixed.dt_s != baselines.compliance_params().dt_s
+    overrides = baselines.law_overrides(fixed)
+    assert same(baselines.compliance_params(**overrides), fixed)  # what the file carries rebuilds the loop
+    assert "tendon_damping_n_s_m" in overrides and "use_h" not in overrides  # only what differs
+    assert baselines.law_overrides(baselines.compliance_params()) == {}
+    env = MTJGainTuningEnv("long", "twin", randomize=False, law="compliance", action_map="log_residual",
+                           observation="scaled", law_params="installed")
+    assert same(env.params, fixed)
+    weights = [(np.zeros((4, 12)), np.zeros(4)), (np.zeros((9, 4)), np.zeros(9))]
+    tuner = DRLGainTuner(weights, env.actor_config())
+    assert same(baselines.actor_params(tuner), fixed)
+    assert same(baselines.actor_params(tuner, dt_s=0.05), replace(fixed, dt_s=0.05))  # overrides on top
+    old = DRLGainTuner(weights, {k: v for k, v in env.actor_config().items() if k != "mtj_params"})
+    assert same(baselines.actor_params(old), baselines.compliance_params())
+    with pytest.raises(ValueError, match="law_params='installed' needs law='compliance'"):
+        MTJGainTuningEnv("long", "twin", law="paper", law_params="installed")
+    with pytest.raises(ValueError, match="law_params must be one of"):
+        MTJGainTuningEnv("long", "twin", law="compliance", action_map="log_residual", law_params="tuned")
