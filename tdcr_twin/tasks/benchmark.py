@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..control.baselines import baseline_params, compliance_params, make_controller, make_tuner
+from ..control.baselines import baseline_params, make_controller, make_tuner
 from ..control import build_controller
 from ..pcc.inverse import tensions_for_bending
 from ..pcc.statics import PCCStatics, StaticsConvergenceError
