@@ -34,7 +34,8 @@ DEFAULT_CONFIG = {
     "exploration": {"kind": "gaussian", "sigma_init": 0.3, "sigma_end": 0.05, "annealing_fraction": 0.6},
     "collector": {"total_frames": 30_000, "frames_per_batch": 200, "init_random_frames": 2000, "workers": 1,
                   "backend": "auto", "ray_address": None, "ray_cpus_per_worker": 1},
-    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15", "paths": 6, "margin": False},
+    "eval": {"every_episodes": 50, "duration_s": None, "trajectory": "eq15", "paths": 6, "margin": False,
+             "family": "nominal"},
     "checkpoint": {"every_episodes": 50},
     "threads": 1,
 }
@@ -147,7 +148,8 @@ SCHEMA = {
                   "backend": Key(str, choices=BACKENDS), "ray_address": Key(str, optional=True),
                   "ray_cpus_per_worker": Key(float, ">= 0")},
     "eval": {"every_episodes": Key(int, ">= 1"), "duration_s": Key(float, "> 0", optional=True),
-             "trajectory": Key(str, check=trajectory_problem), "paths": Key(int, ">= 1"), "margin": Key(bool)},
+             "trajectory": Key(str, check=trajectory_problem), "paths": Key(int, ">= 1"), "margin": Key(bool),
+             "family": Key(str, choices=("nominal", "robust"))},
     "checkpoint": {"every_episodes": Key(int, ">= 1")},
     "threads": Key(int, ">= 1"),
 }
@@ -262,6 +264,9 @@ def validate_config(cfg: dict) -> dict:
     if not d["allow_no_updates"] and (problem := no_update_problem(new)):
         raise ConfigError(f"{problem}: the run would make no DDPG update and export an untrained actor "
                           "(set ddpg.allow_no_updates=true for a run that only collects)")
+    if new["eval"]["family"] != "nominal" and (new["eval"]["trajectory"] != VALIDATION or new["env"]["plant"] != "twin"):
+        raise ConfigError("eval.family 'robust' needs eval.trajectory='validation' and env.plant='twin' (the robust "
+                          "family is of twins)")
     if new["eval"]["margin"] and new["eval"]["trajectory"] != VALIDATION:
         raise ConfigError(f"eval.margin needs eval.trajectory={VALIDATION!r} (the margin cost is the validation "
                           f"paths'), got {new['eval']['trajectory']!r}")

@@ -85,12 +85,14 @@ _VALIDATION_PLANTS: dict = {}
 
 
 def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: int, margin: bool = False,
-                        note: Note | None = None) -> dict:
+                        note: Note | None = None, family: str = "nominal") -> dict:
     """The exported actor's mean RMSE over the validation paths of the training path generator
     (``gain_tuning.training_pool`` with ``seed``: ``benchmark.training_paths`` redrawn up to 30
     times, so that more than six can be drawn; the environment trains on ``seed - 1``'s) on
     its plant: the PCC plant, or the nominal twin and one randomized twin of ``seed``
-    (``tune_compliance.PlantSet``), a failed run costing ``tune_compliance.FAILURE_COST_M``:
+    (``tune_compliance.PlantSet``; ``family="robust"``: the robust family of ``seed`` with
+    three twins, ``tune_compliance.robust_family``, late cameras and the ranges' corners, whose
+    cost is, as the searches', half the mean and half the worst run), a failed run costing ``tune_compliance.FAILURE_COST_M``:
     the compliance baselines' validation cost, so the two compare. ``margin``: ``mean_m`` is
     the baselines' margin cost instead (``tune_compliance.candidate_cost``: the worse of that
     and the first two paths with every gain x1.5), ``nominal_m`` the mean RMSE. ``note``: a
@@ -100,7 +102,7 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     from tdcr_twin.control.drl import DRLGainTuner
     from tdcr_twin.envs.gain_tuning import training_pool
     from tdcr_twin.robot import load
-    from training.tune_compliance import GAIN_MARGIN, MARGIN_PATHS, PlantSet, margin_cost, run_cost
+    from training.tune_compliance import GAIN_MARGIN, MARGIN_PATHS, PlantSet, set_value, margin_cost, run_cost
 
     robot = load(robot_name)
     tuner = DRLGainTuner.load(actor_file)
@@ -109,17 +111,21 @@ def evaluate_validation(actor_file: Path, robot_name: str, n_paths: int, seed: i
     paths = training_pool(robot, n_paths, seed)  # made once per process, like the environment's
     if note is not None:  # drawing them takes seconds a path, the first time
         note(f"{n_paths} validation path{'s' * (n_paths != 1)} of seed {seed} ready ({time.perf_counter() - t0:.1f} s)")
-    key = (robot_name, n_paths, seed, plant)
-    if key not in _VALIDATION_PLANTS:  # the twins made once per run, not at every evaluation
-        _VALIDATION_PLANTS[key] = PlantSet(robot, plant, 1, seed)
-    plants = _VALIDATION_PLANTS[key]
     params = actor_params(tuner)
-    names = ["PCC plant"] if plant == "pcc" else ["nominal twin"] + [
-        f"randomized twin {k}" for k in range(1, len(plants.twins))]
+    key = (robot_name, n_paths, seed, plant, family, params.dt_s)
+    if key not in _VALIDATION_PLANTS:  # the twins made once per run, not at every evaluation
+        _VALIDATION_PLANTS[key] = PlantSet(robot, plant, 3 if family == "robust" else 1, seed, family, dt_s=params.dt_s)
+    plants = _VALIDATION_PLANTS[key]
+    if plants.variants:
+        names = [v.name for v in plants.variants]
+    else:
+        names = ["PCC plant"] if plant == "pcc" else ["nominal twin"] + [
+            f"randomized twin {k}" for k in range(1, len(plants.twins))]
     costs = [timed(note, f"validation path {i}/{len(paths)}, {name}", lambda: run_cost(robot, params, tuner, p, traj))
              for i, traj in enumerate(paths, 1) for name, p in zip(names, plants.plants(params.dt_s))]
     nominal = sum(costs) / len(costs)
-    out = {"mean_m": nominal, "max_m": max(costs), "runs": len(costs), "nominal_m": nominal}
+    # the cost the searches select on: the mean, or for the robust family the mean and the worst run
+    out = {"mean_m": set_value(plants, costs), "max_m": max(costs), "runs": len(costs), "nominal_m": nominal}
     if margin:  # tune_compliance.candidate_cost, from the nominal runs above and the x1.5 ones
         # margin_cost path by path (one run each: its first plant), so that each is noted; their
         # mean is margin_cost over the paths
@@ -142,7 +148,7 @@ def evaluate_run(actor_file: Path, cfg: dict, note: Note | None = None) -> dict:
     e, env = cfg["eval"], cfg["env"]
     if e["trajectory"] == VALIDATION:
         v = evaluate_validation(actor_file, env["robot"], e["paths"], int(env.get("paths_seed", 0)) + 1,
-                                margin=e.get("margin", False), note=note)
+                                margin=e.get("margin", False), note=note, family=e.get("family", "nominal"))
         return {"rmse_mm": {"norm": v["mean_m"] * 1e3, "x": float("nan"), "y": float("nan"), "z": float("nan")},
                 "max_mm": v["max_m"] * 1e3, "nominal_mm": v["nominal_m"] * 1e3}
     t0 = time.perf_counter()

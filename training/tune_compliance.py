@@ -233,7 +233,8 @@ def _margin_jobs(make_tuner, paths) -> list:
     return [(make_tuner(GAIN_MARGIN), 0, j) for j in range(min(MARGIN_PATHS, len(paths)))]
 
 
-def _set_value(plants: PlantSet, costs) -> float:
+def set_value(plants: PlantSet, costs) -> float:
+    """The cost of a set of run costs: their mean; for the robust family with the worst run's (``WORST_WEIGHT``)."""
     if plants.family == "robust":
         return float((1 - WORST_WEIGHT) * np.mean(costs) + WORST_WEIGHT * np.max(costs))
     return float(np.mean(costs))
@@ -249,7 +250,7 @@ def set_outcome(robot, params, make_tuner, plants: PlantSet, paths) -> tuple[flo
     """``set_cost`` and how many of its runs' pre-rolls did not settle (the verdict's "not
     tracked")."""
     outcomes = _run_outcomes(robot, params, plants, paths, _set_jobs(make_tuner, plants, paths))
-    return _set_value(plants, [c for c, _ in outcomes]), sum(not ok for _, ok in outcomes)
+    return set_value(plants, [c for c, _ in outcomes]), sum(not ok for _, ok in outcomes)
 
 
 def margin_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
@@ -263,7 +264,7 @@ def candidate_cost(robot, params, make_tuner, plants: PlantSet, paths) -> float:
     runs in one batch, so that the workers share them out)."""
     jobs = _set_jobs(make_tuner, plants, paths)
     costs = _run_costs(robot, params, plants, paths, jobs + _margin_jobs(make_tuner, paths))
-    return max(_set_value(plants, costs[:len(jobs)]), float(np.mean(costs[len(jobs):])))
+    return max(set_value(plants, costs[:len(jobs)]), float(np.mean(costs[len(jobs):])))
 
 
 def fuzzy_params(tuner) -> dict:

@@ -302,9 +302,11 @@ class MTJGainTuningEnv(gym.Env):
         self.controller = MTJController(self.robot, self.params)
         self._twin = None
         if plant in ("twin", "mixed"):
+            from ..sim.model import ModelOptions
             from ..sim.twin import Twin
 
-            self._twin = Twin(self.robot, scene=render_mode is not None)
+            # the twin's timestep divides the control period (10 ms: 10 ms, 50 ms: 12.5 ms)
+            self._twin = Twin(self.robot, ModelOptions().for_period(self.params.dt_s), scene=render_mode is not None)
         self._renderer = None
         self.plant = None
         self.traj = None

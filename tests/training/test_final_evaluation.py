@@ -66,3 +66,30 @@ def test_the_final_evaluation_prints_each_run_counts_in_wall_s_and_reports_the_a
     assert noted_s - 0.15 <= summary["final_eval_s"] <= span + 0.05
     assert summary["final_eval_s"] > 0.2  # two real tracking runs
     assert summary["wall_s"] >= marks["learn_wall_s"] + summary["final_eval_s"] - 0.1
+
+
+def test_an_untrained_residual_actor_in_the_installed_loop_scores_as_the_fixed_baseline_on_the_robust_family(tmp_path):
+    """The validation DDPG selects on (``eval.family="robust"``) is the searches' cost: an actor
+    whose output is zero (the residual's baseline) and that carries the installed loop scores
+    exactly what ``tune_compliance.set_cost`` gives the fixed baseline on the same plants."""
+    import numpy as np
+
+    from tdcr_twin.control.baselines import make_controller
+    from tdcr_twin.control.drl import save_actor
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv, training_pool
+    from tdcr_twin.robot import load
+    from training.evaluation import evaluate_validation
+    from training.tune_compliance import PlantSet, set_cost
+
+    env = MTJGainTuningEnv("default", "twin", randomize=False, law="compliance", action_map="log_residual",
+                           observation="scaled+history", reference="training", law_params="installed")
+    n_in = len(env.actor_config()["obs_scale"])
+    actor = save_actor(tmp_path / "zero.npz", [(np.ones((4, n_in)), np.zeros(4)), (np.zeros((9, 4)), np.zeros(9))],
+                       env.actor_config())
+    v = evaluate_validation(actor, "default", 1, 1, family="robust")
+    robot = load("default")
+    tuner, params = make_controller("fixed", "default", "twin")
+    expected = set_cost(robot, params, lambda k: tuner, PlantSet(robot, "twin", 3, 1, "robust", dt_s=params.dt_s),
+                        training_pool(robot, 1, 1))
+    assert v["runs"] == 8 and v["mean_m"] == pytest.approx(expected, rel=1e-9)
+    assert v["mean_m"] > v["nominal_m"]  # the worst run weighs in

@@ -106,6 +106,7 @@ def test_unknown_keys_and_malformed_items_are_refused(tmp_path, capsys, item, sa
     (["collector.backend=local", "collector.workers=2"], "--collector local runs one environment"),
     (["collector.ray_address=auto"], "--ray-address is for --collector ray"),
     (["eval.margin=true"], "eval.margin needs eval.trajectory='validation'"),
+    (["eval.family=robust"], "eval.family 'robust' needs eval.trajectory='validation' and env.plant='twin'"),
     (["collector.total_frames=100"], "collector.total_frames (100) must be > collector.init_random_frames (100): "
                                      "the run would make no DDPG update"),
     (["ddpg.batch_size=256", "collector.total_frames=200"],
