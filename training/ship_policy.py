@@ -91,7 +91,10 @@ def main(argv=None) -> int:
     if trajectory == "validation":
         what = (f"mean RMSE over the {cfg['eval'].get('paths', 6)} validation paths of the training path generator "
                 f"(seed {cfg['env'].get('paths_seed', 0) + 1}) on the {plant} plant"
-                + (" (nominal and one randomized twin)" if plant != "pcc" else ""))
+                + ("" if plant == "pcc" else
+                   " (the robust family: nominal, late and noisy cameras, three randomized twins, the ranges' corners;"
+                   " half the mean and half the worst run)" if cfg["eval"].get("family") == "robust" else
+                   " (nominal and one randomized twin)"))
     else:
         what = f"{trajectory} RMSE on the nominal {'PCC plant' if plant == 'pcc' else 'twin'}"
     (dest / f"{args.name}.md").write_text(
