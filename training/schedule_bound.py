@@ -140,40 +140,44 @@ def plot(record: dict, path: Path) -> Path:
     return path
 
 
+SUMMARY_HEADER = ["| arm | plant | search | evaluations | wall | baseline | start | best | change | nominal: baseline -> best |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+
+
 def summary(folder: Path) -> list[str]:
     """A table line per search result in ``folder`` (markdown): arm, plant, search, evaluations,
     wall time, the baseline's and the best validation cost (the start counts as a candidate) and
     the change; for a ``--margin`` search these are margin costs, and the last column is the
     nominal validation cost of the baseline and of the result."""
-    lines = ["| arm | plant | search | evaluations | wall | baseline | start | best | change | nominal: baseline -> best |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for f in sorted(folder.glob("bound_*.json")):
-        r = json.loads(f.read_text())
-        b, g = r["baseline"], r["generations"]
-        from_start = b["start_validation_m"] <= r["best"]["validation_m"]
-        best = b["start_validation_m"] if from_start else r["best"]["validation_m"]
-        if r.get("start_from"):
-            kind = f"schedule around {Path(r['start_from']).stem}"
-        elif r.get("fixed_only") or f.stem.endswith("_fixed"):  # (the first records had no fixed_only key)
-            kind = "output biases (fixed gains)"
-        else:
-            kind = "schedule (whole actor)"
-        if r.get("observation", "scaled") != "scaled":
-            kind += f", {r['observation']} observation"
-        if r.get("family", "nominal") != "nominal":
-            kind += f", {r['family']} family"
-        if r.get("law_params", "generic") != "generic":
-            kind += f", {r['law_params']} law parameters"
-        if r.get("margin"):
-            kind += ", with gain margin"
-            base_nom = b["validation_nominal_m"]
-            best_nom = b["start_validation_nominal_m"] if from_start else r["best"]["validation_nominal_m"]
-        else:
-            base_nom, best_nom = b["validation_m"], best
-        lines.append(f"| {r['robot']} | {r['plant']} | {kind} | {r['evals']} | {g[-1]['t_s'] if g else 0:.0f} s | "
-                     f"{b['validation_m'] * 1e3:.2f} mm | {b['start_validation_m'] * 1e3:.2f} mm | {best * 1e3:.2f} mm | "
-                     f"{100 * (best / b['validation_m'] - 1):+.0f} % | {base_nom * 1e3:.2f} -> {best_nom * 1e3:.2f} mm |")
-    return lines
+    return SUMMARY_HEADER + [summary_line(json.loads(f.read_text()), f.stem) for f in sorted(folder.glob("bound_*.json"))]
+
+
+def summary_line(r: dict, stem: str) -> str:
+    """``summary``'s table line of one record (``stem``: its file name without the suffix)."""
+    b, g = r["baseline"], r["generations"]
+    from_start = b["start_validation_m"] <= r["best"]["validation_m"]
+    best = b["start_validation_m"] if from_start else r["best"]["validation_m"]
+    if r.get("start_from"):
+        kind = f"schedule around {Path(r['start_from']).stem}"
+    elif r.get("fixed_only") or stem.endswith("_fixed"):  # (the first records had no fixed_only key)
+        kind = "output biases (fixed gains)"
+    else:
+        kind = "schedule (whole actor)"
+    if r.get("observation", "scaled") != "scaled":
+        kind += f", {r['observation']} observation"
+    if r.get("family", "nominal") != "nominal":
+        kind += f", {r['family']} family"
+    if r.get("law_params", "generic") != "generic":
+        kind += f", {r['law_params']} law parameters"
+    if r.get("margin"):
+        kind += ", with gain margin"
+        base_nom = b["validation_nominal_m"]
+        best_nom = b["start_validation_nominal_m"] if from_start else r["best"]["validation_nominal_m"]
+    else:
+        base_nom, best_nom = b["validation_m"], best
+    return (f"| {r['robot']} | {r['plant']} | {kind} | {r['evals']} | {g[-1]['t_s'] if g else 0:.0f} s | "
+            f"{b['validation_m'] * 1e3:.2f} mm | {b['start_validation_m'] * 1e3:.2f} mm | {best * 1e3:.2f} mm | "
+            f"{100 * (best / b['validation_m'] - 1):+.0f} % | {base_nom * 1e3:.2f} -> {best_nom * 1e3:.2f} mm |")
 
 
 def main(argv=None) -> int:

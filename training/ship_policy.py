@@ -10,6 +10,11 @@ Copies ``actor_best.npz`` to ``tdcr_twin/policies/NAME.npz`` and ``training.png`
 ``NAME_training.png``, and writes ``NAME.md``: the command and seed, the config, the
 training summary and the evaluations along the way.
 
+``--bound RECORD.json`` ships a direct search's result instead (``training/schedule_bound.py``:
+the ``.npz`` beside its record, the best actor on the search's validation plants, the start
+counted as a candidate): its search curve as ``NAME_training.png``, and ``NAME.md`` with the
+search's command, its table row and every validation along the way.
+
 A shipped policy is never overwritten without ``--force``: if any of the three files exists,
 nothing is written and the script exits with status 2 and one line naming them. A run folder
 without the files it needs, or a ``--name`` that is not a plain file name, is refused the same
@@ -66,13 +71,63 @@ def refusal(run: Path, dest: Path, name: str, force: bool) -> str | None:
     return None
 
 
+def bound_refusal(record: Path, dest: Path, name: str, force: bool) -> str | None:
+    """Why a direct search's result is not shipped (one line), or None (as ``refusal``)."""
+    if not (record.is_file() and record.with_suffix(".npz").is_file()):
+        return f"{record} is not a direct search's record with its actor ({record.with_suffix('.npz').name} beside it)"
+    existing = [str(f) for f in shipped_files(dest, name) if f.exists()]
+    if existing and not force:
+        return f"{', '.join(existing)} already shipped: pass --force to overwrite, or choose another --name"
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        return f"--name {name!r}: expected a plain file name (letters, digits, '_', '.', '-'), e.g. drl_mtj_default_pcc"
+    return None
+
+
+def ship_bound(record_path: Path, dest: Path, name: str) -> None:
+    """Ship a ``schedule_bound.py`` result: its actor, its search curve and its notes."""
+    from training.schedule_bound import SUMMARY_HEADER, plot, summary_line
+
+    record = json.loads(record_path.read_text())
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(record_path.with_suffix(".npz"), dest / f"{name}.npz")
+    plot(record, dest / f"{name}_training.png")
+    b, best = record["baseline"], record["best"]
+    start = best.get("generation", 0) == 0
+    row = summary_line(record, record_path.stem)
+    validations = "\n".join(f"generation {g['generation']:3d}, {g['evals']:4d} evaluations: "
+                             f"{g['validation_m'] * 1e3:.2f} mm" for g in record["generations"] if "validation_m" in g)
+    verdict = ("No searched candidate beat the start on the validation plants, so this actor is the start: its "
+               "output is the zero residual, i.e. the arm's installed fixed gains in the installed loop."
+               if start else f"The candidate of generation {best['generation']} was the best on the validation plants.")
+    (dest / f"{name}.md").write_text(
+        f"# `{name}.npz`\n\nThe best actor of a direct search (sep-CMA-ES over the actor's weights, "
+        f"`training/schedule_bound.py`) on `{record['robot']}`'s {record.get('family', 'nominal')} family of the "
+        f"{record['plant']} plant, selected on the validation plants and paths (validation cost {best['validation_m'] * 1e3:.2f} mm "
+        f"against the installed fixed gains' {b['validation_m'] * 1e3:.2f} mm). {verdict}\n\n```\n{record['command']}\n```\n\n"
+        f"({record['evals']} evaluations were run)\n\n"
+        + "\n".join(SUMMARY_HEADER) + f"\n{row}\n\n![search curve]({name}_training.png)\n\n"
+        f"Validations along the way (the best candidate of the generation):\n\n```\n{validations}\n```\n")
+
+
 def main(argv=None) -> int:
     """Ship the run (exit 0), or refuse with one line on stderr and exit 2, writing nothing."""
     ap = argparse.ArgumentParser(prog="ship_policy.py", description=__doc__.split("\n\n")[0])
-    ap.add_argument("run", help="a training run folder")
+    ap.add_argument("run", nargs="?", help="a training run folder")
+    ap.add_argument("--bound", metavar="RECORD", help="ship a direct search's result (schedule_bound.py's .json) instead")
     ap.add_argument("--name", default="drl_mtj_default", help="the policy's file name, without .npz")
     ap.add_argument("--force", action="store_true", help="overwrite a policy already shipped under --name")
     args = ap.parse_args(argv)
+    if (args.run is None) == (args.bound is None):
+        print(f"{ap.prog}: error: give a training run folder or --bound RECORD, one of them", file=sys.stderr)
+        return 2
+    if args.bound:
+        problem = bound_refusal(Path(args.bound), POLICIES, args.name, args.force)
+        if problem:
+            print(f"{ap.prog}: error: {problem}", file=sys.stderr)
+            return 2
+        ship_bound(Path(args.bound), POLICIES, args.name)
+        print(f"wrote {POLICIES / (args.name + '.npz')}, its search curve and {POLICIES / (args.name + '.md')}")
+        return 0
     run, dest = Path(args.run), POLICIES
     problem = refusal(run, dest, args.name, args.force)
     if problem:

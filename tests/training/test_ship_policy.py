@@ -90,3 +90,27 @@ def test_a_run_folder_without_its_files_is_refused_before_anything_is_written(po
     assert ship_policy.main([str(run), "--name", "trial_b"]) == 2
     assert one_error_line(capsys).endswith(f"{run} is not a finished training run: it has no actor_best.npz, eval.csv")
     assert snapshot(policies) == before
+
+
+def test_a_direct_searchs_result_ships_with_its_record_and_is_not_overwritten(tmp_path, policies, capsys):
+    from training import schedule_bound
+
+    out = tmp_path / "bound"
+    assert schedule_bound.main(["--plant", "pcc", "--paths", "1", "--val-paths", "1", "--evals", "2", "--popsize", "2",
+                                "--window-s", "1", "--val-every", "1", "--fixed-only", "--out", str(out)]) == 0
+    record = out / "bound_default_pcc_fixed_installed.json"
+    assert ship_policy.main(["--bound", str(record), "--name", "drl_mtj_try"]) == 0
+    assert (policies / "drl_mtj_try.npz").read_bytes() == record.with_suffix(".npz").read_bytes()
+    notes = (policies / "drl_mtj_try.md").read_text()
+    rec = json.loads(record.read_text())
+    assert rec["command"] in notes and f"{rec['best']['validation_m'] * 1e3:.2f} mm" in notes
+    assert ("is the start" in notes) == (rec["best"]["generation"] == 0)
+    assert (policies / "drl_mtj_try_training.png").stat().st_size > 0
+    before = snapshot(policies)
+    capsys.readouterr()
+    assert ship_policy.main(["--bound", str(record), "--name", "drl_mtj_try"]) == 2  # shipped already
+    assert "--force" in capsys.readouterr().err and snapshot(policies) == before
+    assert ship_policy.main(["--bound", str(tmp_path / "none.json"), "--name", "x"]) == 2
+    assert "is not a direct search's record" in capsys.readouterr().err
+    assert ship_policy.main([str(tmp_path), "--bound", str(record)]) == 2  # a run and a record: which?
+    assert "one of them" in capsys.readouterr().err
