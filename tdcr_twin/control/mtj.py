@@ -133,6 +133,21 @@ damping term on the camera's tip can. The high-pass keeps it off the commanded m
 whole rate held eq. 15 back to 18 mm with 300 N s/m). Measured on eq. 15, ``default``, 0.52x
 damping: 49.5 mm without, 14.5 mm with c = 100 N s/m and tau = 0.1 s (nominal 6.4 -> 4.0 mm).
 
+**Tendon damping adaptation** (``tendon_damping_adaptation_per_s`` rho,
+``tendon_damping_vibration_m_s`` s0, ``tendon_damping_max_n_s_m`` c_max): the damping an arm
+needs is not the one c was chosen for. Searched per plant (``training/gain_room.py --knobs
+gains+tension``), most plants of the validation family wanted about half the installed c and a
+twin outside the training ranges with 0.35x damping, 2-3.4 N of tendon friction and a 110 ms
+camera four times it (448 N s/m: 24.6 -> 10.0 mm), which costs the others about 30 %. With
+rho > 0 the damping adapts to the vibration it sees: s, the RMS over the tendons of the
+high-passed rate (less its mean), low-passed with ``TENDON_DAMPING_ADAPTATION_FILTER_S``, moves
+c on a log scale, d(ln c)/dt = rho (s / s0 - 1), within [``tendon_damping_n_s_m``, c_max]: a
+vibrating arm raises it until the vibration is down to s0, a quiet one lowers it back to the
+installed c. c adapts while the reference stands still (a hold: the pre-roll, a stop) and is
+frozen along a moving reference, whose own fast content reads as vibration: along a training
+path with an 8 rad/s ripple s averaged 5.9-8.9 mm/s on every plant, along one of plain moves
+1.5-2.4 mm/s and 6.7 mm/s on the vibrating twin above. The compliance law only.
+
 **Friction compensation** (``friction_compensation_n`` f, ``friction_compensation_tau_s`` tau):
 each tension gets ``f * sigma``, sigma the sign of the rate at which the law's own command
 for that tendon moves (T_P + T_I, before the tendon damping; low-passed with time constant tau;
@@ -192,6 +207,7 @@ __all__ = ["LAWS", "Gains", "MTJParams", "MTJController"]
 LAWS = ("paper", "compliance")
 FRICTION_ADAPTATION_FILTER_S = 0.5  # e_bar's low-pass [s] (module docstring, "Friction adaptation")
 FRICTION_ADAPTATION_BAND = 3.0  # f adapts while e_bar < this times friction_adaptation_error_m
+TENDON_DAMPING_ADAPTATION_FILTER_S = 0.5  # s's low-pass [s] (module docstring, "Tendon damping adaptation")
 
 
 def _is_number(value) -> bool:
@@ -311,8 +327,24 @@ class MTJParams:
     friction_adaptation_n_m_s: float = 0.0
     friction_adaptation_error_m: float = 0.002
     friction_compensation_max_n: float = 2.0
+    tendon_damping_adaptation_per_s: float = 0.0
+    tendon_damping_vibration_m_s: float = 0.005
+    tendon_damping_max_n_s_m: float = 1000.0
 
     def __post_init__(self):
+        for name, unit in (("tendon_damping_adaptation_per_s", "rate >= 0 [1/s]"),
+                           ("tendon_damping_vibration_m_s", "speed > 0 [m/s]"),
+                           ("tendon_damping_max_n_s_m", "damping >= 0 [N s/m]")):
+            v = getattr(self, name)
+            if not (_is_number(v) and (v > 0 if name == "tendon_damping_vibration_m_s" else v >= 0)):
+                raise ValueError(f"{name} must be a finite {unit}, got {v!r}")
+        if self.tendon_damping_adaptation_per_s > 0:
+            if self.law != "compliance":
+                raise ValueError("tendon_damping_adaptation_per_s applies to the compliance law only")
+            if not self.tendon_damping_max_n_s_m >= self.tendon_damping_n_s_m > 0:
+                raise ValueError(f"tendon_damping_adaptation_per_s needs 0 < tendon_damping_n_s_m "
+                                 f"({self.tendon_damping_n_s_m}) <= tendon_damping_max_n_s_m "
+                                 f"({self.tendon_damping_max_n_s_m})")
         if not (_is_number(self.friction_compensation_n) and self.friction_compensation_n >= 0):
             raise ValueError(f"friction_compensation_n must be a finite tension >= 0 [N], got "
                              f"{self.friction_compensation_n!r}")
@@ -416,6 +448,8 @@ class MTJController:
         self._lengths_prev = None
         self.length_velocity = None  # filtered tendon-length rates [m/s] (tendon_damping_n_s_m)
         self._length_velocity_slow = None  # their low-passed part (tendon_damping_highpass_s)
+        self.damping_n_s_m = self.params.tendon_damping_n_s_m  # c now (adapted: tendon_damping_adaptation_per_s)
+        self.vibration_m_s = 0.0  # s, the low-passed RMS of the damped rates [m/s]
         self._command_prev = None  # the last raw tensions [N] (friction_compensation_n)
         self.command_rate = np.zeros(self.robot.n_tendons)  # their low-passed rate [N/s]
         self.friction_sign = np.zeros(self.robot.n_tendons)  # sigma, the compensation's sign per tendon
@@ -536,7 +570,16 @@ class MTJController:
             self._length_velocity_slow = self._length_velocity_slow + (1.0 - np.exp(-self.params.dt_s / tau)) * (
                 v - self._length_velocity_slow)
             v = v - self._length_velocity_slow
-        d = self.params.tendon_damping_n_s_m * v
+        p = self.params
+        if p.tendon_damping_adaptation_per_s > 0:  # module docstring, "Tendon damping adaptation"
+            fast = v - v.mean()
+            self.vibration_m_s += (1.0 - np.exp(-p.dt_s / TENDON_DAMPING_ADAPTATION_FILTER_S)) * (
+                float(np.sqrt(np.mean(fast ** 2))) - self.vibration_m_s)
+        if p.tendon_damping_adaptation_per_s > 0 and self._holding:
+            rate = p.tendon_damping_adaptation_per_s * (self.vibration_m_s / p.tendon_damping_vibration_m_s - 1.0)
+            self.damping_n_s_m = float(np.clip(self.damping_n_s_m * np.exp(rate * p.dt_s), p.tendon_damping_n_s_m,
+                                               p.tendon_damping_max_n_s_m))
+        d = self.damping_n_s_m * v
         return d - d.mean()
 
     def _friction_sign(self, command_n) -> np.ndarray:
@@ -591,6 +634,6 @@ class MTJController:
         self._at_limit = T >= self.slack.limit_n
         self.saturated = bool(self._at_limit.any())
         self.last = {"error_m": e, "error_rate_m_s": edot, "force_n": F, "h": h, "raw_tensions_n": raw_T,
-                     "command_n": command, "friction_n": self.friction_n, "compliance_max_m_n": lam_max,
+                     "command_n": command, "friction_n": self.friction_n, "damping_n_s_m": self.damping_n_s_m, "compliance_max_m_n": lam_max,
                      "governing": self.governing}
         return T

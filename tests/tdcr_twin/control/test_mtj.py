@@ -371,6 +371,52 @@ def test_tendon_damping_opposes_the_fast_part_of_each_tendon_s_length_rate():
         MTJParams(law="compliance", tendon_damping_highpass_s=-1.0)
 
 
+def test_tendon_damping_adapts_to_the_vibration_at_a_hold_and_only_there():
+    """d(ln c)/dt = rho (s / s0 - 1) within [c0, c_max] while the reference stands still: a
+    vibration of the lengths above s0 raises c at that rate (closed form once s has settled),
+    still lengths bring it back down to c0 and no lower, a moving reference freezes it; the
+    adaptation is off by default and bad values are refused."""
+    from tdcr_twin.control.mtj import TENDON_DAMPING_ADAPTATION_FILTER_S
+
+    robot = preset("default")
+    dt, rho, s0 = 0.01, 2.0, 0.004
+    p = MTJParams(dt_s=dt, law="compliance", use_h=False, velocity_filter_s=0.0, tendon_damping_n_s_m=100.0,
+                  tendon_damping_adaptation_per_s=rho, tendon_damping_vibration_m_s=s0, tendon_damping_max_n_s_m=400.0)
+    ctl = MTJController(robot, p)
+    L0 = np.asarray(_rest_lengths(robot))
+    pattern = np.array([1, -1, 1, -1, 1, -1], dtype=float)  # zero mean: all of it is "fast"
+    ctl._holding = True
+    amplitude = 0.012 * dt  # a length step of 0.12 mm a period: a rate of 12 mm/s, its sign flipping each period
+    for k in range(400):  # 4 s: s settles at 12 mm/s = 3 s0, c climbs at up to 2 rho = 4 /s to c_max
+        ctl._tendon_damping(L0 + amplitude * (k % 2) * pattern)
+    assert ctl.vibration_m_s == pytest.approx(0.012, rel=0.05)
+    assert ctl.damping_n_s_m == 400.0  # at the ceiling
+    c_before = ctl.damping_n_s_m
+    for k in range(10):  # one more period at s = 3 s0 below the ceiling: the closed-form rate
+        ctl.damping_n_s_m = 200.0
+        ctl._tendon_damping(L0 + amplitude * ((400 + k) % 2) * pattern)
+        s = ctl.vibration_m_s
+        assert ctl.damping_n_s_m == pytest.approx(200.0 * np.exp(rho * (s / s0 - 1) * dt))
+    ctl._holding = False  # along a moving reference: frozen, whatever the vibration
+    c_frozen = ctl.damping_n_s_m
+    for k in range(50):
+        ctl._tendon_damping(L0 + amplitude * (k % 2) * pattern)
+    assert ctl.damping_n_s_m == c_frozen
+    ctl._holding = True  # still lengths: s decays, c comes back to c0 and stays there
+    for _ in range(1000):
+        ctl._tendon_damping(L0)
+    assert ctl.vibration_m_s < 0.012 * np.exp(-0.5 * 1000 * dt / TENDON_DAMPING_ADAPTATION_FILTER_S)
+    assert ctl.damping_n_s_m == 100.0 < c_before
+    assert MTJController(robot, MTJParams(dt_s=dt, law="compliance", tendon_damping_n_s_m=100.0)).damping_n_s_m == 100.0
+    for kw, says in (({"tendon_damping_adaptation_per_s": -1.0}, "tendon_damping_adaptation_per_s must be"),
+                     ({"tendon_damping_adaptation_per_s": 1.0, "tendon_damping_max_n_s_m": 50.0}, "needs 0 <"),
+                     ({"tendon_damping_vibration_m_s": 0.0}, "tendon_damping_vibration_m_s must be")):
+        with pytest.raises(ValueError, match=says):
+            MTJParams(law="compliance", tendon_damping_n_s_m=100.0, **kw)
+    with pytest.raises(ValueError, match="compliance law only"):
+        MTJParams(tendon_damping_adaptation_per_s=1.0, tendon_damping_n_s_m=0.0, law="paper")
+
+
 def test_reference_preview_acts_on_the_reference_that_far_ahead_along_its_velocity():
     """reference_preview_s p: the law given (X_d, v_d) commands what it commands without the
     preview given (X_d + p v_d, v_d), step after step (the compliance law, with its integral and
