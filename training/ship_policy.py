@@ -13,7 +13,9 @@ training summary and the evaluations along the way.
 ``--bound RECORD.json`` ships a direct search's result instead (``training/schedule_bound.py``:
 the ``.npz`` beside its record, the best actor on the search's validation plants, the start
 counted as a candidate): its search curve as ``NAME_training.png``, and ``NAME.md`` with the
-search's command, its table row and every validation along the way.
+search's command, its table row and every validation along the way. A ``training/tension_bound.py``
+record ships the same way: its actor (the gains in the loop with the chosen tension term), its
+picture and its table of candidates and validation plants.
 
 A shipped policy is never overwritten without ``--force``: if any of the three files exists,
 nothing is written and the script exits with status 2 and one line naming them. A run folder
@@ -83,12 +85,47 @@ def bound_refusal(record: Path, dest: Path, name: str, force: bool) -> str | Non
     return None
 
 
+def ship_tension_bound(record: dict, record_path: Path, dest: Path, name: str) -> None:
+    """Ship a ``tension_bound.py`` result: its actor, its picture and its notes."""
+    import numpy as np
+
+    from training.tension_bound import plot
+
+    shutil.copyfile(record_path.with_suffix(".npz"), dest / f"{name}.npz")
+    best, installed = record["best"], record["candidates"][0]
+    lines = ["| candidate | training [mm] | validation [mm] |", "|---|---|---|"]
+    for c in record["candidates"]:
+        what = "installed loop (no adaptation)" if c["rate_per_s"] is None else \
+            f"rho {c['rate_per_s']:g} /s, s0 {c['vibration_mm_s']:g} mm/s"
+        val = f"{c['validation_m'] * 1e3:.2f}" if "validation_m" in c else ""
+        lines.append(f"| {what} | {c['training_m'] * 1e3:.2f} | {val} |")
+        if c["rate_per_s"] == best["rate_per_s"] and c["vibration_mm_s"] == best["vibration_mm_s"]:
+            chosen = c
+    plot(record, chosen, dest / f"{name}_training.png")
+    plants = ["| validation plant | installed loop | result |", "|---|---|---|"] + [
+        f"| {p} | {np.mean(a) * 1e3:.2f} | {np.mean(b) * 1e3:.2f} |"
+        for p, a, b in zip(record["validation_plants"], installed["validation_runs_m"], chosen["validation_runs_m"])]
+    what = ("the installed loop: no adaptation beat it on the validation plants" if best["rate_per_s"] is None else
+            f"the tendon damping adaptation with rho {best['rate_per_s']:g} /s and s0 {best['vibration_mm_s']:g} mm/s "
+            f"(ceiling {record['max_damping_n_s_m']:g} N s/m, from the installed {record['installed_damping_n_s_m']:g})")
+    (dest / f"{name}.md").write_text(
+        f"# `{name}.npz`\n\nThe DRL-MTJ actor of `{record['robot']}` on the twin: the gains of the history-observation "
+        f"bound's best actor (`training/schedule_bound.py --family robust --observation scaled+history`: no searched "
+        f"schedule beat the installed fixed gains on the validation plants, so its output is the zero residual) in "
+        f"the installed loop with {what}, chosen on the validation plants and paths by:\n\n```\n{record['command']}"
+        f"\n```\n\n" + "\n".join(lines) + "\n\n![validation per plant]" + f"({name}_training.png)\n\n"
+        + "\n".join(plants) + "\n")
+
+
 def ship_bound(record_path: Path, dest: Path, name: str) -> None:
-    """Ship a ``schedule_bound.py`` result: its actor, its search curve and its notes."""
+    """Ship a ``schedule_bound.py`` result (or a ``tension_bound.py`` one): its actor, its
+    search curve and its notes."""
     from training.schedule_bound import SUMMARY_HEADER, plot, summary_line
 
     record = json.loads(record_path.read_text())
     dest.mkdir(parents=True, exist_ok=True)
+    if "candidates" in record:
+        return ship_tension_bound(record, record_path, dest, name)
     shutil.copyfile(record_path.with_suffix(".npz"), dest / f"{name}.npz")
     plot(record, dest / f"{name}_training.png")
     b, best = record["baseline"], record["best"]

@@ -21,7 +21,12 @@ outside twins, ``--val-paths`` paths of seed + 1); the candidate with the lowest
 the installed loop included, is the result. Nothing here sees eq. 15, eq. 17 or a benchmark path.
 
 Writes ``--out``/tension_bound_ROBOT.json (every candidate's training cost, the validation
-runs per plant) and prints the table with wall time and peak memory.
+runs per plant), tension_bound_ROBOT.png (the validation cost per plant, installed against the
+result) and tension_bound_ROBOT.npz: the result as a DRL-MTJ actor file, the gains of
+``--actor`` (a ``schedule_bound.py`` result; default: the zero residual, i.e. the installed
+fixed gains, which is what the history-observation bound found best) in the installed loop with
+the chosen adaptation (its ``mtj_params``), for ``ship_policy.py --bound``. Prints the table
+with wall time and peak memory.
 """
 
 from __future__ import annotations
@@ -81,6 +86,46 @@ def runs(robot, params, tuner, plants, paths) -> list[list[float]]:
             for v in plants]
 
 
+def write_actor(path: Path, robot, params, actor: str | None) -> None:
+    """``actor``'s weights (None: the zero residual of the scaled observation) with the loop
+    ``params`` as its ``mtj_params``."""
+    from tdcr_twin.control.baselines import law_overrides
+    from tdcr_twin.control.drl import DRLGainTuner, save_actor
+    from tdcr_twin.envs.gain_tuning import MTJGainTuningEnv
+
+    if actor is None:
+        env = MTJGainTuningEnv(robot, "twin", randomize=False, law="compliance", action_map="log_residual",
+                               observation="scaled", reference="training", law_params="installed")
+        config = env.actor_config()
+        n_in = len(config["obs_scale"])
+        weights = [(np.zeros((4, n_in)), np.zeros(4)), (np.zeros((9, 4)), np.zeros(9))]
+    else:
+        tuner = DRLGainTuner.load(actor)
+        config = {k: v for k, v in tuner.config.items() if k not in ("format", "layers")}
+        weights = tuner.weights
+    save_actor(path, weights, {**config, "mtj_params": law_overrides(params),
+                               "provenance": f"training/tension_bound.py (gains: {actor or 'the zero residual'})"})
+
+
+def plot(record: dict, best: dict, path: Path) -> None:
+    """Validation cost per plant: the installed loop against the result."""
+    from tdcr_twin.plots import subplots
+
+    installed = record["candidates"][0]
+    names = record["validation_plants"]
+    fig, ax = subplots(figsize=(9, 4), constrained_layout=True)
+    x = np.arange(len(names))
+    for k, (label, c) in enumerate((("installed loop", installed), ("with the adaptation" if best is not installed
+                                                                     else "result (the installed loop)", best))):
+        ax.bar(x + (k - 0.5) * 0.4, [np.mean(r) * 1e3 for r in c["validation_runs_m"]], width=0.4, label=label)
+    ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("validation cost [mm]")
+    ax.set_title(f"`{record['robot']}`: tendon damping adaptation, validation plants and paths", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.savefig(path, dpi=110)
+
+
 def positive_list(ap, text: str, name: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
@@ -103,6 +148,7 @@ def main(argv=None) -> int:
     ap.add_argument("--outside", type=int, default=2, help="twins outside the ranges in each family")
     ap.add_argument("--val-paths", type=int, default=3, help="validation paths")
     ap.add_argument("--validate", type=int, default=2, help="best candidates run on the validation plants")
+    ap.add_argument("--actor", help="the gains' actor file (a schedule_bound.py result; default: the zero residual)")
     ap.add_argument("--out", default="training/results/tension_bound", help="output folder")
     args = ap.parse_args(argv)
     rates, vibrations = positive_list(ap, args.rates, "--rates"), positive_list(ap, args.vibrations, "--vibrations")
@@ -111,6 +157,13 @@ def main(argv=None) -> int:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
     if args.twins < 0 or args.outside < 0 or not args.max_damping > 0:
         ap.error("--twins and --outside must be >= 0, --max-damping > 0")
+    if args.actor:
+        from tdcr_twin.control.drl import DRLGainTuner
+
+        try:
+            DRLGainTuner.load(args.actor)
+        except ValueError as exc:
+            ap.error(f"--actor: {exc}")
     t0 = time.perf_counter()
     robot = load(args.robot)
     tuner, params = make_controller("fixed", robot.name, "twin")
@@ -151,6 +204,9 @@ def main(argv=None) -> int:
                       "validation_m": best["validation_m"]}
     path.write_text(json.dumps(record, indent=1))
     installed = record["candidates"][0]
+    write_actor(path.with_suffix(".npz"), robot, adapted(params, best["rate_per_s"], best["vibration_mm_s"],
+                                                         args.max_damping), args.actor)
+    plot(record, best, path.with_suffix(".png"))
     print(f"{'candidate':<34} {'training':>9} {'validation':>10}")
     for c in record["candidates"]:
         name = "installed (no adaptation)" if c["rate_per_s"] is None else \

@@ -29,7 +29,13 @@ def test_the_adaptation_is_the_installed_loop_with_it_on():
         (2.0, 0.004, 500.0) and p.tendon_damping_n_s_m == params.tendon_damping_n_s_m
 
 
-def test_a_tiny_bound_validates_the_installed_loop_and_picks_the_lower_validation_cost(tmp_path, capsys):
+def test_a_tiny_bound_validates_the_installed_loop_and_picks_the_lower_validation_cost(tmp_path, capsys, monkeypatch):
+    """... and writes the result as an actor file that runs the chosen loop, which ship_policy
+    --bound ships with its table."""
+    from tdcr_twin.control.baselines import actor_params
+    from tdcr_twin.control.drl import DRLGainTuner
+    from training import ship_policy
+
     assert tension_bound.main(["--rates", "2", "--vibrations", "4", "--paths", "1", "--val-paths", "1", "--twins", "0",
                                "--outside", "0", "--validate", "1", "--out", str(tmp_path)]) == 0
     r = json.loads((tmp_path / "tension_bound_default.json").read_text())
@@ -38,6 +44,18 @@ def test_a_tiny_bound_validates_the_installed_loop_and_picks_the_lower_validatio
     assert len(installed["validation_runs_m"]) == len(r["validation_plants"]) == 5  # the family without twins
     assert r["best"]["validation_m"] == min(installed["validation_m"], candidate["validation_m"])
     assert "per validation plant" in capsys.readouterr().out
+    tuner = DRLGainTuner.load(tmp_path / "tension_bound_default.npz")
+    loop = actor_params(tuner)
+    _, installed_loop = make_controller("fixed", "default", "twin")
+    assert loop.tendon_damping_adaptation_per_s == (r["best"]["rate_per_s"] or 0.0)
+    assert loop.tendon_damping_n_s_m == installed_loop.tendon_damping_n_s_m and loop.dt_s == installed_loop.dt_s
+    state = np.r_[0.0, 0.0, 0.3, 0.002, 0.0, 0.001, np.full(6, 5.0)]
+    assert np.allclose(tuner.gains(state).as_vector(), make_controller("fixed", "default", "twin")[0].gains(None, None).as_vector())
+    monkeypatch.setattr(ship_policy, "POLICIES", tmp_path / "policies")
+    assert ship_policy.main(["--bound", str(tmp_path / "tension_bound_default.json"), "--name", "drl_try"]) == 0
+    notes = (tmp_path / "policies" / "drl_try.md").read_text()
+    assert r["command"] in notes and "| installed loop (no adaptation) |" in notes
+    assert (tmp_path / "policies" / "drl_try.npz").read_bytes() == (tmp_path / "tension_bound_default.npz").read_bytes()
 
 
 def test_bad_arguments_are_refused(capsys):
