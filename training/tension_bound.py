@@ -10,15 +10,16 @@ these plants: one under-damped twin with tendon friction and a late camera wants
 installed tendon damping, which costs the others about 30 %. The adaptation raises the damping
 only where the arm vibrates at a hold. Its two parameters, the rate rho [1/s] and the vibration
 s0 [mm/s] it holds the arm to, are searched on a grid (``--rates`` x ``--vibrations``), each
-candidate the installed fixed baseline (gains and loop) with the adaptation on, up to
-``--max-damping``. Training cost: the mean run cost (``tune_compliance.run_outcome``) over
+candidate the installed fixed baseline (gains and loop; with ``--actor``, that actor's gains in
+the installed loop) with the adaptation on, up to ``--max-damping``. Training cost: the mean run cost (``tune_compliance.run_outcome``) over
 ``--paths`` training paths (seed ``--seed``) on the robust family of that seed
 (``tune_compliance.robust_family``, ``--twins`` twins) and ``--outside`` twins outside the
 training ranges (``evaluation.held_out_draws`` of ``TRAINING_OUTSIDE_SEED``, cameras 0-120 ms
 late). The ``--validate`` best candidates and the installed loop (the adaptation off) then run
 on the room's plants and paths (``gain_room.plants``: the validation family of seed + 1 and its
 outside twins, ``--val-paths`` paths of seed + 1); the candidate with the lowest validation cost,
-the installed loop included, is the result. Nothing here sees eq. 15, eq. 17 or a benchmark path.
+the installed loop included, is the result (with ``--actor`` the installed fixed gains are
+validated too, for comparison). Nothing here sees eq. 15, eq. 17 or a benchmark path.
 
 Writes ``--out``/tension_bound_ROBOT.json (every candidate's training cost, the validation
 runs per plant), tension_bound_ROBOT.png (the validation cost per plant, installed against the
@@ -166,7 +167,10 @@ def main(argv=None) -> int:
             ap.error(f"--actor: {exc}")
     t0 = time.perf_counter()
     robot = load(args.robot)
-    tuner, params = make_controller("fixed", robot.name, "twin")
+    fixed, params = make_controller("fixed", robot.name, "twin")
+    tuner = fixed
+    if args.actor:  # its gains, in the same loop (make_controller's drl path without the shipped file)
+        tuner, _ = make_controller("drl", robot.name, "twin", policy=args.actor)
     if not params.tendon_damping_n_s_m > 0 or args.max_damping < params.tendon_damping_n_s_m:
         print(f"error: the installed loop's tendon damping ({params.tendon_damping_n_s_m} N s/m) must be > 0 and at most "
               f"--max-damping", file=sys.stderr)
@@ -198,6 +202,9 @@ def main(argv=None) -> int:
                      val_plants, val)
         c["validation_m"], c["validation_runs_m"] = float(np.mean(costs)), costs
         path.write_text(json.dumps(record, indent=1))
+    if args.actor:  # the installed fixed gains too: what the actor's gains are against
+        costs = runs(robot, params, fixed, val_plants, val)
+        record["fixed_validation_m"], record["fixed_validation_runs_m"] = float(np.mean(costs)), costs
     validated = [c for c in record["candidates"] if "validation_m" in c]
     best = min(validated, key=lambda c: c["validation_m"])
     record["best"] = {"rate_per_s": best["rate_per_s"], "vibration_mm_s": best["vibration_mm_s"],
@@ -213,7 +220,9 @@ def main(argv=None) -> int:
             f"rho {c['rate_per_s']:g} /s, s0 {c['vibration_mm_s']:g} mm/s"
         v = f"{c['validation_m'] * 1e3:8.2f} mm" if "validation_m" in c else ""
         print(f"{name:<34} {c['training_m'] * 1e3:6.2f} mm {v:>10}")
-    print(f"per validation plant [mm], installed -> best:")
+    if args.actor:
+        print(f"{'installed fixed gains':<34} {'':>9} {record['fixed_validation_m'] * 1e3:8.2f} mm")
+    print("per validation plant [mm], installed -> best:")
     for i, name in enumerate(record["validation_plants"]):
         print(f"  {name:<28} {np.mean(installed['validation_runs_m'][i]) * 1e3:7.2f} -> "
               f"{np.mean(best['validation_runs_m'][i]) * 1e3:7.2f}")

@@ -143,8 +143,11 @@ rho > 0 the damping adapts to the vibration it sees: s, the RMS over the tendons
 high-passed rate (less its mean), low-passed with ``TENDON_DAMPING_ADAPTATION_FILTER_S``, moves
 c on a log scale, d(ln c)/dt = rho (s / s0 - 1), within [``tendon_damping_n_s_m``, c_max]: a
 vibrating arm raises it until the vibration is down to s0, a quiet one lowers it back to the
-installed c. c adapts while the reference stands still (a hold: the pre-roll, a stop) and is
-frozen along a moving reference, whose own fast content reads as vibration: along a training
+installed c. c adapts while the reference stands still (a hold: the pre-roll, a stop) and the
+error is within ``TENDON_DAMPING_ADAPTATION_ERROR_M`` (the arm is at the hold, not on its way
+to a new target: the workspace benchmark's target-to-target moves, read as vibration, raised c
+to its ceiling and two of its 48 holds failed), and is frozen along a moving reference, whose
+own fast content reads as vibration too: along a training
 path with an 8 rad/s ripple s averaged 5.9-8.9 mm/s on every plant, along one of plain moves
 1.5-2.4 mm/s and 6.7 mm/s on the vibrating twin above. The compliance law only.
 
@@ -208,6 +211,7 @@ LAWS = ("paper", "compliance")
 FRICTION_ADAPTATION_FILTER_S = 0.5  # e_bar's low-pass [s] (module docstring, "Friction adaptation")
 FRICTION_ADAPTATION_BAND = 3.0  # f adapts while e_bar < this times friction_adaptation_error_m
 TENDON_DAMPING_ADAPTATION_FILTER_S = 0.5  # s's low-pass [s] (module docstring, "Tendon damping adaptation")
+TENDON_DAMPING_ADAPTATION_ERROR_M = 0.01  # c adapts at a hold while the error is within this [m]
 
 
 def _is_number(value) -> bool:
@@ -450,6 +454,7 @@ class MTJController:
         self._length_velocity_slow = None  # their low-passed part (tendon_damping_highpass_s)
         self.damping_n_s_m = self.params.tendon_damping_n_s_m  # c now (adapted: tendon_damping_adaptation_per_s)
         self.vibration_m_s = 0.0  # s, the low-passed RMS of the damped rates [m/s]
+        self._error_norm = 0.0  # |e| of this period [m] (tendon_damping_adaptation_per_s)
         self._command_prev = None  # the last raw tensions [N] (friction_compensation_n)
         self.command_rate = np.zeros(self.robot.n_tendons)  # their low-passed rate [N/s]
         self.friction_sign = np.zeros(self.robot.n_tendons)  # sigma, the compensation's sign per tendon
@@ -575,7 +580,8 @@ class MTJController:
             fast = v - v.mean()
             self.vibration_m_s += (1.0 - np.exp(-p.dt_s / TENDON_DAMPING_ADAPTATION_FILTER_S)) * (
                 float(np.sqrt(np.mean(fast ** 2))) - self.vibration_m_s)
-        if p.tendon_damping_adaptation_per_s > 0 and self._holding:
+        at_hold = self._holding and self._error_norm < TENDON_DAMPING_ADAPTATION_ERROR_M
+        if p.tendon_damping_adaptation_per_s > 0 and at_hold:
             rate = p.tendon_damping_adaptation_per_s * (self.vibration_m_s / p.tendon_damping_vibration_m_s - 1.0)
             self.damping_n_s_m = float(np.clip(self.damping_n_s_m * np.exp(rate * p.dt_s), p.tendon_damping_n_s_m,
                                                p.tendon_damping_max_n_s_m))
@@ -625,6 +631,7 @@ class MTJController:
         command = -J.T @ F / lam_max + self.tension_integral  # T_P + T_I
         raw_T = command
         if p.tendon_damping_n_s_m > 0:
+            self._error_norm = float(np.sqrt(e @ e))
             raw_T = raw_T + self._tendon_damping(lengths_m)
         if p.friction_adaptation_n_m_s > 0:
             self._adapt_friction(e)

@@ -96,7 +96,7 @@ def test_demo_writes_shapes_tracking_table_plots_and_videos(tmp_path):
         assert (tmp_path / name / "tracking.png").stat().st_size > 20_000
     table = (tmp_path / "results.md").read_text()
     assert "| fixed (compliance law) |" in table and "| fuzzy (compliance law) |" in table
-    assert "| drl (paper law) |" in table and "| online-jacobian |" in table
+    assert "| drl (compliance law) |" in table and "| online-jacobian |" in table  # the shipped twin actor's law
     for name in ("fixed", "fuzzy", "drl", "online-jacobian"):  # each row carries its controller's own period
         _, params = make_controller(name, "default", "twin")
         row = next(line for line in table.splitlines() if line.startswith(f"| {name} "))

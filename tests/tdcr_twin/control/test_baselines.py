@@ -174,8 +174,8 @@ def test_make_controller_picks_the_law_and_the_plants_baseline():
     tuner, params = make_controller("fixed", "long", "twin", law="paper", dt_s=0.05)
     assert params.law == "paper"
     np.testing.assert_array_equal(tuner.gains(np.zeros(12), np.zeros(3)).as_vector(), BASELINES["long"]["fixed"])
-    with pytest.raises(ValueError, match="paper law"):
-        make_controller("drl", "default", "twin", law="compliance")
+    with pytest.raises(ValueError, match="sets the compliance law's gains"):  # the shipped twin actor's law
+        make_controller("drl", "default", "twin", law="paper")
     with pytest.raises(ValueError, match="law must be one of"):
         make_controller("fixed", "default", "twin", law="pid")
     with pytest.raises(ValueError, match="plant must be"):

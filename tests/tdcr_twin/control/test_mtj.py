@@ -402,6 +402,11 @@ def test_tendon_damping_adapts_to_the_vibration_at_a_hold_and_only_there():
     for k in range(50):
         ctl._tendon_damping(L0 + amplitude * (k % 2) * pattern)
     assert ctl.damping_n_s_m == c_frozen
+    ctl._holding, ctl._error_norm = True, 0.02  # on the way to a new target (error beyond the band): frozen too
+    for k in range(50):
+        ctl._tendon_damping(L0 + amplitude * (k % 2) * pattern)
+    assert ctl.damping_n_s_m == c_frozen
+    ctl._error_norm = 0.0
     ctl._holding = True  # still lengths: s decays, c comes back to c0 and stays there
     for _ in range(1000):
         ctl._tendon_damping(L0)
