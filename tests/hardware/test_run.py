@@ -256,11 +256,11 @@ def test_bad_faults_and_a_missing_rig_are_refused():
     proc = subprocess.run([sys.executable, "-m", "hardware.run", "--port", "/dev/null", "--rig", "/nonexistent.toml"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "does not exist" in proc.stderr
-    # the DRL actors set the paper law's gains: refused with the compliance law, before any port opens
+    # the shipped DRL actors set the compliance law's gains: refused with the paper law, before any port opens
     proc = subprocess.run([sys.executable, "-m", "hardware.run", "--port", "/dev/null", "--cameras", "0,1",
-                           "--camera-models", "a.json,b.json", "--controller", "drl", "--law", "compliance"],
+                           "--camera-models", "a.json,b.json", "--controller", "drl", "--law", "paper"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "paper law" in proc.stderr
+    assert proc.returncode == 2 and "sets the compliance law's gains" in proc.stderr
 
 
 def test_step_windings_in_closed_form():
