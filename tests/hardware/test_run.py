@@ -71,8 +71,10 @@ def test_follows_a_shortened_eq17_circle_with_camera_feedback_and_ends_torque_of
     # the pre-roll ends once the tip has stayed within 3 mm of the path's start for 0.5 s (here
     # after 7.9-10.2 s of robot time on a quiet machine, measured; a fresh-clone CI run on a
     # quiet machine once ran out of 15 s); one that runs out is a problem (exit 4)
+    # the paper law's fixed gains: a 50 ms loop, one period per camera frame (the drl controller's
+    # actors run the installed 10 ms loop now, as the default controller, the next test)
     code, summary, stderr, emu = run_controller(emulator, tmp_path / "run", "--trajectory", "eq17", "--controller",
-                                                "drl", "--duration", "3", "--preroll-s", "30")
+                                                "fixed", "--law", "paper", "--duration", "3", "--preroll-s", "30")
     assert code == 0, stderr[-3000:]
     assert summary["status"] == "done" and summary["torque_off_confirmed"] is True
     assert not any(torque_enabled(emu))
